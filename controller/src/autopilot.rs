@@ -1,0 +1,376 @@
+//! The whole cascade in one deterministic, allocation-free step:
+//! mission → L1 + TECS → attitude P loops (+ u_Φ, u_Θ) → Euler→body →
+//! rate loops (+ u_ω) → allocation.
+
+use serde::{Deserialize, Serialize};
+
+use crate::allocation::{ActuatorCommands, AxisCommands, allocate};
+use crate::attitude::{
+    BodyRates, EulerRates, airspeed_scaler, clamp_body_rates, coordinated_turn_rate, euler_to_body,
+};
+use crate::error::ControllerError;
+use crate::l1_guidance::{L1Guidance, Ne};
+use crate::mission::{FlightPhase, Mission, NavInput, Navigator};
+use crate::params::{AdaptiveLaw, AutopilotParams, AxisGains, DegradationForm};
+use crate::rate_loop::{RateAxis, RateInput};
+use crate::rcac::Rcac;
+use crate::tecs::{Tecs, TecsDemand, TecsInput};
+use crate::telemetry::{RcacSnapshot, Telemetry};
+
+/// What the autopilot measures (state estimate), SI units, NED/body axes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Measurements {
+    /// Bank Φ (rad).
+    pub roll: f64,
+    /// Elevation Θ (rad).
+    pub pitch: f64,
+    /// Heading Ψ (rad).
+    pub yaw: f64,
+    /// Body rates (rad/s).
+    pub rates: BodyRates,
+    /// Indicated airspeed (m/s).
+    pub ias: f64,
+    /// True airspeed (m/s).
+    pub tas: f64,
+    /// Specific force along body x (m/s²).
+    pub accel_x: f64,
+    /// Position north/east of the field origin (m).
+    pub position: Ne,
+    /// Altitude above the field (m).
+    pub altitude: f64,
+    /// Ground velocity north/east (m/s).
+    pub velocity: Ne,
+    /// Climb rate (m/s, up positive).
+    pub climb_rate: f64,
+}
+
+impl Measurements {
+    /// True when every field is finite.
+    pub fn is_finite(&self) -> bool {
+        [
+            self.roll,
+            self.pitch,
+            self.yaw,
+            self.rates.p,
+            self.rates.q,
+            self.rates.r,
+            self.ias,
+            self.tas,
+            self.accel_x,
+            self.position.n,
+            self.position.e,
+            self.altitude,
+            self.velocity.n,
+            self.velocity.e,
+            self.climb_rate,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
+}
+
+/// Who sets the bank and elevation setpoints.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The mission's outer loops (L1, TECS).
+    #[default]
+    Mission,
+    /// External setpoints (pilot or test), see [`Autopilot::set_stabilized`].
+    Stabilized,
+    /// Wings level, pitch hold, throttle per configuration.
+    Failsafe,
+}
+
+const RATE_AXES: usize = 3;
+
+/// The autopilot: every loop's state. Build once, then call [`Autopilot::step`].
+#[derive(Debug, Clone)]
+pub struct Autopilot {
+    params: AutopilotParams,
+    nav: Navigator,
+    l1: L1Guidance,
+    tecs: Tecs,
+    mode: Mode,
+    stabilized: (f64, f64, f64),
+    rate_axes: [RateAxis; RATE_AXES],
+    rcac_pitch: Rcac<1>,
+    rcac_roll: Rcac<1>,
+    rcac_rate: [Rcac<2>; RATE_AXES],
+    gamma: [f64; RATE_AXES],
+    telemetry: Telemetry,
+    time: f64,
+    rejected_measurements: u64,
+}
+
+impl Autopilot {
+    /// Validates the parameters and builds the autopilot.
+    pub fn new(params: AutopilotParams, mission: Mission) -> Result<Self, ControllerError> {
+        params.validate()?;
+        let ad = &params.adaptive;
+        let mk1 = |l: &AdaptiveLaw| {
+            let mut r = Rcac::<1>::new(l.rcac);
+            r.set_enabled(ad.enabled && l.enabled);
+            r
+        };
+        let mk2 = |l: &AdaptiveLaw| {
+            let mut r = Rcac::<2>::new(l.rcac);
+            r.set_enabled(ad.enabled && l.enabled);
+            r
+        };
+        Ok(Self {
+            nav: Navigator::new(mission),
+            l1: L1Guidance::new(params.l1),
+            tecs: Tecs::new(params.tecs),
+            mode: Mode::Mission,
+            stabilized: (0.0, 0.0, params.tecs.thr_cruise),
+            rate_axes: [RateAxis::default(); RATE_AXES],
+            rcac_pitch: mk1(&ad.pitch_angle),
+            rcac_roll: mk1(&ad.roll_angle),
+            rcac_rate: [mk2(&ad.roll_rate), mk2(&ad.pitch_rate), mk2(&ad.yaw_rate)],
+            gamma: [0.0; RATE_AXES],
+            telemetry: Telemetry::default(),
+            time: 0.0,
+            rejected_measurements: 0,
+            params,
+        })
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &AutopilotParams {
+        &self.params
+    }
+
+    /// The mission.
+    pub fn mission(&self) -> &Mission {
+        self.nav.mission()
+    }
+
+    /// Switches the setpoint source.
+    pub fn set_mode(&mut self, mode: Mode) {
+        self.mode = mode;
+    }
+
+    /// The active mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Setpoints for [`Mode::Stabilized`]: bank (rad), elevation (rad),
+    /// throttle (0..1). Non-finite values are ignored.
+    pub fn set_stabilized(&mut self, roll: f64, pitch: f64, throttle: f64) {
+        if roll.is_finite() && pitch.is_finite() && throttle.is_finite() {
+            let a = &self.params.attitude;
+            self.stabilized = (
+                roll.clamp(-a.roll_limit, a.roll_limit),
+                pitch.clamp(a.pitch_limit_min, a.pitch_limit_max),
+                throttle.clamp(0.0, 1.0),
+            );
+        }
+    }
+
+    /// True once the mission has landed and stopped.
+    pub fn mission_complete(&self) -> bool {
+        self.nav.complete()
+    }
+
+    /// The latest telemetry snapshot.
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// Steps whose measurements were not finite (the previous command was held).
+    pub fn rejected_measurements(&self) -> u64 {
+        self.rejected_measurements
+    }
+
+    /// One control step. `dt` is clamped to [0.002, 0.04] s as in PX4.
+    pub fn step(&mut self, m: &Measurements, dt: f64) -> ActuatorCommands {
+        let dt = if dt.is_finite() {
+            dt.clamp(0.002, 0.04)
+        } else {
+            0.004
+        };
+        self.time += dt;
+        if !m.is_finite() {
+            self.rejected_measurements += 1;
+            return self.telemetry.actuators;
+        }
+        let p = self.params;
+        let alpha = p.alpha_d;
+
+        // Outer loop.
+        let (roll_sp, pitch_sp, throttle, phase, crosstrack) = match self.mode {
+            Mode::Mission => {
+                let nin = NavInput {
+                    pos: m.position,
+                    vel: m.velocity,
+                    altitude: m.altitude,
+                    climb_rate: m.climb_rate,
+                };
+                let d = self.nav.update(&self.l1, &p, &nin, dt);
+                let roll_sp = self.l1.roll_setpoint(d.l1.lateral_accel, d.roll_limit, dt);
+                let tin = TecsInput {
+                    altitude: m.altitude,
+                    climb_rate: m.climb_rate,
+                    tas: m.tas,
+                    tas_rate: m.accel_x - crate::G * m.pitch.sin(),
+                    roll: m.roll,
+                };
+                let td = TecsDemand {
+                    altitude: d.altitude,
+                    tas: d.airspeed,
+                    pitch_min: d.pitch_min,
+                    pitch_max: p.attitude.pitch_limit_max,
+                    climbout: d.climbout,
+                    throttle_max: p.tecs.thr_max,
+                };
+                let t = self.tecs.update(&tin, &td, dt);
+                let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, t.throttle));
+                self.telemetry.altitude_sp = d.altitude;
+                self.telemetry.airspeed_sp = d.airspeed;
+                (roll_sp, pitch_sp, thr, d.phase, d.l1.crosstrack)
+            }
+            Mode::Stabilized => {
+                self.l1.reset(self.stabilized.0);
+                self.tecs.reset();
+                (
+                    self.stabilized.0,
+                    self.stabilized.1,
+                    self.stabilized.2,
+                    self.nav.phase(),
+                    0.0,
+                )
+            }
+            Mode::Failsafe => {
+                self.l1.reset(0.0);
+                self.tecs.reset();
+                (
+                    0.0,
+                    p.failsafe.pitch,
+                    p.failsafe.throttle,
+                    self.nav.phase(),
+                    0.0,
+                )
+            }
+        };
+
+        let landed = phase == FlightPhase::Landed;
+        let flying = !landed && m.ias > 0.7 * p.rate.airspeed_min;
+        let adapt = flying && (self.mode == Mode::Mission || p.adaptive.adapt_in_stabilized);
+        let lock_integrators = dt > 0.02 || !flying;
+        if landed {
+            for a in &mut self.rate_axes {
+                a.reset_integrator();
+            }
+            self.gamma = [0.0; RATE_AXES];
+        }
+
+        // Attitude P loops plus u_Φ, u_Θ.
+        let e_roll = roll_sp - m.roll;
+        let e_pitch = pitch_sp - m.pitch;
+        let k_roll = alpha / p.attitude.roll_tc;
+        let k_pitch = alpha / p.attitude.pitch_tc;
+        let u_roll = if adapt {
+            self.rcac_roll.step(e_roll, [e_roll])
+        } else {
+            0.0
+        };
+        let u_pitch = if adapt {
+            self.rcac_pitch.step(e_pitch, [e_pitch])
+        } else {
+            0.0
+        };
+        let euler = EulerRates {
+            roll: k_roll * e_roll + u_roll,
+            pitch: k_pitch * e_pitch + u_pitch,
+            yaw: coordinated_turn_rate(roll_sp, m.roll, m.pitch, m.ias, p.rate.airspeed_min),
+        };
+        let rate_sp = clamp_body_rates(euler_to_body(euler, m.roll, m.pitch), &p.attitude);
+
+        // Rate loops plus u_ω.
+        let s = airspeed_scaler(m.ias, &p.rate);
+        let sp = [rate_sp.p, rate_sp.q, rate_sp.r];
+        let meas = [m.rates.p, m.rates.q, m.rates.r];
+        let gains: [AxisGains; RATE_AXES] = [p.rate.roll, p.rate.pitch, p.rate.yaw];
+        let trims = [p.rate.trim_roll, p.rate.trim_pitch, p.rate.trim_yaw];
+        let mut cmd = [0.0; RATE_AXES];
+        let mut u_rate = [0.0; RATE_AXES];
+        for i in 0..RATE_AXES {
+            let x = RateInput {
+                setpoint: sp[i],
+                measured: meas[i],
+                scaler: s,
+                dt,
+                lock_integrator: lock_integrators,
+            };
+            let fixed = self.rate_axes[i].update(&gains[i], alpha, p.degradation_form, &x);
+            let e = sp[i] - meas[i];
+            if !lock_integrators {
+                let scale = if p.adaptive.gamma_scaled { s * s } else { 1.0 };
+                let mut dg = e * dt * scale;
+                let last = self.rate_axes[i].last_output();
+                if last < -1.0 {
+                    dg = dg.max(0.0);
+                } else if last > 1.0 {
+                    dg = dg.min(0.0);
+                }
+                let gmax = gains[i].imax.max(1e-3);
+                self.gamma[i] = (self.gamma[i] + dg).clamp(-gmax, gmax);
+            }
+            u_rate[i] = if adapt {
+                self.rcac_rate[i].step(e, [e, self.gamma[i]])
+            } else {
+                0.0
+            };
+            let total = fixed + u_rate[i];
+            self.rate_axes[i].set_last_output(total);
+            cmd[i] = total.clamp(-1.0, 1.0) + trims[i];
+        }
+        let axis = AxisCommands {
+            roll: cmd[0],
+            pitch: cmd[1],
+            yaw: cmd[2],
+            throttle,
+        };
+        let act = allocate(&axis, &p.allocation);
+
+        // Telemetry (plain data, no allocation).
+        let t = &mut self.telemetry;
+        t.time = self.time;
+        t.mode = self.mode;
+        t.phase = phase;
+        t.leg = self.nav.leg_index() as u8;
+        t.roll_sp = roll_sp;
+        t.pitch_sp = pitch_sp;
+        t.roll = m.roll;
+        t.pitch = m.pitch;
+        t.rate_sp = rate_sp;
+        t.rates = m.rates;
+        t.crosstrack = crosstrack;
+        t.k_roll = k_roll;
+        t.k_pitch = k_pitch;
+        t.fixed_gains = match p.degradation_form {
+            DegradationForm::Gains | DegradationForm::Output => [
+                alpha * gains[0].ff,
+                alpha * gains[0].p,
+                alpha * gains[0].i,
+                alpha * gains[1].ff,
+                alpha * gains[1].p,
+                alpha * gains[1].i,
+                alpha * gains[2].ff,
+                alpha * gains[2].p,
+                alpha * gains[2].i,
+            ],
+        };
+        t.rcac_pitch = RcacSnapshot::of(&self.rcac_pitch, u_pitch);
+        t.rcac_roll = RcacSnapshot::of(&self.rcac_roll, u_roll);
+        for i in 0..RATE_AXES {
+            t.rcac_rate[i] = RcacSnapshot::of(&self.rcac_rate[i], u_rate[i]);
+        }
+        t.axis = axis;
+        t.actuators = act;
+        t.mission_complete = self.nav.complete();
+        act
+    }
+}

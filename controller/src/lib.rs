@@ -1,0 +1,42 @@
+//! The autopilot: the PX4 fixed-wing cascade (mission → L1 + TECS →
+//! attitude P loops → body-rate FF+PI loops → control allocation) with
+//! Retrospective Cost Adaptive Control augmentation (u_Θ, u_Φ, u_ω).
+//!
+//! Pure and deterministic: no I/O, no threads, no clock, and no heap
+//! allocation inside [`Autopilot::step`].
+//!
+//! | module | box of the cascade |
+//! |---|---|
+//! | [`mission`] | mission planner and navigator |
+//! | [`l1_guidance`] | L1 lateral guidance → bank setpoint |
+//! | [`tecs`] | TECS → elevation setpoint and throttle |
+//! | [`attitude`] | attitude P loops, coordinated turn, Euler→body, clamps |
+//! | [`rate_loop`] | body-rate FF + PI per axis |
+//! | [`allocation`] | axis commands → surfaces |
+//! | [`rcac`] | the RCAC update (RLS) |
+//! | [`autopilot`] | the whole step, with the adaptive terms |
+#![deny(missing_docs)]
+
+pub mod allocation;
+pub mod attitude;
+pub mod autopilot;
+pub mod error;
+pub mod l1_guidance;
+pub mod mission;
+pub mod params;
+pub mod rate_loop;
+pub mod rcac;
+pub mod tecs;
+pub mod telemetry;
+
+pub use allocation::{ActuatorCommands, AxisCommands};
+pub use attitude::BodyRates;
+pub use autopilot::{Autopilot, Measurements, Mode};
+pub use error::ControllerError;
+pub use l1_guidance::Ne;
+pub use mission::{FlightPhase, Leg, Mission};
+pub use params::AutopilotParams;
+pub use telemetry::Telemetry;
+
+/// Standard gravity (m/s²), as in the airframe model.
+pub const G: f64 = 9.81;

@@ -1,0 +1,230 @@
+//! Wind: a steady NED component plus Dryden gusts in body axes, with the
+//! discrete noise scaled so that the gust standard deviation equals σ
+//! (white noise of two-sided PSD π, i.e. samples N(0, π/T_s) held over T_s).
+
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::PlantError;
+use crate::rng::Rng;
+
+/// The wind-spec grammar, shown with every parse error.
+pub const WIND_GRAMMAR: &str = "wind spec grammar: none | SPEED@FROM | SPEED@FROM,GUSTS | GUSTS
+  SPEED  steady wind speed in m/s        FROM  direction it blows from, degrees (0 = north, 90 = east)
+  GUSTS  light | moderate               Dryden, 50 m altitude table (sigma_u = sigma_v 1.06 / 2.12 m/s,
+                                        sigma_w 0.7 / 1.4 m/s, L_u = L_v 200 m, L_w 50 m)
+  examples none   5@270   5@270,light   moderate";
+
+/// Dryden gust parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Dryden {
+    /// σ_u, σ_v, σ_w (m/s).
+    pub sigma: [f64; 3],
+    /// L_u, L_v, L_w (m).
+    pub length: [f64; 3],
+    /// Airspeed the filters are built for (m/s).
+    pub airspeed: f64,
+}
+
+impl Dryden {
+    /// Low altitude (50 m), light turbulence.
+    pub fn light(airspeed: f64) -> Self {
+        Self {
+            sigma: [1.06, 1.06, 0.7],
+            length: [200.0, 200.0, 50.0],
+            airspeed,
+        }
+    }
+    /// Low altitude (50 m), moderate turbulence.
+    pub fn moderate(airspeed: f64) -> Self {
+        Self {
+            sigma: [2.12, 2.12, 1.4],
+            length: [200.0, 200.0, 50.0],
+            airspeed,
+        }
+    }
+}
+
+/// Wind configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct WindConfig {
+    /// Steady wind (NED, m/s): the velocity of the air mass.
+    pub steady_ned: [f64; 3],
+    /// Gusts, if any.
+    pub gusts: Option<Dryden>,
+}
+
+impl WindConfig {
+    /// No wind.
+    pub fn calm() -> Self {
+        Self::default()
+    }
+}
+
+impl FromStr for WindConfig {
+    type Err = PlantError;
+    fn from_str(spec: &str) -> Result<Self, PlantError> {
+        let bad = |r: &str| PlantError::WindSpec {
+            spec: spec.into(),
+            reason: r.into(),
+        };
+        let s = spec.trim();
+        if s == "none" || s.is_empty() {
+            return Ok(Self::calm());
+        }
+        let mut cfg = Self::calm();
+        for part in s.split(',') {
+            let part = part.trim();
+            match part {
+                "light" => cfg.gusts = Some(Dryden::light(22.0)),
+                "moderate" => cfg.gusts = Some(Dryden::moderate(22.0)),
+                _ => {
+                    let (v, from) = part.split_once('@').ok_or_else(|| {
+                        bad(&format!("`{part}` is neither SPEED@FROM nor a gust level"))
+                    })?;
+                    let v: f64 = v
+                        .parse()
+                        .map_err(|_| bad(&format!("speed `{v}` is not a number")))?;
+                    let from: f64 = from
+                        .parse()
+                        .map_err(|_| bad(&format!("direction `{from}` is not a number")))?;
+                    if !(v.is_finite() && (0.0..=30.0).contains(&v)) {
+                        return Err(bad("speed must be within 0..30 m/s"));
+                    }
+                    if !from.is_finite() {
+                        return Err(bad("direction must be finite"));
+                    }
+                    // blowing FROM `from` means the air moves toward from + 180°
+                    let to = (from + 180.0).to_radians();
+                    cfg.steady_ned = [v * to.cos(), v * to.sin(), 0.0];
+                }
+            }
+        }
+        Ok(cfg)
+    }
+}
+
+/// The gust filters' state.
+#[derive(Debug, Clone)]
+pub struct Wind {
+    cfg: WindConfig,
+    xu: f64,
+    xv: [f64; 2],
+    xw: [f64; 2],
+    gust: [f64; 3],
+    rng: Rng,
+}
+
+impl Wind {
+    /// New wind state.
+    pub fn new(cfg: WindConfig, rng: Rng) -> Self {
+        Self {
+            cfg,
+            xu: 0.0,
+            xv: [0.0; 2],
+            xw: [0.0; 2],
+            gust: [0.0; 3],
+            rng,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WindConfig {
+        &self.cfg
+    }
+
+    /// Advances the gust filters by `dt`.
+    pub fn step(&mut self, dt: f64) {
+        let Some(d) = self.cfg.gusts else { return };
+        let scale = (std::f64::consts::PI / dt).sqrt();
+        let v = d.airspeed;
+        // u: σ√(2a/π)/(s + a), a = V/L_u
+        let a = v / d.length[0];
+        let n = self.rng.normal() * scale;
+        let phi = (-a * dt).exp();
+        self.xu = phi * self.xu + (1.0 - phi) / a * n;
+        self.gust[0] = d.sigma[0] * (2.0 * a / std::f64::consts::PI).sqrt() * self.xu;
+        // v, w: σ√(3a/π)(s + a/√3)/(s + a)²
+        for (i, x) in [(1usize, &mut self.xv), (2usize, &mut self.xw)] {
+            let a = v / d.length[i];
+            let n = self.rng.normal() * scale;
+            // x1' = x2, x2' = −a²x1 − 2a x2 + n (semi-implicit Euler)
+            x[1] += (-a * a * x[0] - 2.0 * a * x[1] + n) * dt;
+            x[0] += x[1] * dt;
+            self.gust[i] = d.sigma[i]
+                * (3.0 * a / std::f64::consts::PI).sqrt()
+                * (a / 3f64.sqrt() * x[0] + x[1]);
+        }
+    }
+
+    /// The current gust (body axes, m/s).
+    pub fn gust_body(&self) -> [f64; 3] {
+        self.gust
+    }
+
+    /// The steady wind (NED, m/s).
+    pub fn steady_ned(&self) -> [f64; 3] {
+        self.cfg.steady_ned
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_specs() {
+        let w: WindConfig = "5@270".parse().expect("valid");
+        // from the west: air moves east
+        assert!(w.steady_ned[0].abs() < 1e-9 && (w.steady_ned[1] - 5.0).abs() < 1e-9);
+        let w: WindConfig = "5@0,light".parse().expect("valid");
+        assert!((w.steady_ned[0] + 5.0).abs() < 1e-9 && w.gusts.is_some());
+        assert!(
+            "moderate"
+                .parse::<WindConfig>()
+                .expect("valid")
+                .gusts
+                .is_some()
+        );
+        for bad in ["5", "x@3", "5@y", "100@0", "gale"] {
+            let e = bad.parse::<WindConfig>().expect_err(bad).to_string();
+            assert!(e.contains("SPEED@FROM"), "{e}");
+        }
+    }
+
+    /// Gust standard deviation over a long run matches σ: the correct
+    /// discrete noise scaling (mavsim's N(0,1) would give ~0.056σ at 10 ms).
+    #[test]
+    fn dryden_std_matches_sigma() {
+        let d = Dryden::moderate(22.0);
+        let mut w = Wind::new(
+            WindConfig {
+                steady_ned: [0.0; 3],
+                gusts: Some(d),
+            },
+            Rng::new(42),
+        );
+        let dt = 0.01;
+        let n = 600_000; // 6000 s: ~660 correlation times for u, ~2600 for w
+        let mut s2 = [0.0; 3];
+        let mut s1 = [0.0; 3];
+        for _ in 0..n {
+            w.step(dt);
+            let g = w.gust_body();
+            for i in 0..3 {
+                s1[i] += g[i];
+                s2[i] += g[i] * g[i];
+            }
+        }
+        for i in 0..3 {
+            let mean = s1[i] / n as f64;
+            let std = (s2[i] / n as f64 - mean * mean).sqrt();
+            assert!(
+                (std / d.sigma[i] - 1.0).abs() < 0.12,
+                "axis {i}: std {std} vs σ {}",
+                d.sigma[i]
+            );
+        }
+    }
+}

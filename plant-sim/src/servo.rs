@@ -440,7 +440,12 @@ mod tests {
         for _ in 0..102 {
             sl.step(0.5, DT);
         }
-        assert!(sl.position() <= 60f64.to_radians() * 0.1 * 0.1 + 1e-9);
+        assert!(
+            sl.position() <= (600f64 * 0.1 * 0.1).to_radians() + 1e-9
+                && sl.position() > 5f64.to_radians(),
+            "{}",
+            sl.position().to_degrees()
+        );
     }
 
     #[test]

@@ -176,7 +176,7 @@ impl L1Guidance {
         }
         let centripetal = tangent_vel * tangent_vel / (0.5 * radius).max(radius + xtrack_err);
         let accel_circle = dir * (pd + centripetal);
-        let lateral_accel = if xtrack_err > 0.0 && dir * accel_center > dir * accel_circle {
+        let lateral_accel = if xtrack_err > 0.0 && dir * accel_center < dir * accel_circle {
             accel_center
         } else {
             accel_circle

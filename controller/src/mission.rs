@@ -201,7 +201,7 @@ pub enum FlightPhase {
     Takeoff,
     /// Waypoint and loiter legs (the metrics' evaluation window).
     Cruise,
-    /// Final approach on the glide slope.
+    /// The landing leg: alignment with the strip, then the glide slope.
     Approach,
     /// Flare below FW_LND_FLALT.
     Flare,

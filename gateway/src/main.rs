@@ -1,1 +1,128 @@
-fn main() {}
+//! `hil`: the command line of the HIL gateway.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use controller::AutopilotParams;
+use gateway::lockstep::{RunnerOptions, fly};
+use gateway::scenario::RunSpec;
+use gateway::{report, sweep};
+use plant_sim::{Fault, WindConfig};
+
+#[derive(Parser)]
+#[command(name = "hil", version, about = "Hardware-in-the-loop gateway for an adaptive (RCAC) fixed-wing autopilot")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Fly one lockstep mission (controller and plant on a simulated clock).
+    Fly {
+        /// Degradation factor α_d applied to all 11 fixed gains (0 = cold start).
+        #[arg(long, default_value_t = 1.0)]
+        alpha_d: f64,
+        /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω).
+        #[arg(long)]
+        adaptive: bool,
+        /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (see --help-faults).
+        #[arg(long)]
+        fault: Option<String>,
+        /// Wind: none | SPEED@FROM | SPEED@FROM,light|moderate | light | moderate.
+        #[arg(long, default_value = "none")]
+        wind: String,
+        /// Seed of every random process of the plant.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Autopilot parameter file (TOML; missing fields take the defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Output directory (metrics.json, timeseries.csv, plots).
+        #[arg(long, default_value = "out/fly")]
+        out: PathBuf,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Fly the paper's matrix in parallel and write results.json, report.md and plots.
+    Sweep {
+        /// Output directory.
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Parallel jobs (default: available cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Seed of every run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Autopilot parameter file (TOML).
+        #[arg(long)]
+        params: Option<PathBuf>,
+    },
+    /// Print the default autopilot parameters as TOML (a starting point for --params).
+    Params,
+}
+
+fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
+    match path {
+        None => Ok(AutopilotParams::default()),
+        Some(p) => {
+            let s = std::fs::read_to_string(p).with_context(|| format!("reading parameter file {}", p.display()))?;
+            AutopilotParams::from_toml_str(&s).with_context(|| format!("parameter file {}", p.display()))
+        }
+    }
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Fly { alpha_d, adaptive, fault, wind, seed, params, out, no_plots } => {
+            if !(0.0..=1.0).contains(&alpha_d) {
+                bail!("--alpha-d must be within 0..1, got {alpha_d}");
+            }
+            let fault: Option<Fault> = fault.map(|f| f.parse()).transpose().context("--fault")?;
+            let wind: WindConfig = wind.parse().context("--wind")?;
+            let base = load_params(params.as_deref())?;
+            let mut spec = RunSpec { alpha_d, adaptive, fault, wind, ..RunSpec::nominal(seed) };
+            let result = fly(&spec, &base, RunnerOptions::default()).context("flight")?;
+            let mut metrics = result.metrics.clone();
+            // Normalise by the healthy nominal with the same seed and wind.
+            let reference = if !adaptive && alpha_d == 1.0 && fault.is_none() {
+                metrics.clone()
+            } else {
+                spec = RunSpec { alpha_d: 1.0, adaptive: false, fault: None, ..spec };
+                fly(&spec, &base, RunnerOptions { record_hz: 0.0 }).context("reference flight")?.metrics
+            };
+            metrics.normalise(&reference);
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            report::write_json(&out.join("metrics.json"), &metrics)?;
+            report::write_timeseries(&out.join("timeseries.csv"), &result.samples)?;
+            if !no_plots {
+                gateway::plots::flight_plots(&out, &result, &base).context("plots")?;
+            }
+            println!("{}", report::metrics_line(&metrics));
+            println!("wrote {}", out.display());
+            if metrics.crashed {
+                bail!("the aircraft crashed: {:?}", metrics.crash);
+            }
+            Ok(())
+        }
+        Cmd::Sweep { out, jobs, seed, params } => {
+            let base = load_params(params.as_deref())?;
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+            let results = sweep::run(&base, seed, jobs)?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            report::write_json(&out.join("results.json"), &results.runs)?;
+            report::write_sweep_report(&out, &results, &base)?;
+            println!("{}", report::table(&results.runs));
+            println!("wrote {}/results.json, report.md and plots in {:.1} s", out.display(), results.wall_seconds);
+            Ok(())
+        }
+        Cmd::Params => {
+            print!("{}", AutopilotParams::default().to_toml_string()?);
+            Ok(())
+        }
+    }
+}

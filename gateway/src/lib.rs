@@ -1,0 +1,15 @@
+//! The gateway: everything that touches the world. Today: the lockstep
+//! runner (controller and plant on one simulated clock), the sweep of the
+//! paper's matrix, reports and plots, and the `hil` command line.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod estimator;
+pub mod lockstep;
+pub mod metrics;
+pub mod scenario;
+
+pub use error::GatewayError;
+pub mod plots;
+pub mod report;
+pub mod sweep;

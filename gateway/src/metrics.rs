@@ -1,0 +1,122 @@
+//! The paper's metrics over the mission window (phase `Cruise`: from point
+//! T to the start of the final approach): J_Φ, J_Θ (RMS setpoint error,
+//! rad) and J_traj (RMS distance to the desired path, m), and the run
+//! object written to `metrics.json` / `results.json`.
+
+use controller::{FlightPhase, Telemetry};
+use plant_sim::Crash;
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::RunSpec;
+
+/// Running sums over the evaluation window.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MetricAccumulator {
+    n: u64,
+    s_phi: f64,
+    s_theta: f64,
+    s_traj: f64,
+    last: Telemetry,
+}
+
+impl MetricAccumulator {
+    /// Adds one control step: the autopilot's setpoints against the true
+    /// attitude, and the true distance to the path.
+    pub fn add(&mut self, t: &Telemetry, roll: f64, pitch: f64, path_error: f64) {
+        if t.phase == FlightPhase::Cruise {
+            self.n += 1;
+            self.s_phi += (t.roll_sp - roll).powi(2);
+            self.s_theta += (t.pitch_sp - pitch).powi(2);
+            self.s_traj += path_error * path_error;
+            self.last = *t;
+        }
+    }
+
+    /// The run object (normalised fields unset).
+    pub fn finish(&self, spec: &RunSpec, completed: bool, crash: Option<Crash>, sim_time: f64) -> RunMetrics {
+        let rms = |s: f64| if self.n > 0 { (s / self.n as f64).sqrt() } else { f64::NAN };
+        RunMetrics {
+            label: spec.label(),
+            alpha_d: spec.alpha_d,
+            adaptive: spec.adaptive,
+            fault: spec.fault.map(|f| f.to_string()),
+            seed: spec.seed,
+            completed,
+            crashed: crash.is_some(),
+            crash,
+            sim_time,
+            window_samples: self.n,
+            j_phi: rms(self.s_phi),
+            j_theta: rms(self.s_theta),
+            j_traj: rms(self.s_traj),
+            j_phi_norm: None,
+            j_theta_norm: None,
+            j_traj_norm: None,
+            theta_roll: self.last.rcac_roll.theta[0],
+            theta_pitch: self.last.rcac_pitch.theta[0],
+            k_roll: self.last.k_roll,
+            k_pitch: self.last.k_pitch,
+        }
+    }
+}
+
+/// One run of the matrix (the "run object").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMetrics {
+    /// Short label.
+    pub label: String,
+    /// Degradation factor.
+    pub alpha_d: f64,
+    /// RCAC on.
+    pub adaptive: bool,
+    /// Fault spec or null.
+    pub fault: Option<String>,
+    /// Seed.
+    pub seed: u64,
+    /// Flown to touch-down and stopped.
+    pub completed: bool,
+    /// Crashed.
+    pub crashed: bool,
+    /// Crash cause.
+    pub crash: Option<Crash>,
+    /// Sim time at the end (s).
+    pub sim_time: f64,
+    /// Control steps in the evaluation window.
+    pub window_samples: u64,
+    /// J_Φ (rad).
+    #[serde(rename = "J_phi")]
+    pub j_phi: f64,
+    /// J_Θ (rad).
+    #[serde(rename = "J_theta")]
+    pub j_theta: f64,
+    /// J_traj (m).
+    #[serde(rename = "J_traj")]
+    pub j_traj: f64,
+    /// J_Φ / J_Φ of the healthy nominal.
+    #[serde(rename = "J_phi_norm")]
+    pub j_phi_norm: Option<f64>,
+    /// J_Θ normalised.
+    #[serde(rename = "J_theta_norm")]
+    pub j_theta_norm: Option<f64>,
+    /// J_traj normalised.
+    #[serde(rename = "J_traj_norm")]
+    pub j_traj_norm: Option<f64>,
+    /// θ_Φ at the end of the window.
+    pub theta_roll: f64,
+    /// θ_Θ at the end of the window.
+    pub theta_pitch: f64,
+    /// Fixed k_φ (α_d/FW_R_TC).
+    pub k_roll: f64,
+    /// Fixed k_θ.
+    pub k_pitch: f64,
+}
+
+impl RunMetrics {
+    /// Fills the normalised fields from the healthy nominal `reference`.
+    pub fn normalise(&mut self, reference: &RunMetrics) {
+        let n = |a: f64, b: f64| if b > 0.0 && a.is_finite() { Some(a / b) } else { None };
+        self.j_phi_norm = n(self.j_phi, reference.j_phi);
+        self.j_theta_norm = n(self.j_theta, reference.j_theta);
+        self.j_traj_norm = n(self.j_traj, reference.j_traj);
+    }
+}

@@ -1,0 +1,139 @@
+//! Writing results: JSON run objects, the time-series CSV and the sweep's
+//! Markdown report.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use controller::AutopilotParams;
+use serde::Serialize;
+
+use crate::error::GatewayError;
+use crate::lockstep::Sample;
+use crate::metrics::RunMetrics;
+use crate::sweep::SweepResults;
+
+fn out_err(path: &Path, e: impl std::fmt::Display) -> GatewayError {
+    GatewayError::Output { path: path.display().to_string(), message: e.to_string() }
+}
+
+/// Writes `v` as pretty JSON (non-finite numbers become null).
+pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), GatewayError> {
+    let s = serde_json::to_string_pretty(v).map_err(|e| out_err(path, e))?;
+    std::fs::write(path, s + "\n").map_err(|e| out_err(path, e))
+}
+
+/// Column names of `timeseries.csv`.
+pub const CSV_HEADER: &str = "t,phase,leg,north,east,alt,va,roll,roll_sp,pitch,pitch_sp,p,p_sp,q,q_sp,r,r_sp,\
+theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,cmd_el,cmd_ru,throttle,\
+pos_la,pos_ra,pos_el,pos_ru,path_error";
+
+/// Writes the time series (SI units, angles in rad).
+pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
+    let mut s = String::with_capacity(samples.len() * 300);
+    s.push_str(CSV_HEADER);
+    s.push('\n');
+    for x in samples {
+        let t = &x.telemetry;
+        let a = &t.actuators;
+        let phase = serde_json::to_string(&x.phase).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3}",
+            x.t,
+            phase.trim_matches('"'),
+            x.leg,
+            x.pos[0],
+            x.pos[1],
+            x.pos[2],
+            x.va,
+            x.roll,
+            t.roll_sp,
+            x.pitch,
+            t.pitch_sp,
+            t.rates.p,
+            t.rate_sp.p,
+            t.rates.q,
+            t.rate_sp.q,
+            t.rates.r,
+            t.rate_sp.r,
+            t.rcac_roll.theta[0],
+            t.rcac_pitch.theta[0],
+            t.rcac_roll.u,
+            t.rcac_pitch.u,
+            t.rcac_rate[0].u,
+            t.rcac_rate[1].u,
+            t.rcac_rate[2].u,
+            t.k_roll,
+            t.k_pitch,
+            a.left_aileron,
+            a.right_aileron,
+            a.elevator,
+            a.rudder,
+            a.throttle,
+            x.surfaces[0],
+            x.surfaces[1],
+            x.surfaces[2],
+            x.surfaces[3],
+            x.path_error
+        );
+    }
+    std::fs::write(path, s).map_err(|e| out_err(path, e))
+}
+
+fn num(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.3}")).unwrap_or_else(|| "—".into())
+}
+
+/// One line for the terminal.
+pub fn metrics_line(m: &RunMetrics) -> String {
+    format!(
+        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({})",
+        m.label,
+        m.completed,
+        m.crashed,
+        m.j_phi,
+        num(m.j_phi_norm),
+        m.j_theta,
+        num(m.j_theta_norm),
+        m.j_traj,
+        num(m.j_traj_norm)
+    )
+}
+
+/// The normalised-metric table (Markdown).
+pub fn table(runs: &[RunMetrics]) -> String {
+    let mut s = String::new();
+    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | θ_Φ end | θ_Θ end |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for m in runs {
+        let _ = writeln!(
+            s,
+            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {:.3} | {:.3} |",
+            m.alpha_d,
+            if m.adaptive { "on" } else { "off" },
+            m.fault.as_deref().unwrap_or("—"),
+            if m.completed { "yes" } else if m.crashed { "crashed" } else { "no" },
+            m.j_phi,
+            m.j_theta,
+            m.j_traj,
+            num(m.j_phi_norm),
+            num(m.j_theta_norm),
+            num(m.j_traj_norm),
+            m.theta_roll,
+            m.theta_pitch
+        );
+    }
+    s
+}
+
+/// `report.md` with the table and the plots of the sweep.
+pub fn write_sweep_report(dir: &Path, r: &SweepResults, base: &AutopilotParams) -> Result<(), GatewayError> {
+    crate::plots::sweep_plots(dir, r, base)?;
+    let mut s = String::new();
+    s.push_str("# Sweep report\n\n");
+    let _ = writeln!(s, "Mission: catapult launch, climb to 20 m toward T, waypoint, 60 s loiter (R = 65 m, 22 m/s, ~37° bank), landing. Metrics over the mission window (T to the start of the landing leg), normalised by the healthy nominal (α_d = 1, RCAC off). Seed {}. Wall time {:.1} s.\n", r.runs.first().map(|m| m.seed).unwrap_or(0), r.wall_seconds);
+    s.push_str(&table(&r.runs));
+    s.push_str("\n![normalised metrics](metrics_bars.png)\n\n![adaptive gains](rcac_gains.png)\n\n![ground traces](ground_traces.png)\n");
+    let p = dir.join("report.md");
+    std::fs::write(&p, s).map_err(|e| out_err(&p, e))
+}

@@ -409,11 +409,7 @@ impl Navigator {
         let lnd = &p.landing;
         // phase transitions (monotonic)
         if self.phase != FlightPhase::Flare && self.phase != FlightPhase::Landed {
-            self.phase = if on_final {
-                FlightPhase::Approach
-            } else {
-                FlightPhase::Cruise
-            };
+            self.phase = FlightPhase::Approach;
         }
         if self.phase == FlightPhase::Approach && x.altitude < lnd.flare_alt {
             self.phase = FlightPhase::Flare;

@@ -78,7 +78,11 @@ impl Default for RunnerOptions {
 }
 
 /// Flies `spec` with the autopilot parameters `base` in lockstep.
-pub fn fly(spec: &RunSpec, base: &AutopilotParams, opts: RunnerOptions) -> Result<FlightResult, GatewayError> {
+pub fn fly(
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions,
+) -> Result<FlightResult, GatewayError> {
     let mission = paper_mission()?;
     let params = spec.autopilot_params(base);
     let mut ap = Autopilot::new(params, mission)?;
@@ -87,10 +91,18 @@ pub fn fly(spec: &RunSpec, base: &AutopilotParams, opts: RunnerOptions) -> Resul
     let mut plant = Plant::new(cfg)?;
     let ticks_per_control = (plant.config().physics_hz / CONTROL_HZ).round().max(1.0) as u64;
     let dt_control = ticks_per_control as f64 * plant.dt();
-    let record_every = if opts.record_hz > 0.0 { ((CONTROL_HZ / opts.record_hz).round() as u64).max(1) } else { u64::MAX };
+    let record_every = if opts.record_hz > 0.0 {
+        ((CONTROL_HZ / opts.record_hz).round() as u64).max(1)
+    } else {
+        u64::MAX
+    };
     let mut est = Estimator::new(gnss_delay);
     let mut acc = MetricAccumulator::default();
-    let mut samples = Vec::with_capacity(if opts.record_hz > 0.0 { (spec.max_time * opts.record_hz) as usize + 1 } else { 0 });
+    let mut samples = Vec::with_capacity(if opts.record_hz > 0.0 {
+        (spec.max_time * opts.record_hz) as usize + 1
+    } else {
+        0
+    });
     let mut fresh = plant.sensors().fresh;
     let mut k: u64 = 0;
     loop {
@@ -116,12 +128,18 @@ pub fn fly(spec: &RunSpec, base: &AutopilotParams, opts: RunnerOptions) -> Resul
                 roll: truth.euler[0],
                 pitch: truth.euler[1],
                 telemetry: tel,
-                surfaces: [truth.surfaces.left_aileron, truth.surfaces.right_aileron, truth.surfaces.elevator, truth.surfaces.rudder],
+                surfaces: [
+                    truth.surfaces.left_aileron,
+                    truth.surfaces.right_aileron,
+                    truth.surfaces.elevator,
+                    truth.surfaces.rudder,
+                ],
                 path_error,
             });
         }
         k += 1;
-        if ap.mission_complete() || plant.status().crash.is_some() || plant.time() >= spec.max_time {
+        if ap.mission_complete() || plant.status().crash.is_some() || plant.time() >= spec.max_time
+        {
             break;
         }
         // Plant physics until the next control step.
@@ -131,6 +149,16 @@ pub fn fly(spec: &RunSpec, base: &AutopilotParams, opts: RunnerOptions) -> Resul
         }
     }
     let status = *plant.status();
-    let metrics = acc.finish(spec, ap.mission_complete() && status.crash.is_none(), status.crash, plant.time());
-    Ok(FlightResult { spec: spec.clone(), metrics, samples, sim_time: plant.time() })
+    let metrics = acc.finish(
+        spec,
+        ap.mission_complete() && status.crash.is_none(),
+        status.crash,
+        plant.time(),
+    );
+    Ok(FlightResult {
+        spec: spec.clone(),
+        metrics,
+        samples,
+        sim_time: plant.time(),
+    })
 }

@@ -11,7 +11,11 @@ use gateway::{report, sweep};
 use plant_sim::{Fault, WindConfig};
 
 #[derive(Parser)]
-#[command(name = "hil", version, about = "Hardware-in-the-loop gateway for an adaptive (RCAC) fixed-wing autopilot")]
+#[command(
+    name = "hil",
+    version,
+    about = "Hardware-in-the-loop gateway for an adaptive (RCAC) fixed-wing autopilot"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -69,8 +73,10 @@ fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
     match path {
         None => Ok(AutopilotParams::default()),
         Some(p) => {
-            let s = std::fs::read_to_string(p).with_context(|| format!("reading parameter file {}", p.display()))?;
-            AutopilotParams::from_toml_str(&s).with_context(|| format!("parameter file {}", p.display()))
+            let s = std::fs::read_to_string(p)
+                .with_context(|| format!("reading parameter file {}", p.display()))?;
+            AutopilotParams::from_toml_str(&s)
+                .with_context(|| format!("parameter file {}", p.display()))
         }
     }
 }
@@ -78,22 +84,44 @@ fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Fly { alpha_d, adaptive, fault, wind, seed, params, out, no_plots } => {
+        Cmd::Fly {
+            alpha_d,
+            adaptive,
+            fault,
+            wind,
+            seed,
+            params,
+            out,
+            no_plots,
+        } => {
             if !(0.0..=1.0).contains(&alpha_d) {
                 bail!("--alpha-d must be within 0..1, got {alpha_d}");
             }
             let fault: Option<Fault> = fault.map(|f| f.parse()).transpose().context("--fault")?;
             let wind: WindConfig = wind.parse().context("--wind")?;
             let base = load_params(params.as_deref())?;
-            let mut spec = RunSpec { alpha_d, adaptive, fault, wind, ..RunSpec::nominal(seed) };
+            let mut spec = RunSpec {
+                alpha_d,
+                adaptive,
+                fault,
+                wind,
+                ..RunSpec::nominal(seed)
+            };
             let result = fly(&spec, &base, RunnerOptions::default()).context("flight")?;
             let mut metrics = result.metrics.clone();
             // Normalise by the healthy nominal with the same seed and wind.
             let reference = if !adaptive && alpha_d == 1.0 && fault.is_none() {
                 metrics.clone()
             } else {
-                spec = RunSpec { alpha_d: 1.0, adaptive: false, fault: None, ..spec };
-                fly(&spec, &base, RunnerOptions { record_hz: 0.0 }).context("reference flight")?.metrics
+                spec = RunSpec {
+                    alpha_d: 1.0,
+                    adaptive: false,
+                    fault: None,
+                    ..spec
+                };
+                fly(&spec, &base, RunnerOptions { record_hz: 0.0 })
+                    .context("reference flight")?
+                    .metrics
             };
             metrics.normalise(&reference);
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -109,15 +137,30 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Sweep { out, jobs, seed, params } => {
+        Cmd::Sweep {
+            out,
+            jobs,
+            seed,
+            params,
+        } => {
             let base = load_params(params.as_deref())?;
-            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+            let jobs = jobs
+                .unwrap_or_else(|| {
+                    std::thread::available_parallelism()
+                        .map(|n| n.get())
+                        .unwrap_or(1)
+                })
+                .max(1);
             let results = sweep::run(&base, seed, jobs)?;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             report::write_json(&out.join("results.json"), &results.runs)?;
             report::write_sweep_report(&out, &results, &base)?;
             println!("{}", report::table(&results.runs));
-            println!("wrote {}/results.json, report.md and plots in {:.1} s", out.display(), results.wall_seconds);
+            println!(
+                "wrote {}/results.json, report.md and plots in {:.1} s",
+                out.display(),
+                results.wall_seconds
+            );
             Ok(())
         }
         Cmd::Params => {

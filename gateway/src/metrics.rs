@@ -33,8 +33,20 @@ impl MetricAccumulator {
     }
 
     /// The run object (normalised fields unset).
-    pub fn finish(&self, spec: &RunSpec, completed: bool, crash: Option<Crash>, sim_time: f64) -> RunMetrics {
-        let rms = |s: f64| if self.n > 0 { (s / self.n as f64).sqrt() } else { f64::NAN };
+    pub fn finish(
+        &self,
+        spec: &RunSpec,
+        completed: bool,
+        crash: Option<Crash>,
+        sim_time: f64,
+    ) -> RunMetrics {
+        let rms = |s: f64| {
+            if self.n > 0 {
+                (s / self.n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
         RunMetrics {
             label: spec.label(),
             alpha_d: spec.alpha_d,
@@ -114,7 +126,13 @@ pub struct RunMetrics {
 impl RunMetrics {
     /// Fills the normalised fields from the healthy nominal `reference`.
     pub fn normalise(&mut self, reference: &RunMetrics) {
-        let n = |a: f64, b: f64| if b > 0.0 && a.is_finite() { Some(a / b) } else { None };
+        let n = |a: f64, b: f64| {
+            if b > 0.0 && a.is_finite() {
+                Some(a / b)
+            } else {
+                None
+            }
+        };
         self.j_phi_norm = n(self.j_phi, reference.j_phi);
         self.j_theta_norm = n(self.j_theta, reference.j_theta);
         self.j_traj_norm = n(self.j_traj, reference.j_traj);

@@ -27,10 +27,20 @@ fn register_font() {
 }
 
 fn wrap(path: &Path, r: PlotResult) -> Result<(), GatewayError> {
-    r.map_err(|e| GatewayError::Output { path: path.display().to_string(), message: format!("plot: {e}") })
+    r.map_err(|e| GatewayError::Output {
+        path: path.display().to_string(),
+        message: format!("plot: {e}"),
+    })
 }
 
-const COLORS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189), RGBColor(23, 190, 207)];
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(23, 190, 207),
+];
 
 fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -47,7 +57,9 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// The desired path as polylines (north, east).
 fn desired_path() -> Vec<Vec<(f64, f64)>> {
-    let Ok(m) = paper_mission() else { return Vec::new() };
+    let Ok(m) = paper_mission() else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
     for i in 0..m.len() {
         match m.leg(i) {
@@ -56,12 +68,19 @@ fn desired_path() -> Vec<Vec<(f64, f64)>> {
                 out.push(vec![(a.e, a.n), (target.e, target.n)]);
             }
             Some(Leg::Loiter { center, radius, .. }) => {
-                out.push((0..=180).map(|k| {
-                    let a = k as f64 / 180.0 * std::f64::consts::TAU;
-                    (center.e + radius * a.sin(), center.n + radius * a.cos())
-                }).collect());
+                out.push(
+                    (0..=180)
+                        .map(|k| {
+                            let a = k as f64 / 180.0 * std::f64::consts::TAU;
+                            (center.e + radius * a.sin(), center.n + radius * a.cos())
+                        })
+                        .collect(),
+                );
             }
-            Some(Leg::Land { approach, touchdown }) => out.push(vec![(approach.e, approach.n), (touchdown.e, touchdown.n)]),
+            Some(Leg::Land {
+                approach,
+                touchdown,
+            }) => out.push(vec![(approach.e, approach.n), (touchdown.e, touchdown.n)]),
             None => {}
         }
     }
@@ -82,24 +101,43 @@ fn ground_trace(path: &Path, traces: &[(&str, &[Sample])]) -> PlotResult {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d((ec - span / 2.0)..(ec + span / 2.0), (nc - span / 2.0)..(nc + span / 2.0))?;
-    c.configure_mesh().x_desc("east (m)").y_desc("north (m)").draw()?;
+        .build_cartesian_2d(
+            (ec - span / 2.0)..(ec + span / 2.0),
+            (nc - span / 2.0)..(nc + span / 2.0),
+        )?;
+    c.configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .draw()?;
     for seg in desired_path() {
         c.draw_series(DashedLineSeries::new(seg, 6, 4, BLACK.stroke_width(1)))?;
     }
     for (i, (name, s)) in traces.iter().enumerate() {
         let col = COLORS[i % COLORS.len()];
-        c.draw_series(LineSeries::new(s.iter().map(|x| (x.pos[1], x.pos[0])), col.stroke_width(2)))?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        c.draw_series(LineSeries::new(
+            s.iter().map(|x| (x.pos[1], x.pos[0])),
+            col.stroke_width(2),
+        ))?
+        .label(*name)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
     }
-    c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }
 
 /// One panel: measured (solid) against setpoint (dashed).
-fn panel(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, title: &str, unit: &str, s: &[Sample], meas: fn(&Sample) -> f64, sp: fn(&Sample) -> f64) -> PlotResult {
+fn panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    title: &str,
+    unit: &str,
+    s: &[Sample],
+    meas: fn(&Sample) -> f64,
+    sp: fn(&Sample) -> f64,
+) -> PlotResult {
     let (t0, t1) = range(s.iter().map(|x| x.t));
     let (y0, y1) = range(s.iter().flat_map(|x| [meas(x), sp(x)]));
     let mut c = ChartBuilder::on(area)
@@ -109,13 +147,24 @@ fn panel(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, title: &str,
         .y_label_area_size(50)
         .build_cartesian_2d(t0..t1, y0..y1)?;
     c.configure_mesh().x_desc("t (s)").y_desc(unit).draw()?;
-    c.draw_series(LineSeries::new(s.iter().map(|x| (x.t, meas(x))), COLORS[0].stroke_width(2)))?
-        .label("measured")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[0].stroke_width(2)));
-    c.draw_series(DashedLineSeries::new(s.iter().map(|x| (x.t, sp(x))), 5, 4, COLORS[1].stroke_width(2)))?
-        .label("setpoint / command")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
-    c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    c.draw_series(LineSeries::new(
+        s.iter().map(|x| (x.t, meas(x))),
+        COLORS[0].stroke_width(2),
+    ))?
+    .label("measured")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[0].stroke_width(2)));
+    c.draw_series(DashedLineSeries::new(
+        s.iter().map(|x| (x.t, sp(x))),
+        5,
+        4,
+        COLORS[1].stroke_width(2),
+    ))?
+    .label("setpoint / command")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
     Ok(())
 }
 
@@ -123,8 +172,22 @@ fn attitude(path: &Path, s: &[Sample]) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
-    panel(&areas[0], "Bank Φ and setpoint Φ_s", "deg", s, |x| x.roll.to_degrees(), |x| x.telemetry.roll_sp.to_degrees())?;
-    panel(&areas[1], "Elevation Θ and setpoint Θ_s", "deg", s, |x| x.pitch.to_degrees(), |x| x.telemetry.pitch_sp.to_degrees())?;
+    panel(
+        &areas[0],
+        "Bank Φ and setpoint Φ_s",
+        "deg",
+        s,
+        |x| x.roll.to_degrees(),
+        |x| x.telemetry.roll_sp.to_degrees(),
+    )?;
+    panel(
+        &areas[1],
+        "Elevation Θ and setpoint Θ_s",
+        "deg",
+        s,
+        |x| x.pitch.to_degrees(),
+        |x| x.telemetry.pitch_sp.to_degrees(),
+    )?;
     root.present()?;
     Ok(())
 }
@@ -133,10 +196,38 @@ fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
     let a = root.split_evenly((4, 1));
-    panel(&a[0], "Left aileron: measured vs commanded", "deg", s, |x| x.surfaces[0].to_degrees(), |x| x.telemetry.actuators.left_aileron.to_degrees())?;
-    panel(&a[1], "Right aileron", "deg", s, |x| x.surfaces[1].to_degrees(), |x| x.telemetry.actuators.right_aileron.to_degrees())?;
-    panel(&a[2], "Elevator", "deg", s, |x| x.surfaces[2].to_degrees(), |x| x.telemetry.actuators.elevator.to_degrees())?;
-    panel(&a[3], "Rudder", "deg", s, |x| x.surfaces[3].to_degrees(), |x| x.telemetry.actuators.rudder.to_degrees())?;
+    panel(
+        &a[0],
+        "Left aileron: measured vs commanded",
+        "deg",
+        s,
+        |x| x.surfaces[0].to_degrees(),
+        |x| x.telemetry.actuators.left_aileron.to_degrees(),
+    )?;
+    panel(
+        &a[1],
+        "Right aileron",
+        "deg",
+        s,
+        |x| x.surfaces[1].to_degrees(),
+        |x| x.telemetry.actuators.right_aileron.to_degrees(),
+    )?;
+    panel(
+        &a[2],
+        "Elevator",
+        "deg",
+        s,
+        |x| x.surfaces[2].to_degrees(),
+        |x| x.telemetry.actuators.elevator.to_degrees(),
+    )?;
+    panel(
+        &a[3],
+        "Rudder",
+        "deg",
+        s,
+        |x| x.surfaces[3].to_degrees(),
+        |x| x.telemetry.actuators.rudder.to_degrees(),
+    )?;
     root.present()?;
     Ok(())
 }
@@ -147,30 +238,78 @@ fn gains(path: &Path, runs: &[(&str, &[Sample])], base: &AutopilotParams) -> Plo
     let areas = root.split_evenly((2, 1));
     let k_nom = [1.0 / base.attitude.roll_tc, 1.0 / base.attitude.pitch_tc];
     for (ax, area) in areas.iter().enumerate() {
-        let get = |x: &Sample| if ax == 0 { x.telemetry.rcac_roll.theta[0] } else { x.telemetry.rcac_pitch.theta[0] };
-        let fixed = |x: &Sample| if ax == 0 { x.telemetry.k_roll } else { x.telemetry.k_pitch };
+        let get = |x: &Sample| {
+            if ax == 0 {
+                x.telemetry.rcac_roll.theta[0]
+            } else {
+                x.telemetry.rcac_pitch.theta[0]
+            }
+        };
+        let fixed = |x: &Sample| {
+            if ax == 0 {
+                x.telemetry.k_roll
+            } else {
+                x.telemetry.k_pitch
+            }
+        };
         let all = || runs.iter().flat_map(|(_, s)| s.iter());
         let (t0, t1) = range(all().map(|x| x.t));
-        let (y0, y1) = range(all().flat_map(|x| [get(x), fixed(x), get(x) + fixed(x)]).chain([0.0, k_nom[ax]]));
-        let title = if ax == 0 { "Bank law: RCAC θ_Φ (solid), fixed k_φ (dashed), nominal k_φ (black)" } else { "Elevation law: RCAC θ_Θ (solid), fixed k_θ (dashed), nominal k_θ (black)" };
-        let mut c = ChartBuilder::on(area).caption(title, ("sans-serif", 18)).margin(8).x_label_area_size(30).y_label_area_size(50).build_cartesian_2d(t0..t1, y0..y1)?;
-        c.configure_mesh().x_desc("t (s)").y_desc("gain (1/s)").draw()?;
-        c.draw_series(DashedLineSeries::new([(t0, k_nom[ax]), (t1, k_nom[ax])], 8, 4, BLACK.stroke_width(1)))?;
+        let (y0, y1) = range(
+            all()
+                .flat_map(|x| [get(x), fixed(x), get(x) + fixed(x)])
+                .chain([0.0, k_nom[ax]]),
+        );
+        let title = if ax == 0 {
+            "Bank law: RCAC θ_Φ (solid), fixed k_φ (dashed), nominal k_φ (black)"
+        } else {
+            "Elevation law: RCAC θ_Θ (solid), fixed k_θ (dashed), nominal k_θ (black)"
+        };
+        let mut c = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(t0..t1, y0..y1)?;
+        c.configure_mesh()
+            .x_desc("t (s)")
+            .y_desc("gain (1/s)")
+            .draw()?;
+        c.draw_series(DashedLineSeries::new(
+            [(t0, k_nom[ax]), (t1, k_nom[ax])],
+            8,
+            4,
+            BLACK.stroke_width(1),
+        ))?;
         for (i, (name, s)) in runs.iter().enumerate() {
             let col = COLORS[i % COLORS.len()];
-            c.draw_series(LineSeries::new(s.iter().map(|x| (x.t, get(x))), col.stroke_width(2)))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
-            c.draw_series(DashedLineSeries::new(s.iter().map(|x| (x.t, fixed(x))), 5, 4, col.stroke_width(1)))?;
+            c.draw_series(LineSeries::new(
+                s.iter().map(|x| (x.t, get(x))),
+                col.stroke_width(2),
+            ))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            c.draw_series(DashedLineSeries::new(
+                s.iter().map(|x| (x.t, fixed(x))),
+                5,
+                4,
+                col.stroke_width(1),
+            ))?;
         }
-        c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
     }
     root.present()?;
     Ok(())
 }
 
 /// The four plots of one flight.
-pub fn flight_plots(dir: &Path, r: &FlightResult, base: &AutopilotParams) -> Result<(), GatewayError> {
+pub fn flight_plots(
+    dir: &Path,
+    r: &FlightResult,
+    base: &AutopilotParams,
+) -> Result<(), GatewayError> {
     register_font();
     let s = &r.samples;
     let p = dir.join("ground_trace.png");
@@ -188,9 +327,20 @@ fn bars(path: &Path, r: &SweepResults) -> PlotResult {
     root.fill(&WHITE)?;
     let n = r.runs.len();
     let cap = 3.0;
-    let ymax = r.runs.iter().flat_map(|m| [m.j_phi_norm, m.j_theta_norm, m.j_traj_norm]).flatten().fold(1.2f64, f64::max).min(cap);
+    let ymax = r
+        .runs
+        .iter()
+        .flat_map(|m| [m.j_phi_norm, m.j_theta_norm, m.j_traj_norm])
+        .flatten()
+        .fold(1.2f64, f64::max)
+        .min(cap);
     let mut c = ChartBuilder::on(&root)
-        .caption(format!("Normalised metrics (healthy nominal = 1; bars capped at {cap}, crashed runs empty)"), ("sans-serif", 20))
+        .caption(
+            format!(
+                "Normalised metrics (healthy nominal = 1; bars capped at {cap}, crashed runs empty)"
+            ),
+            ("sans-serif", 20),
+        )
         .margin(12)
         .x_label_area_size(150)
         .y_label_area_size(50)
@@ -201,9 +351,17 @@ fn bars(path: &Path, r: &SweepResults) -> PlotResult {
         .x_labels(n * 2)
         .x_label_formatter(&|x| {
             let i = x.floor() as usize;
-            if (x - i as f64 - 0.5).abs() < 0.26 { labels.get(i).cloned().unwrap_or_default() } else { String::new() }
+            if (x - i as f64 - 0.5).abs() < 0.26 {
+                labels.get(i).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
         })
-        .x_label_style(("sans-serif", 11).into_font().transform(FontTransform::Rotate90))
+        .x_label_style(
+            ("sans-serif", 11)
+                .into_font()
+                .transform(FontTransform::Rotate90),
+        )
         .y_desc("J / J_nominal")
         .draw()?;
     let names = ["J_Φ", "J_Θ", "J_traj"];
@@ -215,19 +373,34 @@ fn bars(path: &Path, r: &SweepResults) -> PlotResult {
                 return None;
             }
             let x0 = i as f64 + 0.1 + k as f64 * 0.27;
-            Some(Rectangle::new([(x0, 0.0), (x0 + 0.25, v.min(cap))], col.filled()))
+            Some(Rectangle::new(
+                [(x0, 0.0), (x0 + 0.25, v.min(cap))],
+                col.filled(),
+            ))
         }))?
         .label(names[k])
         .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], col.filled()));
     }
-    c.draw_series(DashedLineSeries::new([(0.0, 1.0), (n as f64, 1.0)], 8, 4, BLACK.stroke_width(1)))?;
-    c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    c.draw_series(DashedLineSeries::new(
+        [(0.0, 1.0), (n as f64, 1.0)],
+        8,
+        4,
+        BLACK.stroke_width(1),
+    ))?;
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }
 
 /// The sweep's plots: metric bars, adaptive gains per α_d, ground traces.
-pub fn sweep_plots(dir: &Path, r: &SweepResults, base: &AutopilotParams) -> Result<(), GatewayError> {
+pub fn sweep_plots(
+    dir: &Path,
+    r: &SweepResults,
+    base: &AutopilotParams,
+) -> Result<(), GatewayError> {
     register_font();
     let p = dir.join("metrics_bars.png");
     wrap(&p, bars(&p, r))?;

@@ -13,7 +13,10 @@ use crate::metrics::RunMetrics;
 use crate::sweep::SweepResults;
 
 fn out_err(path: &Path, e: impl std::fmt::Display) -> GatewayError {
-    GatewayError::Output { path: path.display().to_string(), message: e.to_string() }
+    GatewayError::Output {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
 }
 
 /// Writes `v` as pretty JSON (non-finite numbers become null).
@@ -112,7 +115,13 @@ pub fn table(runs: &[RunMetrics]) -> String {
             m.alpha_d,
             if m.adaptive { "on" } else { "off" },
             m.fault.as_deref().unwrap_or("—"),
-            if m.completed { "yes" } else if m.crashed { "crashed" } else { "no" },
+            if m.completed {
+                "yes"
+            } else if m.crashed {
+                "crashed"
+            } else {
+                "no"
+            },
             m.j_phi,
             m.j_theta,
             m.j_traj,
@@ -127,11 +136,20 @@ pub fn table(runs: &[RunMetrics]) -> String {
 }
 
 /// `report.md` with the table and the plots of the sweep.
-pub fn write_sweep_report(dir: &Path, r: &SweepResults, base: &AutopilotParams) -> Result<(), GatewayError> {
+pub fn write_sweep_report(
+    dir: &Path,
+    r: &SweepResults,
+    base: &AutopilotParams,
+) -> Result<(), GatewayError> {
     crate::plots::sweep_plots(dir, r, base)?;
     let mut s = String::new();
     s.push_str("# Sweep report\n\n");
-    let _ = writeln!(s, "Mission: catapult launch, climb to 20 m toward T, waypoint, 60 s loiter (R = 65 m, 22 m/s, ~37° bank), landing. Metrics over the mission window (T to the start of the landing leg), normalised by the healthy nominal (α_d = 1, RCAC off). Seed {}. Wall time {:.1} s.\n", r.runs.first().map(|m| m.seed).unwrap_or(0), r.wall_seconds);
+    let _ = writeln!(
+        s,
+        "Mission: catapult launch, climb to 20 m toward T, waypoint, 60 s loiter (R = 65 m, 22 m/s, ~37° bank), landing. Metrics over the mission window (T to the start of the landing leg), normalised by the healthy nominal (α_d = 1, RCAC off). Seed {}. Wall time {:.1} s.\n",
+        r.runs.first().map(|m| m.seed).unwrap_or(0),
+        r.wall_seconds
+    );
     s.push_str(&table(&r.runs));
     s.push_str("\n![normalised metrics](metrics_bars.png)\n\n![adaptive gains](rcac_gains.png)\n\n![ground traces](ground_traces.png)\n");
     let p = dir.join("report.md");

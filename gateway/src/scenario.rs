@@ -30,10 +30,25 @@ pub fn paper_mission() -> Result<Mission, controller::ControllerError> {
         Ne::new(0.0, 0.0),
         CRUISE_AIRSPEED,
         &[
-            Leg::Takeoff { target: Ne::new(250.0, 0.0), altitude: MISSION_ALTITUDE },
-            Leg::Waypoint { target: Ne::new(450.0, 0.0), altitude: MISSION_ALTITUDE },
-            Leg::Loiter { center: Ne::new(450.0, LOITER_RADIUS), radius: LOITER_RADIUS, direction: 1.0, duration: 60.0, altitude: MISSION_ALTITUDE },
-            Leg::Land { approach: Ne::new(500.0, -80.0), touchdown: Ne::new(100.0, -80.0) },
+            Leg::Takeoff {
+                target: Ne::new(250.0, 0.0),
+                altitude: MISSION_ALTITUDE,
+            },
+            Leg::Waypoint {
+                target: Ne::new(450.0, 0.0),
+                altitude: MISSION_ALTITUDE,
+            },
+            Leg::Loiter {
+                center: Ne::new(450.0, LOITER_RADIUS),
+                radius: LOITER_RADIUS,
+                direction: 1.0,
+                duration: 60.0,
+                altitude: MISSION_ALTITUDE,
+            },
+            Leg::Land {
+                approach: Ne::new(500.0, -80.0),
+                touchdown: Ne::new(100.0, -80.0),
+            },
         ],
     )
 }
@@ -58,7 +73,14 @@ pub struct RunSpec {
 impl RunSpec {
     /// A healthy nominal run.
     pub fn nominal(seed: u64) -> Self {
-        Self { alpha_d: 1.0, adaptive: false, fault: None, wind: WindConfig::calm(), seed, max_time: 400.0 }
+        Self {
+            alpha_d: 1.0,
+            adaptive: false,
+            fault: None,
+            wind: WindConfig::calm(),
+            seed,
+            max_time: 400.0,
+        }
     }
 
     /// The autopilot parameters for this run (one set of RCAC

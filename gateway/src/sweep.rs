@@ -28,13 +28,27 @@ pub fn matrix(seed: u64) -> Vec<RunSpec> {
     let mut v = Vec::new();
     for &a in &ALPHAS {
         for adaptive in [false, true] {
-            v.push(RunSpec { alpha_d: a, adaptive, ..RunSpec::nominal(seed) });
+            v.push(RunSpec {
+                alpha_d: a,
+                adaptive,
+                ..RunSpec::nominal(seed)
+            });
         }
     }
     for &deg in &STUCK_ANGLES_DEG {
         for adaptive in [false, true] {
-            let fault = Fault { channel: Channel::LeftAileron, kind: FaultKind::Stuck { value: deg.to_radians() }, at: 0.0 };
-            v.push(RunSpec { adaptive, fault: Some(fault), ..RunSpec::nominal(seed) });
+            let fault = Fault {
+                channel: Channel::LeftAileron,
+                kind: FaultKind::Stuck {
+                    value: deg.to_radians(),
+                },
+                at: 0.0,
+            };
+            v.push(RunSpec {
+                adaptive,
+                fault: Some(fault),
+                ..RunSpec::nominal(seed)
+            });
         }
     }
     v
@@ -56,16 +70,26 @@ pub fn run(base: &AutopilotParams, seed: u64, jobs: usize) -> Result<SweepResult
 }
 
 /// Flies `specs` (the first must be the healthy nominal) on `jobs` threads.
-pub fn run_specs(base: &AutopilotParams, specs: Vec<RunSpec>, jobs: usize, progress: bool) -> Result<SweepResults, GatewayError> {
+pub fn run_specs(
+    base: &AutopilotParams,
+    specs: Vec<RunSpec>,
+    jobs: usize,
+    progress: bool,
+) -> Result<SweepResults, GatewayError> {
     let t0 = Instant::now();
-    let bar = if progress { ProgressBar::new(specs.len() as u64) } else { ProgressBar::hidden() };
+    let bar = if progress {
+        ProgressBar::new(specs.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
     let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<Result<FlightResult, GatewayError>>>> = Mutex::new((0..specs.len()).map(|_| None).collect());
+    let slots: Mutex<Vec<Option<Result<FlightResult, GatewayError>>>> =
+        Mutex::new((0..specs.len()).map(|_| None).collect());
     std::thread::scope(|s| {
         for _ in 0..jobs.max(1).min(specs.len().max(1)) {
             s.spawn(|| {
@@ -83,12 +107,20 @@ pub fn run_specs(base: &AutopilotParams, specs: Vec<RunSpec>, jobs: usize, progr
         }
     });
     bar.finish_and_clear();
-    let slots = slots.into_inner().map_err(|_| GatewayError::Output { path: "sweep".into(), message: "a worker panicked".into() })?;
+    let slots = slots.into_inner().map_err(|_| GatewayError::Output {
+        path: "sweep".into(),
+        message: "a worker panicked".into(),
+    })?;
     let mut flights = Vec::with_capacity(slots.len());
     for s in slots {
         match s {
             Some(r) => flights.push(r?),
-            None => return Err(GatewayError::Output { path: "sweep".into(), message: "a run did not finish".into() }),
+            None => {
+                return Err(GatewayError::Output {
+                    path: "sweep".into(),
+                    message: "a run did not finish".into(),
+                });
+            }
         }
     }
     let reference = flights.first().map(|f| f.metrics.clone());
@@ -98,5 +130,9 @@ pub fn run_specs(base: &AutopilotParams, specs: Vec<RunSpec>, jobs: usize, progr
             m.normalise(&r);
         }
     }
-    Ok(SweepResults { runs, flights, wall_seconds: t0.elapsed().as_secs_f64() })
+    Ok(SweepResults {
+        runs,
+        flights,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+    })
 }

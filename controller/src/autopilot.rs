@@ -200,7 +200,7 @@ impl Autopilot {
         let alpha = p.alpha_d;
 
         // Outer loop.
-        let (roll_sp, pitch_sp, throttle, phase, crosstrack) = match self.mode {
+        let (roll_sp, pitch_sp, throttle, phase, crosstrack, leg) = match self.mode {
             Mode::Mission => {
                 let nin = NavInput {
                     pos: m.position,
@@ -229,7 +229,7 @@ impl Autopilot {
                 let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, t.throttle));
                 self.telemetry.altitude_sp = d.altitude;
                 self.telemetry.airspeed_sp = d.airspeed;
-                (roll_sp, pitch_sp, thr, d.phase, d.l1.crosstrack)
+                (roll_sp, pitch_sp, thr, d.phase, d.l1.crosstrack, d.leg)
             }
             Mode::Stabilized => {
                 self.l1.reset(self.stabilized.0);
@@ -240,6 +240,7 @@ impl Autopilot {
                     self.stabilized.2,
                     self.nav.phase(),
                     0.0,
+                    self.nav.leg_index(),
                 )
             }
             Mode::Failsafe => {
@@ -251,6 +252,7 @@ impl Autopilot {
                     p.failsafe.throttle,
                     self.nav.phase(),
                     0.0,
+                    self.nav.leg_index(),
                 )
             }
         };
@@ -340,7 +342,7 @@ impl Autopilot {
         t.time = self.time;
         t.mode = self.mode;
         t.phase = phase;
-        t.leg = self.nav.leg_index() as u8;
+        t.leg = leg as u8;
         t.roll_sp = roll_sp;
         t.pitch_sp = pitch_sp;
         t.roll = m.roll;

@@ -228,6 +228,9 @@ pub struct NavDemand {
     pub pitch_throttle_override: Option<(f64, f64)>,
     /// Phase.
     pub phase: FlightPhase,
+    /// The leg this demand was computed for (the navigator may already have
+    /// advanced to the next one).
+    pub leg: usize,
 }
 
 /// Navigator state: the active leg and its timers.
@@ -303,6 +306,20 @@ impl Navigator {
         x: &NavInput,
         dt: f64,
     ) -> NavDemand {
+        let leg = self.leg;
+        NavDemand {
+            leg,
+            ..self.update_leg(g, p, x, dt)
+        }
+    }
+
+    fn update_leg(
+        &mut self,
+        g: &L1Guidance,
+        p: &AutopilotParams,
+        x: &NavInput,
+        dt: f64,
+    ) -> NavDemand {
         let cruise = self.mission.cruise_airspeed;
         let roll_limit = p.attitude.roll_limit;
         let vg = x.vel.norm();
@@ -316,6 +333,7 @@ impl Navigator {
             pitch_min: p.attitude.pitch_limit_min,
             pitch_throttle_override: None,
             phase,
+            leg: 0, // filled in by `update`
         };
         let Some(leg) = self.mission.leg(self.leg) else {
             return base(L1Output::default(), x.altitude, self.phase);
@@ -433,6 +451,7 @@ impl Navigator {
             pitch_min: p.attitude.pitch_limit_min,
             pitch_throttle_override: None,
             phase: self.phase,
+            leg: self.leg,
         };
         match self.phase {
             FlightPhase::Flare => NavDemand {

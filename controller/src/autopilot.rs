@@ -11,7 +11,7 @@ use crate::attitude::{
 use crate::error::ControllerError;
 use crate::l1_guidance::{L1Guidance, Ne};
 use crate::mission::{FlightPhase, Mission, NavInput, Navigator};
-use crate::params::{AdaptiveLaw, AutopilotParams, AxisGains, DegradationForm};
+use crate::params::{AdaptiveLaw, AutopilotParams, AxisGains, DegradationForm, TurnAirspeed};
 use crate::rate_loop::{RateAxis, RateInput};
 use crate::rcac::Rcac;
 use crate::tecs::{Tecs, TecsDemand, TecsInput};
@@ -286,7 +286,16 @@ impl Autopilot {
         let euler = EulerRates {
             roll: k_roll * e_roll + u_roll,
             pitch: k_pitch * e_pitch + u_pitch,
-            yaw: coordinated_turn_rate(roll_sp, m.roll, m.pitch, m.ias, p.rate.airspeed_min),
+            yaw: coordinated_turn_rate(
+                roll_sp,
+                m.roll,
+                m.pitch,
+                match p.attitude.turn_airspeed {
+                    TurnAirspeed::True => m.tas,
+                    TurnAirspeed::Indicated => m.ias,
+                },
+                p.rate.airspeed_min,
+            ),
         };
         let rate_sp = clamp_body_rates(euler_to_body(euler, m.roll, m.pitch), &p.attitude);
 

@@ -69,6 +69,22 @@ pub struct AttitudeParams {
     pub pitch_limit_min: f64,
     /// FW_P_LIM_MAX: maximum pitch setpoint (rad). PX4 45°.
     pub pitch_limit_max: f64,
+    /// Airspeed of the coordinated-turn law Ψ̇ = g·tanΦ·cosΘ/V: `true`
+    /// (the paper's V_T, default) or `indicated` (PX4's code). With air
+    /// denser than standard, IAS > TAS and the PX4 form commands a yaw rate
+    /// below the actual turn rate (1.7 % for the Aerosonde's ρ = 1.2682).
+    pub turn_airspeed: TurnAirspeed,
+}
+
+/// Which airspeed the coordinated-turn law divides by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TurnAirspeed {
+    /// True airspeed (the paper).
+    #[default]
+    True,
+    /// Indicated airspeed (PX4 `ecl_yaw_controller`).
+    Indicated,
 }
 
 impl Default for AttitudeParams {
@@ -83,6 +99,7 @@ impl Default for AttitudeParams {
             roll_limit: 50f64.to_radians(),
             pitch_limit_min: (-45f64).to_radians(),
             pitch_limit_max: 45f64.to_radians(),
+            turn_airspeed: TurnAirspeed::True,
         }
     }
 }
@@ -364,27 +381,40 @@ pub struct AdaptiveParams {
 }
 
 impl Default for AdaptiveParams {
+    /// u_Θ, u_Φ: the paper's SITL hyperparameters (P0 = 1, R_u = 0.001,
+    /// σ = −0.1, R_z = 1) with λ = 0.9997 (the paper states no λ).
+    /// u_ω (p, q, r): this project's choice, documented in the README
+    /// ("RCAC hyperparameters"): P0 = 3 (roll, pitch) / 1 (yaw), R_u = 0.01,
+    /// σ = −1, λ = 0.9997, |u| ≤ 1. All laws carry a covariance wind-up guard.
     fn default() -> Self {
-        let rate = |sigma: f64| AdaptiveLaw {
+        const LAMBDA: f64 = 0.9997;
+        let angle = AdaptiveLaw {
             enabled: true,
             rcac: RcacConfig {
-                p0: 0.01,
-                ru: 0.1,
-                sigma,
+                lambda: LAMBDA,
+                trace_p_max: 10.0,
+                ..RcacConfig::default()
+            },
+        };
+        let rate = |p0: f64| AdaptiveLaw {
+            enabled: true,
+            rcac: RcacConfig {
+                p0,
+                ru: 0.01,
+                sigma: -1.0,
+                lambda: LAMBDA,
                 u_max: 1.0,
+                trace_p_max: 20.0 * p0,
                 ..RcacConfig::default()
             },
         };
         Self {
             enabled: false,
-            pitch_angle: AdaptiveLaw::default(),
-            roll_angle: AdaptiveLaw::default(),
-            roll_rate: rate(-1.0),
-            pitch_rate: rate(-1.0),
-            yaw_rate: AdaptiveLaw {
-                enabled: false,
-                ..rate(-1.0)
-            },
+            pitch_angle: angle,
+            roll_angle: angle,
+            roll_rate: rate(3.0),
+            pitch_rate: rate(3.0),
+            yaw_rate: rate(1.0),
             gamma_scaled: false,
             adapt_in_stabilized: true,
         }

@@ -74,6 +74,10 @@ pub struct RcacConfig {
     pub theta_max: f64,
     /// Optional bound |u| ≤ u_max (∞ = unbounded, the paper's setting).
     pub u_max: f64,
+    /// Covariance wind-up guard: while trace(P) ≥ this bound the step runs
+    /// with λ = 1 (no forgetting), so P cannot grow without excitation.
+    /// ∞ disables the guard.
+    pub trace_p_max: f64,
 }
 
 impl Default for RcacConfig {
@@ -89,6 +93,7 @@ impl Default for RcacConfig {
             filter_delay: FilterDelay::One,
             theta_max: f64::INFINITY,
             u_max: f64::INFINITY,
+            trace_p_max: f64::INFINITY,
         }
     }
 }
@@ -113,6 +118,13 @@ impl RcacConfig {
             return Err(ControllerError::InvalidParam {
                 field: format!("{prefix}.theta_max"),
                 value: self.theta_max,
+                reason: "must be > 0 (use inf for unbounded)",
+            });
+        }
+        if self.trace_p_max.is_nan() || self.trace_p_max <= 0.0 {
+            return Err(ControllerError::InvalidParam {
+                field: format!("{prefix}.trace_p_max"),
+                value: self.trace_p_max,
                 reason: "must be > 0 (use inf for unbounded)",
             });
         }
@@ -245,8 +257,19 @@ impl<const N: usize> Rcac<N> {
         phi_f: &SVector<f64, N>,
         u_f: f64,
     ) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>)> {
-        let RcacConfig { rz, ru, lambda, .. } = self.cfg;
+        let RcacConfig {
+            rz,
+            ru,
+            lambda,
+            trace_p_max,
+            ..
+        } = self.cfg;
         let p = &self.p;
+        let lambda = if p.trace() >= trace_p_max {
+            1.0
+        } else {
+            lambda
+        };
         let theta = &self.theta;
         let zhat = z + phi_f.dot(theta) - u_f;
         let (p_new, theta_new) = if ru > 0.0 {
@@ -509,6 +532,31 @@ mod tests {
         assert_eq!(p[(0, 1)], p[(1, 0)]);
         assert!(p[(0, 0)] > 0.0 && p.determinant() > 0.0, "P = {p}");
         assert!(r.theta().iter().all(|v| v.is_finite()));
+    }
+
+    /// With λ < 1 and no excitation P grows as λ⁻ᵏ; the trace guard stops it.
+    #[test]
+    fn trace_guard_stops_covariance_windup() {
+        let free = RcacConfig {
+            lambda: 0.999,
+            ..RcacConfig::default()
+        };
+        let guarded = RcacConfig {
+            trace_p_max: 5.0,
+            ..free
+        };
+        let mut a = Rcac::<2>::new(free);
+        let mut b = Rcac::<2>::new(guarded);
+        for _ in 0..10_000 {
+            a.step(0.0, [0.0, 0.0]);
+            b.step(0.0, [0.0, 0.0]);
+        }
+        assert!(a.trace_p() > 1e3, "unguarded P winds up: {}", a.trace_p());
+        assert!(
+            b.trace_p() <= 5.0 / 0.999 + 1e-9,
+            "guarded trace {}",
+            b.trace_p()
+        );
     }
 
     #[test]

@@ -342,28 +342,40 @@ fn bars(path: &Path, r: &SweepResults) -> PlotResult {
             ("sans-serif", 20),
         )
         .margin(12)
-        .x_label_area_size(150)
+        .x_label_area_size(75)
         .y_label_area_size(50)
         .build_cartesian_2d(0f64..n as f64, 0f64..ymax * 1.05)?;
-    let labels: Vec<String> = r.runs.iter().map(|m| m.label.clone()).collect();
     c.configure_mesh()
         .disable_x_mesh()
-        .x_labels(n * 2)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            if (x - i as f64 - 0.5).abs() < 0.26 {
-                labels.get(i).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
-        .x_label_style(
-            ("sans-serif", 11)
-                .into_font()
-                .transform(FontTransform::Rotate90),
-        )
+        .x_labels(0)
         .y_desc("J / J_nominal")
         .draw()?;
+    // Two-line labels under each group: "α_d 0.50" / "RCAC on" (or the fault).
+    for (i, m) in r.runs.iter().enumerate() {
+        let (px, py) = c.backend_coord(&(i as f64 + 0.5, 0.0));
+        let line2 = (if m.adaptive { "RCAC" } else { "nominal" }).to_string();
+        let line3 = match &m.fault {
+            Some(f) => format!("L ail. {}°", f.replace("left_aileron:stuck:", "")),
+            None => String::new(),
+        };
+        let style = ("sans-serif", 13).into_font().color(&BLACK).pos(
+            plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Top,
+            ),
+        );
+        root.draw(&Text::new(
+            format!("α_d {:.2}", m.alpha_d),
+            (px, py + 8),
+            style.clone(),
+        ))?;
+        root.draw(&Text::new(line3, (px, py + 42), style.clone()))?;
+        if m.crashed {
+            let (cx, cy) = c.backend_coord(&(i as f64 + 0.5, 0.3));
+            root.draw(&Text::new("crashed", (cx, cy), style.clone()))?;
+        }
+        root.draw(&Text::new(line2, (px, py + 26), style))?;
+    }
     let names = ["J_Φ", "J_Θ", "J_traj"];
     for k in 0..3 {
         let col = COLORS[k];

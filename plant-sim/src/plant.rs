@@ -9,7 +9,8 @@ use crate::airframe::Airframe;
 use crate::error::{PlantError, check};
 use crate::faults::{ActiveFaults, Channel, Fault, FaultKind};
 use crate::rigid_body::{
-    Gammas, NX, StateVec, WindInput, derivative, euler, loads, mul, quat_from_euler, rk4, rotation,
+    Gammas, NX, StateVec, WindInput, derivative, euler, loads, loads_with_prop, mul,
+    quat_from_euler, rk4, rotation,
 };
 use crate::rng::Rng;
 use crate::sensors::{SensorOutputs, SensorParams, SensorTruth, Sensors};
@@ -500,8 +501,10 @@ impl Plant {
 
         let x0 = self.x;
         let airborne_before = -x0[2] > 0.0;
+        let prop =
+            crate::propulsion::propeller(&af.propulsion, af.geometry.rho, self.truth.va, thr_eff);
         let mut f = |x: &StateVec| -> StateVec {
-            let l = loads(&af, x, &wind, &surf, thr_eff);
+            let l = loads_with_prop(&af, x, &wind, &surf, prop);
             let mut force = l.force;
             let mut moment = l.moment;
             if on_rail {
@@ -584,7 +587,8 @@ impl Plant {
             self.status.on_ground = false;
         }
         self.x = x1;
-        let l = self.current_loads();
+        // Truth and sensors at the new state, with this step's propeller.
+        let l = loads_with_prop(&af, &self.x, &wind, &surf, prop);
         self.update_truth(&l);
         self.sample_sensors();
     }

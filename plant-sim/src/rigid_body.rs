@@ -127,6 +127,36 @@ pub struct Loads {
 
 /// Forces and moments of the airframe (aerodynamics, propeller, gravity).
 pub fn loads(af: &Airframe, x: &StateVec, wind: &WindInput, d: &Surfaces, throttle: f64) -> Loads {
+    loads_inner(af, x, wind, d, PropInput::Throttle(throttle))
+}
+
+/// The propeller for [`loads_with_prop`]: solved from the throttle, or held.
+#[derive(Debug, Clone, Copy)]
+enum PropInput {
+    Throttle(f64),
+    Held(PropOutput),
+}
+
+/// Like [`loads`], with the propeller's thrust and torque held at `prop`
+/// (the plant solves the motor once per physics step and holds it over the
+/// RK4 stages: Ω follows the airspeed, which changes negligibly in 1 ms).
+pub fn loads_with_prop(
+    af: &Airframe,
+    x: &StateVec,
+    wind: &WindInput,
+    d: &Surfaces,
+    prop: PropOutput,
+) -> Loads {
+    loads_inner(af, x, wind, d, PropInput::Held(prop))
+}
+
+fn loads_inner(
+    af: &Airframe,
+    x: &StateVec,
+    wind: &WindInput,
+    d: &Surfaces,
+    prop: PropInput,
+) -> Loads {
     let e = [x[6], x[7], x[8], x[9]];
     let r = rotation(e);
     let w_body = mul_t(&r, wind.steady_ned);
@@ -136,7 +166,10 @@ pub fn loads(af: &Airframe, x: &StateVec, wind: &WindInput, d: &Surfaces, thrott
         x[5] - w_body[2] - wind.gust_body[2],
     );
     let aero = aero_loads(af, &air, [x[10], x[11], x[12]], d);
-    let prop = propeller(&af.propulsion, af.geometry.rho, air.va, throttle);
+    let prop = match prop {
+        PropInput::Throttle(t) => propeller(&af.propulsion, af.geometry.rho, air.va, t),
+        PropInput::Held(p) => p,
+    };
     let fg = mul_t(&r, [0.0, 0.0, af.mass.mass * af.geometry.g]);
     Loads {
         force: [

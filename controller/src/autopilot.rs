@@ -307,6 +307,7 @@ impl Autopilot {
         let trims = [p.rate.trim_roll, p.rate.trim_pitch, p.rate.trim_yaw];
         let mut cmd = [0.0; RATE_AXES];
         let mut u_rate = [0.0; RATE_AXES];
+        #[allow(clippy::needless_range_loop)] // six per-axis arrays in lock step
         for i in 0..RATE_AXES {
             let x = RateInput {
                 setpoint: sp[i],
@@ -376,8 +377,8 @@ impl Autopilot {
         };
         t.rcac_pitch = RcacSnapshot::of(&self.rcac_pitch, u_pitch);
         t.rcac_roll = RcacSnapshot::of(&self.rcac_roll, u_roll);
-        for i in 0..RATE_AXES {
-            t.rcac_rate[i] = RcacSnapshot::of(&self.rcac_rate[i], u_rate[i]);
+        for ((snap, r), u) in t.rcac_rate.iter_mut().zip(&self.rcac_rate).zip(u_rate) {
+            *snap = RcacSnapshot::of(r, u);
         }
         t.axis = axis;
         t.actuators = act;

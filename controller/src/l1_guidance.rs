@@ -5,6 +5,8 @@
 //! Positions are local north/east (m); velocities are ground velocities.
 //! A positive lateral acceleration turns right (positive bank).
 
+use std::ops::Sub;
+
 use crate::params::L1Params;
 
 /// A 2-D north/east vector.
@@ -16,14 +18,18 @@ pub struct Ne {
     pub e: f64,
 }
 
+impl std::ops::Sub for Ne {
+    type Output = Ne;
+    /// Component-wise difference.
+    fn sub(self, o: Ne) -> Ne {
+        Ne::new(self.n - o.n, self.e - o.e)
+    }
+}
+
 impl Ne {
     /// A new vector.
     pub const fn new(n: f64, e: f64) -> Self {
         Self { n, e }
-    }
-    /// Component-wise difference self − o.
-    pub fn sub(self, o: Ne) -> Ne {
-        Ne::new(self.n - o.n, self.e - o.e)
     }
     /// Dot product.
     pub fn dot(self, o: Ne) -> f64 {
@@ -104,7 +110,7 @@ impl L1Guidance {
         let l1 = self.l1_distance(vg);
         let ab = b.sub(a);
         if ab.norm() < 1e-3 {
-            return self.to_point(b, pos, vel, l1);
+            return self.steer_to_point(b, pos, vel, l1);
         }
         let ab_u = ab.unit();
         let a_to_p = pos.sub(a);
@@ -136,7 +142,7 @@ impl L1Guidance {
         }
     }
 
-    fn to_point(&self, target: Ne, pos: Ne, vel: Ne, l1: f64) -> L1Output {
+    fn steer_to_point(&self, target: Ne, pos: Ne, vel: Ne, l1: f64) -> L1Output {
         let vg = vel.norm();
         let u = pos.sub(target).unit();
         let eta = u

@@ -5,6 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControllerError;
+use std::ops::Sub;
+
 use crate::l1_guidance::{L1Guidance, L1Output, Ne};
 use crate::params::AutopilotParams;
 

@@ -10,16 +10,28 @@ struct Counting;
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
+std::thread_local! {
+    // Only the measuring thread counts: the test harness's own threads may
+    // allocate at any time.
+    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(p, l, n) }
     }
 }
@@ -46,6 +58,16 @@ fn measurements(k: usize) -> Measurements {
         velocity: Ne::new(22.0, 0.3 * (0.1 * t).cos()),
         climb_rate: 0.2 * (0.2 * t).cos(),
     }
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    let before = ALLOCS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    let v: Vec<u64> = std::hint::black_box((0..100).collect());
+    COUNTING.with(|c| c.set(false));
+    assert_eq!(v.len(), 100);
+    assert!(ALLOCS.load(Ordering::Relaxed) > before);
 }
 
 #[test]
@@ -80,6 +102,7 @@ fn ten_thousand_steps_allocate_nothing() {
         ap.step(&measurements(k), 0.004);
     }
     let before = ALLOCS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
     let mut sink = 0.0;
     for k in 1000..11_000 {
         if k == 5000 {
@@ -89,6 +112,7 @@ fn ten_thousand_steps_allocate_nothing() {
         let c = ap.step(&measurements(k), 0.004);
         sink += c.elevator;
     }
+    COUNTING.with(|c| c.set(false));
     let after = ALLOCS.load(Ordering::Relaxed);
     assert!(sink.is_finite());
     assert!(

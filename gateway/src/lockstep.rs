@@ -118,7 +118,7 @@ pub fn fly(
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
         let path_error = ap.mission().path_error(tel.leg as usize, pos);
         acc.add(&tel, truth.euler[0], truth.euler[1], path_error);
-        if k % record_every == 0 {
+        if k.is_multiple_of(record_every) {
             samples.push(Sample {
                 t: truth.time,
                 phase: tel.phase,

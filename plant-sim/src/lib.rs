@@ -16,6 +16,8 @@
 //! | [`trim`] | trim solver |
 //! | [`plant`] | everything together, with catapult and ground |
 #![deny(missing_docs)]
+// Numeric kernels index several fixed-size arrays in lock step; indices read clearer there.
+#![allow(clippy::needless_range_loop)]
 
 pub mod aerodynamics;
 pub mod airframe;

@@ -287,7 +287,7 @@ impl Sensors {
     /// Samples every sensor that is due at this physics step.
     pub fn step(&mut self, t: &SensorTruth, dt: f64) {
         let p = self.p;
-        let due = |i: usize, tick: u64, periods: &[u64; 5]| tick % periods[i] == 0;
+        let due = |i: usize, tick: u64, periods: &[u64; 5]| tick.is_multiple_of(periods[i]);
         let mut fresh_bits = 0;
         let r = &mut self.rng;
         if due(0, self.tick, &self.periods) {

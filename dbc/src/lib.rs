@@ -1,5 +1,35 @@
-//! The bench CAN database (`hil.dbc`) and a runtime DBC codec.
+//! The bench's CAN database and a runtime DBC codec.
 //!
-//! Not implemented yet: this crate is reserved for issue C (runtime DBC
-//! codec with E2E protection). It exists now so the workspace layout is set.
+//! | module | what |
+//! |---|---|
+//! | [`database`] | load any DBC at run time, compile it, encode/decode frames |
+//! | [`signal`] | one signal's precomputed bit layout and scaling |
+//! | [`e2e`] | AUTOSAR E2E Profile 11-style counter and CRC-8, receiver checker |
+//! | [`busload`] | worst-case bus load with bit stuffing |
+//! | [`busmap`] | logical channels → DBC message/signal, unit-checked |
+//! | [`frame`] | a classic CAN frame and its candump text form |
+//!
+//! The codec is independent of any CAN driver, so it is tested without a bus.
 #![deny(missing_docs)]
+
+pub mod busload;
+pub mod busmap;
+pub mod database;
+pub mod e2e;
+pub mod error;
+pub mod frame;
+pub mod signal;
+
+pub use busmap::{BusMap, Channel};
+pub use database::{Database, EncodeReport, Message};
+pub use e2e::{Crc8Variant, E2eChecker, E2eStatus};
+pub use error::DbcError;
+pub use frame::Frame;
+
+/// The bench database `dbc/hil.dbc`, embedded.
+pub const BENCH_DBC: &str = include_str!("../hil.dbc");
+
+/// The embedded bench database, compiled.
+pub fn bench_database() -> Result<Database, DbcError> {
+    Database::from_str_named(BENCH_DBC, "dbc/hil.dbc")
+}

@@ -31,7 +31,7 @@ enum Cmd {
         /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω).
         #[arg(long)]
         adaptive: bool,
-        /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (see --help-faults).
+        /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (grammar in the README; a bad spec prints it).
         #[arg(long)]
         fault: Option<String>,
         /// Wind: none | SPEED@FROM | SPEED@FROM,light|moderate | light | moderate.

@@ -77,11 +77,14 @@ impl Message {
         self.check_len(data.len())?;
         let mut buf = [0u8; 8];
         buf[..data.len()].copy_from_slice(data);
-        let mux_value = self.mux_switch.map(|i| self.signals[i].raw(&buf));
+        let (le, be) = (u64::from_le_bytes(buf), u64::from_be_bytes(buf));
+        let mux_value = self
+            .mux_switch
+            .map(|i| self.signals[i].raw_from_words(le, be));
         for (s, o) in self.signals.iter().zip(out.iter_mut()) {
             *o = match s.mux {
                 Mux::When(v) if Some(v) != mux_value => f64::NAN,
-                _ => s.to_physical(s.raw(&buf)),
+                _ => s.to_physical(s.raw_from_words(le, be)),
             };
         }
         Ok(())
@@ -106,7 +109,6 @@ impl Message {
         counter: u8,
         variant: Crc8Variant,
     ) -> Result<(Frame, EncodeReport), DbcError> {
-        let mut buf = [0u8; 8];
         let mut report = EncodeReport::default();
         let mux_value = match self.mux_switch {
             Some(i) => {
@@ -119,7 +121,15 @@ impl Message {
             }
             None => None,
         };
+        let (mut le, mut be) = (0u64, 0u64);
+        let (skip_a, skip_b) = match &self.e2e {
+            Some(e) => (e.counter_signal, e.crc_signal),
+            None => (usize::MAX, usize::MAX),
+        };
         for (i, s) in self.signals.iter().enumerate() {
+            if i == skip_a || i == skip_b {
+                continue;
+            }
             if let Mux::When(v) = s.mux
                 && Some(v) != mux_value
             {
@@ -136,14 +146,16 @@ impl Message {
             if clamped && i < 64 {
                 report.clamped |= 1 << i;
             }
-            s.put_raw(&mut buf, raw);
+            s.or_into_words(raw, &mut le, &mut be);
         }
         if let Some(e) = &self.e2e {
-            self.signals[e.counter_signal].put_raw(&mut buf, u64::from(counter % 15));
-            report.clamped &= !(1 << e.counter_signal);
+            // the codec owns counter and CRC, whatever `values` held for them
+            self.signals[e.counter_signal].or_into_words(u64::from(counter % 15), &mut le, &mut be);
+        }
+        let mut buf = (le | u64::from_le_bytes(be.to_be_bytes())).to_le_bytes();
+        if let Some(e) = &self.e2e {
             let crc = e.crc(variant, &buf[..self.dlc]);
             self.signals[e.crc_signal].put_raw(&mut buf, u64::from(crc));
-            report.clamped &= !(1 << e.crc_signal);
         }
         Ok((
             Frame {
@@ -369,6 +381,15 @@ impl Database {
                         .to_string(),
                     shift,
                     mask,
+                    inv_factor: 1.0 / s.factor,
+                    lo: match (min, max) {
+                        (Some(a), Some(b)) if a < b => a,
+                        _ => f64::NEG_INFINITY,
+                    },
+                    hi: match (min, max) {
+                        (Some(a), Some(b)) if a < b => b,
+                        _ => f64::INFINITY,
+                    },
                 };
                 let dlc_mask = if dlc == 8 {
                     u64::MAX

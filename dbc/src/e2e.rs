@@ -74,12 +74,21 @@ pub struct E2eLayout {
 
 impl E2eLayout {
     /// The CRC over data ID and payload (CRC byte excluded).
+    #[inline]
     pub fn crc(&self, variant: Crc8Variant, payload: &[u8]) -> u8 {
-        let id = self.data_id.to_le_bytes();
-        let n = payload.len();
-        let c = self.crc_byte.min(n);
-        let after = if c < n { &payload[c + 1..] } else { &[][..] };
-        crc8(variant, &[&id, &payload[..c], after])
+        let (init, xorout) = match variant {
+            Crc8Variant::SaeJ1850 => (0xFF, 0xFF),
+            Crc8Variant::ZeroInit => (0x00, 0x00),
+        };
+        let [lo, hi] = self.data_id.to_le_bytes();
+        let mut c: u8 = TABLE[(init ^ lo) as usize];
+        c = TABLE[(c ^ hi) as usize];
+        for (i, &b) in payload.iter().enumerate() {
+            if i != self.crc_byte {
+                c = TABLE[(c ^ b) as usize];
+            }
+        }
+        c ^ xorout
     }
 }
 

@@ -74,6 +74,10 @@ pub struct Signal {
     pub comment: String,
     pub(crate) shift: u32,
     pub(crate) mask: u64,
+    pub(crate) inv_factor: f64,
+    /// Clamp range (±∞ when the DBC gives none).
+    pub(crate) lo: f64,
+    pub(crate) hi: f64,
 }
 
 impl Signal {
@@ -93,6 +97,27 @@ impl Signal {
                 }
                 m
             }
+        }
+    }
+
+    /// Extracts the raw bits from the frame read as little-endian (`le`)
+    /// and big-endian (`be`) words.
+    #[inline]
+    pub(crate) fn raw_from_words(&self, le: u64, be: u64) -> u64 {
+        let w = match self.byte_order {
+            ByteOrder::LittleEndian => le,
+            ByteOrder::BigEndian => be,
+        };
+        (w >> self.shift) & self.mask
+    }
+
+    /// ORs the raw bits into the little-endian or big-endian word.
+    #[inline]
+    pub(crate) fn or_into_words(&self, raw: u64, le: &mut u64, be: &mut u64) {
+        let v = (raw & self.mask) << self.shift;
+        match self.byte_order {
+            ByteOrder::LittleEndian => *le |= v,
+            ByteOrder::BigEndian => *be |= v,
         }
     }
 
@@ -145,48 +170,43 @@ impl Signal {
     pub fn to_raw(&self, phys: f64) -> (u64, bool) {
         let mut clamped = false;
         let mut p = phys;
-        if let (Some(lo), Some(hi)) = (self.min, self.max)
-            && lo < hi
-        {
-            if p < lo {
-                p = lo;
-                clamped = true;
-            } else if p > hi {
-                p = hi;
-                clamped = true;
-            }
+        if p < self.lo {
+            p = self.lo;
+            clamped = true;
+        } else if p > self.hi {
+            p = self.hi;
+            clamped = true;
         }
-        let x = (p - self.offset) / self.factor;
+        let x = (p - self.offset) * self.inv_factor;
         let raw = match self.kind {
             ValueKind::Float32 => u64::from((x as f32).to_bits()),
             ValueKind::Float64 => x.to_bits(),
             ValueKind::Unsigned => {
-                let hi = self.mask as f64;
-                let r = x.round();
-                let r = if r < 0.0 {
+                let r = round_half_away(x);
+                let hi = self.mask as i128;
+                if r < 0 {
                     clamped = true;
-                    0.0
-                } else if r > hi {
+                    0
+                } else if i128::from(r) > hi {
                     clamped = true;
-                    hi
+                    self.mask
                 } else {
-                    r
-                };
-                r as u64
+                    r as u64
+                }
             }
             ValueKind::Signed => {
-                let half = (1u64 << (self.size - 1)) as f64;
-                let r = x.round();
+                let r = round_half_away(x);
+                let half = 1i64 << (self.size - 1).min(62);
                 let r = if r < -half {
                     clamped = true;
                     -half
-                } else if r > half - 1.0 {
+                } else if r > half - 1 {
                     clamped = true;
-                    half - 1.0
+                    half - 1
                 } else {
                     r
                 };
-                (r as i64) as u64 & self.mask
+                (r as u64) & self.mask
             }
         };
         (raw, clamped)
@@ -195,6 +215,17 @@ impl Signal {
     /// The quantisation step (one raw count) in physical units.
     pub fn resolution(&self) -> f64 {
         self.factor.abs()
+    }
+}
+
+/// Rounds half away from zero with a truncating cast (no libm call);
+/// saturates at the i64 range.
+#[inline]
+fn round_half_away(x: f64) -> i64 {
+    if x >= 0.0 {
+        (x + 0.5) as i64
+    } else {
+        (x - 0.5) as i64
     }
 }
 
@@ -251,6 +282,9 @@ mod tests {
             comment: String::new(),
             shift,
             mask,
+            inv_factor: 1.0,
+            lo: f64::NEG_INFINITY,
+            hi: f64::INFINITY,
         }
     }
 
@@ -309,6 +343,7 @@ mod tests {
         assert_eq!(s.to_raw(-1.0), (0, true));
         s.min = Some(10.0);
         s.max = Some(20.0);
+        (s.lo, s.hi) = (10.0, 20.0);
         assert_eq!(s.to_raw(25.0), (20, true));
         assert_eq!(s.to_raw(15.0), (15, false));
     }

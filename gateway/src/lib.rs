@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod scenario;
 
 pub use error::GatewayError;
+pub mod dbc_tool;
 pub mod plots;
 pub mod report;
 pub mod sweep;

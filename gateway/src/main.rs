@@ -67,6 +67,38 @@ enum Cmd {
     },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
+    /// Inspect the CAN database, decode and encode frames, compute the bus load.
+    Dbc {
+        /// DBC file (default: the bench database dbc/hil.dbc, embedded).
+        #[arg(long, global = true)]
+        dbc: Option<PathBuf>,
+        #[command(subcommand)]
+        cmd: DbcCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum DbcCmd {
+    /// Messages, signals, cycle times and bus load.
+    Show,
+    /// Decode ID#HEX (e.g. 123#DEADBEEF, extended IDs with 8 digits) or a candump -L line; prints JSON.
+    Decode {
+        /// The frame.
+        frame: String,
+    },
+    /// Encode MESSAGE SIGNAL=VALUE ...; prints ID#HEX (unset signals 0; counter and CRC filled in unless given).
+    Encode {
+        /// Message name.
+        message: String,
+        /// SIGNAL=VALUE assignments (a value may be a value-table name).
+        assignments: Vec<String>,
+    },
+    /// Worst-case bus load from the cycle times, with bit stuffing.
+    Busload {
+        /// Bit rate in bit/s (classic CAN: 10 000 to 1 000 000; typical 500000 or 1000000).
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
+        bitrate: u32,
+    },
 }
 
 fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
@@ -81,8 +113,17 @@ fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
     }
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Fly {
             alpha_d,
@@ -161,6 +202,27 @@ fn main() -> Result<()> {
                 out.display(),
                 results.wall_seconds
             );
+            Ok(())
+        }
+        Cmd::Dbc { dbc, cmd } => {
+            let db = gateway::dbc_tool::open(dbc.as_deref()).with_context(|| match &dbc {
+                Some(p) => format!("loading {}", p.display()),
+                None => "loading the bench database".into(),
+            })?;
+            match cmd {
+                DbcCmd::Show => print!("{}", gateway::dbc_tool::show(&db)),
+                DbcCmd::Decode { frame } => println!("{}", gateway::dbc_tool::decode(&db, &frame)?),
+                DbcCmd::Encode {
+                    message,
+                    assignments,
+                } => println!(
+                    "{}",
+                    gateway::dbc_tool::encode(&db, &message, &assignments)?
+                ),
+                DbcCmd::Busload { bitrate } => {
+                    print!("{}", gateway::dbc_tool::busload(&db, bitrate))
+                }
+            }
             Ok(())
         }
         Cmd::Params => {

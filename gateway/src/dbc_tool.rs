@@ -1,0 +1,253 @@
+//! `hil dbc`: inspect a DBC, decode and encode frames, compute the bus load.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use dbc::busload::bus_load;
+use dbc::signal::{ByteOrder, Mux, ValueKind};
+use dbc::{Crc8Variant, Database, DbcError, Frame};
+
+/// The database at `path`, or the embedded bench database.
+pub fn open(path: Option<&Path>) -> Result<Database, DbcError> {
+    match path {
+        Some(p) => Database::load(p),
+        None => dbc::bench_database(),
+    }
+}
+
+/// `hil dbc show`: messages, signals, cycle times, bus load.
+pub fn show(db: &Database) -> String {
+    let mut s = String::new();
+    for m in &db.messages {
+        let _ = writeln!(
+            s,
+            "0x{:0w$X} {} DLC {} {} from {}{}",
+            m.id,
+            m.name,
+            m.dlc,
+            m.cycle_ms
+                .map(|c| format!("every {c} ms"))
+                .unwrap_or_else(|| "event".into()),
+            m.transmitter.as_deref().unwrap_or("?"),
+            m.e2e
+                .map(|e| format!(", E2E data ID 0x{:04X}", e.data_id))
+                .unwrap_or_default(),
+            w = if m.extended { 8 } else { 3 }
+        );
+        for sig in &m.signals {
+            let order = match sig.byte_order {
+                ByteOrder::LittleEndian => "Intel",
+                ByteOrder::BigEndian => "Motorola",
+            };
+            let kind = match sig.kind {
+                ValueKind::Unsigned => "unsigned",
+                ValueKind::Signed => "signed",
+                ValueKind::Float32 => "f32",
+                ValueKind::Float64 => "f64",
+            };
+            let range = match (sig.min, sig.max) {
+                (Some(a), Some(b)) => format!(" [{a}, {b}]"),
+                _ => String::new(),
+            };
+            let mux = match sig.mux {
+                Mux::Plain => String::new(),
+                Mux::Switch => " (multiplexor)".into(),
+                Mux::When(v) => format!(" (when mux = {v})"),
+            };
+            let _ = writeln!(
+                s,
+                "    {:<18} bit {:>2}|{:<2} {order} {kind} ×{} +{}{range} {}{mux}",
+                sig.name, sig.start, sig.size, sig.factor, sig.offset, sig.unit
+            );
+        }
+    }
+    let l = bus_load(db, 1_000_000);
+    let _ = writeln!(
+        s,
+        "worst-case bus load: {:.1} % at 1 Mbit/s, {:.1} % at 500 kbit/s",
+        l.load * 100.0,
+        l.load * 200.0
+    );
+    s
+}
+
+/// `hil dbc decode FRAME`: one JSON object.
+pub fn decode(db: &Database, text: &str) -> Result<String, DbcError> {
+    let f = Frame::parse(text)?;
+    let (m, values) = db.decode_frame(&f)?;
+    let mut signals = serde_json::Map::new();
+    for (s, v) in m.signals.iter().zip(values) {
+        signals.insert(
+            s.name.clone(),
+            serde_json::Number::from_f64(v)
+                .map(serde_json::Value::Number)
+                .unwrap_or(serde_json::Value::Null),
+        );
+    }
+    let mut o = serde_json::Map::new();
+    o.insert("id".into(), serde_json::Value::from(f.id));
+    o.insert("message".into(), serde_json::Value::from(m.name.clone()));
+    o.insert("signals".into(), serde_json::Value::Object(signals));
+    if let Some((counter, ok)) = m.e2e_fields(f.payload(), Crc8Variant::SaeJ1850) {
+        o.insert(
+            "e2e".into(),
+            serde_json::json!({ "counter": counter, "crc_ok": ok }),
+        );
+    }
+    Ok(serde_json::Value::Object(o).to_string())
+}
+
+/// `hil dbc encode MESSAGE SIGNAL=VALUE ...`: the frame as `ID#HEX`.
+/// Unset signals are 0; counter and CRC are filled in unless given. A value
+/// may be a value-table name (e.g. `GW_Mode=failsafe`).
+pub fn encode(db: &Database, message: &str, assignments: &[String]) -> Result<String, DbcError> {
+    let m = db
+        .by_name(message)
+        .ok_or_else(|| DbcError::UnknownMessage(message.to_string()))?;
+    let mut values = vec![0.0; m.signals.len()];
+    let mut counter = 0u8;
+    let mut crc: Option<u64> = None;
+    for a in assignments {
+        let (name, val) = a.split_once('=').ok_or_else(|| DbcError::UnknownSignal {
+            message: m.name.clone(),
+            signal: format!("{a} (expected SIGNAL=VALUE)"),
+        })?;
+        let i = m
+            .signal_index(name)
+            .ok_or_else(|| DbcError::UnknownSignal {
+                message: m.name.clone(),
+                signal: name.to_string(),
+            })?;
+        let s = &m.signals[i];
+        let v: f64 = match val.parse() {
+            Ok(v) => v,
+            Err(_) => match s.values.iter().find(|(_, d)| d == val) {
+                Some((raw, _)) => *raw as f64 * s.factor + s.offset,
+                None => {
+                    return Err(DbcError::NotFinite {
+                        signal: format!(
+                            "{name} (`{val}` is neither a number nor a value-table name)"
+                        ),
+                        value: f64::NAN,
+                    });
+                }
+            },
+        };
+        match m.e2e {
+            Some(e) if e.counter_signal == i => counter = v as u8,
+            Some(e) if e.crc_signal == i => crc = Some(v as u64),
+            _ => {}
+        }
+        values[i] = v;
+    }
+    let (mut f, _) = m.encode(&values, counter, Crc8Variant::SaeJ1850)?;
+    if let (Some(c), Some(e)) = (crc, m.e2e) {
+        m.signals[e.crc_signal].put_raw(&mut f.data, c);
+    }
+    Ok(f.to_string())
+}
+
+/// `hil dbc busload`: the table and the total.
+pub fn busload(db: &Database, bitrate: u32) -> String {
+    let l = bus_load(db, bitrate);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<16} {:>8} {:>6} {:>10}",
+        "message", "rate Hz", "bits", "bit/s"
+    );
+    for m in &l.messages {
+        let _ = writeln!(
+            s,
+            "{:<16} {:>8.1} {:>6} {:>10.0}",
+            m.name, m.rate_hz, m.bits, m.bits_per_s
+        );
+    }
+    if !l.event_messages.is_empty() {
+        let _ = writeln!(
+            s,
+            "not counted (no GenMsgCycleTime): {}",
+            l.event_messages.join(", ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "worst-case bus load at {} bit/s: {:.1} %",
+        bitrate,
+        l.load * 100.0
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decode_prints_the_documented_json() {
+        let db = open(None).expect("bench db");
+        let frame = encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=-12.5".into()]).expect("encode");
+        let json: serde_json::Value =
+            serde_json::from_str(&decode(&db, &frame).expect("decode")).expect("json");
+        assert_eq!(json["id"], 256);
+        assert_eq!(json["message"], "SERVO_CMD_LA");
+        assert_eq!(json["signals"]["LA_PosCmd"], -12.5);
+        assert_eq!(json["e2e"]["crc_ok"], true);
+        let line = format!("(1436509052.249713) vcan0 {frame}");
+        assert_eq!(
+            decode(&db, &line).expect("candump line"),
+            decode(&db, &frame).expect("frame")
+        );
+    }
+
+    #[test]
+    fn errors_are_clear() {
+        let db = open(None).expect("bench db");
+        assert!(
+            decode(&db, "7FE#00")
+                .expect_err("unknown")
+                .to_string()
+                .contains("unknown CAN ID 0x7FE")
+        );
+        assert!(
+            decode(&db, "100#00")
+                .expect_err("short")
+                .to_string()
+                .contains("needs 4 data bytes, got 1")
+        );
+        assert!(encode(&db, "NOPE", &[]).is_err());
+        assert!(
+            encode(&db, "SERVO_CMD_LA", &["Nope=1".into()])
+                .expect_err("signal")
+                .to_string()
+                .contains("Nope")
+        );
+    }
+
+    #[test]
+    fn given_counter_and_crc_are_kept_and_value_tables_work() {
+        let db = open(None).expect("bench db");
+        let f = encode(
+            &db,
+            "SERVO_CMD_LA",
+            &["LA_Counter=9".into(), "LA_CRC=0".into()],
+        )
+        .expect("encode");
+        assert!(f.starts_with("100#0009"), "{f}");
+        let g = encode(&db, "GW_STATUS", &["GW_Mode=failsafe".into()]).expect("encode");
+        let json: serde_json::Value =
+            serde_json::from_str(&decode(&db, &g).expect("decode")).expect("json");
+        assert_eq!(json["signals"]["GW_Mode"], 2.0);
+    }
+
+    #[test]
+    fn show_and_busload_list_every_message() {
+        let db = open(None).expect("bench db");
+        let s = show(&db);
+        for m in &db.messages {
+            assert!(s.contains(&m.name));
+        }
+        assert!(busload(&db, 500_000).contains("53.2 %"));
+        assert!(busload(&db, 1_000_000).contains("26.6 %"));
+    }
+}

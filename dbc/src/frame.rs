@@ -72,7 +72,7 @@ impl Frame {
             return Err(bad("an extended ID must be at most 1FFFFFFF"));
         }
         let hex: String = data_s.chars().filter(|c| *c != '.').collect();
-        if hex.len() % 2 != 0 {
+        if !hex.len().is_multiple_of(2) {
             return Err(bad("the data must have an even number of hex digits"));
         }
         if hex.len() > 16 {

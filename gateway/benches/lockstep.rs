@@ -18,17 +18,32 @@ fn bench(c: &mut Criterion) {
             adaptive,
             ..RunSpec::nominal(1)
         };
-        let probe = fly(&spec, &base, RunnerOptions { record_hz: 0.0 }).expect("flight");
+        let probe = fly(
+            &spec,
+            &base,
+            RunnerOptions {
+                record_hz: 0.0,
+                ..RunnerOptions::default()
+            },
+        )
+        .expect("flight");
         g.throughput(Throughput::Elements(
             (probe.sim_time * 1000.0).round() as u64
         ));
         g.bench_function(if adaptive { "adaptive" } else { "nominal" }, |b| {
             b.iter(|| {
                 black_box(
-                    fly(black_box(&spec), &base, RunnerOptions { record_hz: 0.0 })
-                        .expect("flight")
-                        .metrics
-                        .j_traj,
+                    fly(
+                        black_box(&spec),
+                        &base,
+                        RunnerOptions {
+                            record_hz: 0.0,
+                            ..RunnerOptions::default()
+                        },
+                    )
+                    .expect("flight")
+                    .metrics
+                    .j_traj,
                 )
             })
         });

@@ -11,6 +11,9 @@ pub enum GatewayError {
     /// Plant configuration.
     #[error(transparent)]
     Plant(#[from] plant_sim::PlantError),
+    /// CAN database or bus map.
+    #[error(transparent)]
+    Dbc(#[from] dbc::DbcError),
     /// Writing outputs.
     #[error("{path}: {message}")]
     Output {

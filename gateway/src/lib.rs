@@ -10,7 +10,11 @@ pub mod metrics;
 pub mod scenario;
 
 pub use error::GatewayError;
+pub mod bus_codec;
+pub mod can_bus;
+pub mod control_path;
 pub mod dbc_tool;
+pub mod plant_node;
 pub mod plots;
 pub mod report;
 pub mod sweep;

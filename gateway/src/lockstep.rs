@@ -1,14 +1,20 @@
 //! The lockstep runner: controller and plant in one process on a simulated
 //! clock, as fast as the CPU allows. The plant steps at its physics rate;
-//! every `physics_hz / control_hz` steps the control path runs once:
-//! sensors → estimator → autopilot → actuator commands.
+//! every `physics_hz / control_hz` steps the control path runs once. By
+//! default every value crosses an in-memory CAN bus as frames coded with
+//! the bench DBC (the plant node sends sensor and feedback frames at their
+//! cycle times; the control path sends command frames each cycle).
 
 use controller::{ActuatorCommands, Autopilot, AutopilotParams, FlightPhase, Telemetry};
 use plant_sim::{Plant, SurfaceCommands};
+
+use crate::bus_codec::RxStats;
+use crate::can_bus::{End, MemBus, TransportStats};
+use crate::control_path::ControlPath;
+use crate::plant_node::PlantNode;
 use serde::{Deserialize, Serialize};
 
 use crate::error::GatewayError;
-use crate::estimator::Estimator;
 use crate::metrics::{MetricAccumulator, RunMetrics};
 use crate::scenario::{RunSpec, paper_mission};
 
@@ -51,6 +57,8 @@ pub struct FlightResult {
     pub samples: Vec<Sample>,
     /// Simulated seconds flown.
     pub sim_time: f64,
+    /// Bus counters.
+    pub bus: BusReport,
 }
 
 /// Maps the autopilot's outputs to the plant's inputs (same units).
@@ -64,17 +72,52 @@ pub fn to_plant(a: &ActuatorCommands) -> SurfaceCommands {
     }
 }
 
+/// How the controller and the plant exchange values.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Exchange {
+    /// CAN frames on an in-memory bus, coded with the bench DBC and bus map
+    /// (the quantisation and rates of the real bench).
+    #[default]
+    Frames,
+    /// Direct function calls (no quantisation; every sensor sample).
+    Direct,
+}
+
 /// Options of the runner.
 #[derive(Debug, Clone, Copy)]
 pub struct RunnerOptions {
     /// Time-series recording rate (Hz); 0 records nothing.
     pub record_hz: f64,
+    /// Frames or direct calls.
+    pub exchange: Exchange,
 }
 
 impl Default for RunnerOptions {
     fn default() -> Self {
-        Self { record_hz: 50.0 }
+        Self {
+            record_hz: 50.0,
+            exchange: Exchange::Frames,
+        }
     }
+}
+
+/// The bench database and bus map (embedded copies of `dbc/hil.dbc` and
+/// `dbc/busmap.toml`).
+pub fn bench_bus() -> Result<(dbc::Database, dbc::BusMap), GatewayError> {
+    let db = dbc::bench_database()?;
+    let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "dbc/busmap.toml", &db)?;
+    Ok((db, map))
 }
 
 /// Flies `spec` with the autopilot parameters `base` in lockstep.
@@ -85,36 +128,49 @@ pub fn fly(
 ) -> Result<FlightResult, GatewayError> {
     let mission = paper_mission()?;
     let params = spec.autopilot_params(base);
-    let mut ap = Autopilot::new(params, mission)?;
+    let ap = Autopilot::new(params, mission)?;
     let cfg = spec.plant_config();
     let gnss_delay = cfg.sensors.gnss_delay;
-    let mut plant = Plant::new(cfg)?;
-    let ticks_per_control = (plant.config().physics_hz / CONTROL_HZ).round().max(1.0) as u64;
-    let dt_control = ticks_per_control as f64 * plant.dt();
+    let plant = Plant::new(cfg)?;
+    let (db, map) = bench_bus()?;
+    let mut ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map);
+    let mut node = PlantNode::new(plant, db, &map);
+    let mut bus = MemBus::new(256);
+    let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
+        .round()
+        .max(1.0) as u64;
+    let dt_control = ticks_per_control as f64 * node.plant().dt();
     let record_every = if opts.record_hz > 0.0 {
         ((CONTROL_HZ / opts.record_hz).round() as u64).max(1)
     } else {
         u64::MAX
     };
-    let mut est = Estimator::new(gnss_delay);
     let mut acc = MetricAccumulator::default();
     let mut samples = Vec::with_capacity(if opts.record_hz > 0.0 {
         (spec.max_time * opts.record_hz) as usize + 1
     } else {
         0
     });
-    let mut fresh = plant.sensors().fresh;
+    let mut fresh = node.plant().sensors().fresh;
     let mut k: u64 = 0;
     loop {
         // Control path.
-        let mut sensors = *plant.sensors();
-        sensors.fresh = fresh;
-        fresh = 0;
-        let m = est.update(&sensors, dt_control);
-        let act = ap.step(&m, dt_control);
-        plant.set_commands(&to_plant(&act));
+        let now = node.plant().time();
+        match opts.exchange {
+            Exchange::Frames => {
+                ctl.step_bus(&mut bus.port(End::A), now, dt_control);
+            }
+            Exchange::Direct => {
+                let mut sensors = *node.plant().sensors();
+                sensors.fresh = fresh;
+                fresh = 0;
+                let act = ctl.step_with_sensors(&sensors, dt_control);
+                node.plant_mut().set_commands(&to_plant(&act));
+            }
+        }
+        let ap = ctl.autopilot();
         let tel = *ap.telemetry();
-        let truth = *plant.truth();
+        let truth = *node.plant().truth();
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
         let path_error = ap.mission().path_error(tel.leg as usize, pos);
         acc.add(&tel, truth.euler[0], truth.euler[1], path_error);
@@ -138,27 +194,54 @@ pub fn fly(
             });
         }
         k += 1;
-        if ap.mission_complete() || plant.status().crash.is_some() || plant.time() >= spec.max_time
+        if ap.mission_complete()
+            || node.plant().status().crash.is_some()
+            || node.plant().time() >= spec.max_time
         {
             break;
         }
         // Plant physics until the next control step.
         for _ in 0..ticks_per_control {
-            plant.step();
-            fresh |= plant.sensors().fresh;
+            match opts.exchange {
+                Exchange::Frames => node.tick(&mut bus.port(End::B)),
+                Exchange::Direct => {
+                    node.plant_mut().step();
+                    fresh |= node.plant().sensors().fresh;
+                }
+            }
         }
     }
-    let status = *plant.status();
+    let status = *node.plant().status();
+    let complete = ctl.autopilot().mission_complete();
     let metrics = acc.finish(
         spec,
-        ap.mission_complete() && status.crash.is_none(),
+        complete && status.crash.is_none(),
         status.crash,
-        plant.time(),
+        node.plant().time(),
     );
     Ok(FlightResult {
         spec: spec.clone(),
         metrics,
         samples,
-        sim_time: plant.time(),
+        sim_time: node.plant().time(),
+        bus: BusReport {
+            gateway_rx: *ctl.rx_stats(),
+            plant_rx: *node.rx_stats(),
+            gateway_tx: bus.stats(End::A),
+            plant_tx: bus.stats(End::B),
+        },
     })
+}
+
+/// Bus counters of a flight (all zero for the direct exchange).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct BusReport {
+    /// What the gateway received.
+    pub gateway_rx: RxStats,
+    /// What the plant received.
+    pub plant_rx: RxStats,
+    /// Gateway port counters.
+    pub gateway_tx: TransportStats,
+    /// Plant port counters.
+    pub plant_tx: TransportStats,
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use controller::AutopilotParams;
-use gateway::lockstep::{RunnerOptions, fly};
+use gateway::lockstep::{Exchange, RunnerOptions, fly};
 use gateway::scenario::RunSpec;
 use gateway::{report, sweep};
 use plant_sim::{Fault, WindConfig};
@@ -49,6 +49,9 @@ enum Cmd {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// How controller and plant exchange values: CAN frames through the bench DBC, or direct calls.
+        #[arg(long, value_enum, default_value_t = Exchange::Frames)]
+        exchange: Exchange,
     },
     /// Fly the paper's matrix in parallel and write results.json, report.md and plots.
     Sweep {
@@ -64,6 +67,9 @@ enum Cmd {
         /// Autopilot parameter file (TOML).
         #[arg(long)]
         params: Option<PathBuf>,
+        /// How controller and plant exchange values.
+        #[arg(long, value_enum, default_value_t = Exchange::Frames)]
+        exchange: Exchange,
     },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
@@ -134,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
             params,
             out,
             no_plots,
+            exchange,
         } => {
             if !(0.0..=1.0).contains(&alpha_d) {
                 bail!("--alpha-d must be within 0..1, got {alpha_d}");
@@ -148,7 +155,15 @@ fn run(cli: Cli) -> Result<()> {
                 wind,
                 ..RunSpec::nominal(seed)
             };
-            let result = fly(&spec, &base, RunnerOptions::default()).context("flight")?;
+            let result = fly(
+                &spec,
+                &base,
+                RunnerOptions {
+                    exchange,
+                    ..RunnerOptions::default()
+                },
+            )
+            .context("flight")?;
             let mut metrics = result.metrics.clone();
             // Normalise by the healthy nominal with the same seed and wind.
             let reference = if !adaptive && alpha_d == 1.0 && fault.is_none() {
@@ -160,9 +175,16 @@ fn run(cli: Cli) -> Result<()> {
                     fault: None,
                     ..spec
                 };
-                fly(&spec, &base, RunnerOptions { record_hz: 0.0 })
-                    .context("reference flight")?
-                    .metrics
+                fly(
+                    &spec,
+                    &base,
+                    RunnerOptions {
+                        record_hz: 0.0,
+                        exchange,
+                    },
+                )
+                .context("reference flight")?
+                .metrics
             };
             metrics.normalise(&reference);
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -183,6 +205,7 @@ fn run(cli: Cli) -> Result<()> {
             jobs,
             seed,
             params,
+            exchange,
         } => {
             let base = load_params(params.as_deref())?;
             let jobs = jobs
@@ -192,7 +215,7 @@ fn run(cli: Cli) -> Result<()> {
                         .unwrap_or(1)
                 })
                 .max(1);
-            let results = sweep::run(&base, seed, jobs)?;
+            let results = sweep::run(&base, seed, jobs, exchange)?;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             report::write_json(&out.join("results.json"), &results.runs)?;
             report::write_sweep_report(&out, &results, &base)?;

@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use plant_sim::{Channel, Fault, FaultKind};
 
 use crate::error::GatewayError;
-use crate::lockstep::{FlightResult, RunnerOptions, fly};
+use crate::lockstep::{Exchange, FlightResult, RunnerOptions, fly};
 use crate::metrics::RunMetrics;
 use crate::scenario::RunSpec;
 
@@ -65,8 +65,13 @@ pub struct SweepResults {
 }
 
 /// Flies the matrix on `jobs` threads with a progress bar.
-pub fn run(base: &AutopilotParams, seed: u64, jobs: usize) -> Result<SweepResults, GatewayError> {
-    run_specs(base, matrix(seed), jobs, true)
+pub fn run(
+    base: &AutopilotParams,
+    seed: u64,
+    jobs: usize,
+    exchange: Exchange,
+) -> Result<SweepResults, GatewayError> {
+    run_specs(base, matrix(seed), jobs, true, exchange)
 }
 
 /// Flies `specs` (the first must be the healthy nominal) on `jobs` threads.
@@ -75,6 +80,7 @@ pub fn run_specs(
     specs: Vec<RunSpec>,
     jobs: usize,
     progress: bool,
+    exchange: Exchange,
 ) -> Result<SweepResults, GatewayError> {
     let t0 = Instant::now();
     let bar = if progress {
@@ -96,7 +102,14 @@ pub fn run_specs(
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(spec) = specs.get(i) else { break };
-                    let r = fly(spec, base, RunnerOptions::default());
+                    let r = fly(
+                        spec,
+                        base,
+                        RunnerOptions {
+                            exchange,
+                            ..RunnerOptions::default()
+                        },
+                    );
                     bar.set_message(spec.label());
                     bar.inc(1);
                     if let Ok(mut g) = slots.lock() {

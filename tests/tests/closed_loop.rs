@@ -12,7 +12,13 @@ use gateway::sweep;
 fn runs() -> &'static [RunMetrics] {
     static RUNS: OnceLock<Vec<RunMetrics>> = OnceLock::new();
     RUNS.get_or_init(|| {
-        match sweep::run_specs(&AutopilotParams::default(), sweep::matrix(1), 2, false) {
+        match sweep::run_specs(
+            &AutopilotParams::default(),
+            sweep::matrix(1),
+            2,
+            false,
+            gateway::lockstep::Exchange::Frames,
+        ) {
             Ok(r) => r.runs,
             Err(e) => panic!("sweep failed: {e}"),
         }
@@ -121,7 +127,10 @@ fn flights_are_deterministic_for_a_seed() {
         ..gateway::scenario::RunSpec::nominal(7)
     };
     let base = AutopilotParams::default();
-    let opts = gateway::lockstep::RunnerOptions { record_hz: 0.0 };
+    let opts = gateway::lockstep::RunnerOptions {
+        record_hz: 0.0,
+        ..Default::default()
+    };
     let a = gateway::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
     let b = gateway::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
     match (a, b) {

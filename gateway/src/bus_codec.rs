@@ -207,6 +207,31 @@ impl BusCodec {
             .map(|(f, _)| f)
     }
 
+    /// Encodes message `i` from raw physical signal values (for messages
+    /// outside the bus map, such as the status frames), advancing its
+    /// alive counter.
+    pub fn encode_values(&mut self, i: usize, values: &[f64]) -> Option<Frame> {
+        let m = self.db.messages.get(i)?;
+        let mr = self.msgs.get_mut(i)?;
+        let counter = mr.tx_counter;
+        mr.tx_counter = next_counter(counter);
+        m.encode(values, counter, self.variant).ok().map(|(f, _)| f)
+    }
+
+    /// Decodes message `i` of a frame that `receive` reported as
+    /// [`RxOutcome::Ignored`] or accepted, into `out` (physical values);
+    /// E2E-checked. Returns whether the frame was valid.
+    pub fn decode_values(&mut self, rx: &RxFrame, out: &mut [f64]) -> Option<usize> {
+        let f = &rx.frame;
+        let i = self.db.index_of_id(f.id, f.extended)?;
+        let m = &self.db.messages[i];
+        m.decode(f.payload(), out).ok()?;
+        match m.e2e_fields(f.payload(), self.variant) {
+            Some((_, true)) | None => Some(i),
+            Some((_, false)) => None,
+        }
+    }
+
     /// Forgets every receive sequence (after a restart of the peer).
     pub fn reset_sequences(&mut self) {
         for m in &mut self.msgs {

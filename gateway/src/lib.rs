@@ -17,4 +17,5 @@ pub mod dbc_tool;
 pub mod plant_node;
 pub mod plots;
 pub mod report;
+pub mod supervisor;
 pub mod sweep;

@@ -27,6 +27,17 @@ pub struct PlantNode {
     tx: Vec<TxSlot>,
     tick: u64,
     cmd: SurfaceCommands,
+    armed: bool,
+    require_arm: bool,
+    status: Option<(usize, [usize; 5])>,
+    scratch: Vec<f64>,
+}
+
+fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
+    plant_sim::Channel::ALL
+        .iter()
+        .enumerate()
+        .fold(0u8, |m, (i, c)| m | (u8::from(a.on_channel(*c)) << i))
 }
 
 fn servo_of(c: Channel) -> Option<usize> {
@@ -72,6 +83,33 @@ impl PlantNode {
                 phase,
             });
         }
+        let status = codec
+            .database()
+            .index_of_name("PLANT_STATUS")
+            .and_then(|m| {
+                let msg = &codec.database().messages[m];
+                let mut idx = [0usize; 5];
+                for (k, n) in [
+                    "PS_SimTime",
+                    "PS_ActiveFaults",
+                    "PS_Crashed",
+                    "PS_OnGround",
+                    "PS_Standby",
+                ]
+                .iter()
+                .enumerate()
+                {
+                    idx[k] = msg.signal_index(n)?;
+                }
+                Some((m, idx))
+            });
+        let longest = codec
+            .database()
+            .messages
+            .iter()
+            .map(|m| m.signals.len())
+            .max()
+            .unwrap_or(0);
         Self {
             plant,
             codec,
@@ -80,7 +118,22 @@ impl PlantNode {
             tx,
             tick: 0,
             cmd: SurfaceCommands::default(),
+            armed: false,
+            require_arm: true,
+            status,
+            scratch: vec![0.0; longest],
         }
+    }
+
+    /// Whether the plant waits for an armed ESC command before it starts
+    /// (the catapult fires on arming). Default true.
+    pub fn set_require_arm(&mut self, on: bool) {
+        self.require_arm = on;
+    }
+
+    /// Whether the gateway has armed the plant.
+    pub fn armed(&self) -> bool {
+        self.armed
     }
 
     /// The plant.
@@ -116,10 +169,34 @@ impl PlantNode {
                 rudder: r.get(Channel::CmdRudder),
                 throttle: r.get(Channel::CmdThrottle),
             };
-            self.plant.set_commands(&self.cmd);
+            if r.get(Channel::CmdEscArm) > 0.5 {
+                self.armed = true;
+            }
+            if self.armed || !self.require_arm {
+                self.plant.set_commands(&self.cmd);
+            }
         }
-        self.plant.step();
+        if self.armed || !self.require_arm {
+            self.plant.step();
+        }
         self.publish(port, now);
+        if let Some((m, idx)) = self.status
+            && self.tick.is_multiple_of(100)
+        {
+            let st = *self.plant.status();
+            let v = &mut self.scratch;
+            v.iter_mut().for_each(|x| *x = 0.0);
+            v[idx[0]] = self.plant.time();
+            v[idx[1]] = f64::from(
+                (st.active_faults.bits.count_ones() > 0) as u8 * faults_mask(&st.active_faults),
+            );
+            v[idx[2]] = f64::from(u8::from(st.crash.is_some()));
+            v[idx[3]] = f64::from(u8::from(st.on_ground));
+            v[idx[4]] = f64::from(st.standby);
+            if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+                port.send(&f, now);
+            }
+        }
         self.tick += 1;
     }
 

@@ -10,12 +10,15 @@ pub mod metrics;
 pub mod scenario;
 
 pub use error::GatewayError;
+pub mod bench;
 pub mod bus_codec;
 pub mod can_bus;
 pub mod control_path;
 pub mod dbc_tool;
 pub mod plant_node;
 pub mod plots;
+pub mod realtime;
 pub mod report;
+pub mod socketcan_port;
 pub mod supervisor;
 pub mod sweep;

@@ -71,6 +71,69 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = Exchange::Frames)]
         exchange: Exchange,
     },
+    /// Run the autopilot as the real-time CAN gateway (SCHED_FIFO thread, absolute deadlines).
+    Gateway {
+        /// CAN interface (e.g. vcan0, can0).
+        #[arg(long)]
+        can: String,
+        /// Autopilot parameter file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Degradation factor α_d.
+        #[arg(long, default_value_t = 1.0)]
+        alpha_d: f64,
+        /// Enable RCAC.
+        #[arg(long)]
+        adaptive: bool,
+        /// Loiter time in seconds (the paper's 60; shorter for bench tests).
+        #[arg(long, default_value_t = 60.0)]
+        loiter_seconds: f64,
+        /// Control rate (Hz).
+        #[arg(long, default_value_t = 250.0)]
+        rate: f64,
+        /// SCHED_FIFO priority of the control thread (1..99).
+        #[arg(long, default_value_t = 80)]
+        priority: i32,
+        /// Pin the control thread to this CPU.
+        #[arg(long)]
+        cpu: Option<usize>,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 600.0)]
+        max_time: f64,
+        /// Give up if the actuator path is not live after this many seconds.
+        #[arg(long, default_value_t = 10.0)]
+        arm_timeout: f64,
+        /// Output directory (metrics.json, gateway.json, timeseries.csv).
+        #[arg(long, default_value = "out/gateway")]
+        out: PathBuf,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the DBC's rates).
+    Plant {
+        /// CAN interface.
+        #[arg(long)]
+        can: String,
+        /// Fault spec (repeatable), CHANNEL:KIND[:VALUE][@T]; more can be typed on stdin as `fault SPEC`.
+        #[arg(long)]
+        fault: Vec<String>,
+        /// Wind spec.
+        #[arg(long, default_value = "none")]
+        wind: String,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Stop after this many seconds.
+        #[arg(long, default_value_t = 600.0)]
+        duration: f64,
+        /// SCHED_FIFO priority (1..99).
+        #[arg(long, default_value_t = 70)]
+        priority: i32,
+        /// Do not read `fault SPEC` commands from standard input.
+        #[arg(long)]
+        no_stdin: bool,
+    },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
@@ -245,6 +308,117 @@ fn run(cli: Cli) -> Result<()> {
                 DbcCmd::Busload { bitrate } => {
                     print!("{}", gateway::dbc_tool::busload(&db, bitrate))
                 }
+            }
+            Ok(())
+        }
+        Cmd::Gateway {
+            can,
+            config,
+            alpha_d,
+            adaptive,
+            loiter_seconds,
+            rate,
+            priority,
+            cpu,
+            max_time,
+            arm_timeout,
+            out,
+            quiet,
+        } => {
+            if !(0.0..=1.0).contains(&alpha_d) {
+                bail!("--alpha-d must be within 0..1, got {alpha_d}");
+            }
+            if !(rate.is_finite() && (10.0..=2000.0).contains(&rate)) {
+                bail!("--rate must be within 10..2000 Hz, got {rate}");
+            }
+            let mut params = load_params(config.as_deref())?;
+            params.alpha_d = alpha_d;
+            params.adaptive.enabled = params.adaptive.enabled || adaptive;
+            gateway::bench::install_stop_handler();
+            let o = gateway::bench::GatewayOptions {
+                can,
+                params,
+                loiter_seconds,
+                rate_hz: rate,
+                priority,
+                cpu,
+                max_time,
+                arm_timeout,
+                out: out.clone(),
+                progress: !quiet,
+            };
+            let r = gateway::bench::run_gateway(&o).context("gateway")?;
+            for w in &r.rt.warnings {
+                eprintln!("warning: {w}");
+            }
+            println!("{}", gateway::report::metrics_line(&r.metrics));
+            println!(
+                "loop: wake p50 {:.0} µs p99 {:.0} µs max {:.0} µs; compute p50 {:.0} µs p99 {:.0} µs; overruns {}; telemetry dropped {}",
+                r.timing.wake.p50_us,
+                r.timing.wake.p99_us,
+                r.timing.wake.max_us,
+                r.timing.compute.p50_us,
+                r.timing.compute.p99_us,
+                r.timing.overruns,
+                r.telemetry_dropped
+            );
+            println!(
+                "bus: rx {} accepted {} unknown-id {} wrong-length {} e2e crc {} repeated {} wrong-sequence {} lost {}; failsafe entries {} recoveries {}; faulty surfaces {:04b}",
+                r.rx.frames,
+                r.rx.accepted,
+                r.rx.unknown_id,
+                r.rx.wrong_length,
+                r.rx.e2e.crc_error,
+                r.rx.e2e.repeated,
+                r.rx.e2e.wrong_sequence,
+                r.rx.e2e.lost_frames,
+                r.supervisor.failsafe_entries,
+                r.supervisor.recoveries,
+                r.supervisor.faulty
+            );
+            println!("{} — wrote {}", r.reason, out.display());
+            if !r.completed {
+                bail!("mission not completed: {}", r.reason);
+            }
+            Ok(())
+        }
+        Cmd::Plant {
+            can,
+            fault,
+            wind,
+            seed,
+            duration,
+            priority,
+            no_stdin,
+        } => {
+            let faults = fault
+                .iter()
+                .map(|f| f.parse::<Fault>())
+                .collect::<Result<Vec<_>, _>>()
+                .context("--fault")?;
+            let wind: WindConfig = wind.parse().context("--wind")?;
+            gateway::bench::install_stop_handler();
+            let o = gateway::bench::PlantOptions {
+                can,
+                faults,
+                wind,
+                seed,
+                duration,
+                priority,
+                stdin_commands: !no_stdin,
+            };
+            let r = gateway::bench::run_plant(&o).context("plant")?;
+            println!(
+                "plant: {} at sim time {:.1} s; commands rx {} accepted {} e2e errors {}; caught-up steps {}",
+                r.reason,
+                r.sim_time,
+                r.rx.frames,
+                r.rx.accepted,
+                r.rx.e2e.errors(),
+                r.caught_up
+            );
+            if r.crashed {
+                bail!("the aircraft crashed");
             }
             Ok(())
         }

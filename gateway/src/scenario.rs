@@ -26,6 +26,13 @@ pub const MISSION_ALTITUDE: f64 = 20.0;
 
 /// The paper's mission for the Aerosonde.
 pub fn paper_mission() -> Result<Mission, controller::ControllerError> {
+    paper_mission_with_loiter(60.0)
+}
+
+/// The paper's mission with another loiter time (shorter for bench tests).
+pub fn paper_mission_with_loiter(
+    loiter_seconds: f64,
+) -> Result<Mission, controller::ControllerError> {
     Mission::new(
         Ne::new(0.0, 0.0),
         CRUISE_AIRSPEED,
@@ -42,7 +49,7 @@ pub fn paper_mission() -> Result<Mission, controller::ControllerError> {
                 center: Ne::new(450.0, LOITER_RADIUS),
                 radius: LOITER_RADIUS,
                 direction: 1.0,
-                duration: 60.0,
+                duration: loiter_seconds,
                 altitude: MISSION_ALTITUDE,
             },
             Leg::Land {

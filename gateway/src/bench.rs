@@ -1,0 +1,431 @@
+//! The two real-time processes of the bench: `hil gateway` (the autopilot
+//! in a SCHED_FIFO thread on absolute deadlines, talking SocketCAN) and
+//! `hil plant` (the plant as CAN nodes at 1 kHz). Both run the same
+//! control path and plant node as the lockstep runner; only the clock and
+//! the transport differ.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use controller::{AutopilotParams, Ne, Telemetry};
+use plant_sim::{Fault, Plant, PlantConfig, WindConfig};
+use serde::Serialize;
+
+use crate::can_bus::CanPort;
+use crate::control_path::{ControlPath, PlantReport};
+use crate::error::GatewayError;
+use crate::lockstep::{Sample, bench_bus};
+use crate::metrics::{MetricAccumulator, RunMetrics};
+use crate::plant_node::PlantNode;
+use crate::realtime::{LoopReport, LoopStats, PeriodicTimer, RtSetup, setup_current_thread};
+use crate::scenario::{RunSpec, paper_mission_with_loiter};
+use crate::socketcan_port::{BusErrors, BusState, SocketCanPort, monotonic};
+use crate::supervisor::{SURFACE_NAMES, SupervisorState};
+
+/// Set by SIGINT/SIGTERM.
+pub static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Installs the SIGINT/SIGTERM handler that sets [`STOP`].
+pub fn install_stop_handler() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+fn io(what: &str, e: std::io::Error) -> GatewayError {
+    GatewayError::Output {
+        path: what.into(),
+        message: e.to_string(),
+    }
+}
+
+/// `hil gateway` options.
+#[derive(Debug, Clone)]
+pub struct GatewayOptions {
+    /// CAN interface.
+    pub can: String,
+    /// Autopilot parameters.
+    pub params: AutopilotParams,
+    /// Loiter time (s); the paper's 60, shorter for tests.
+    pub loiter_seconds: f64,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// SCHED_FIFO priority.
+    pub priority: i32,
+    /// CPU to pin the loop to.
+    pub cpu: Option<usize>,
+    /// Give up after this long (s).
+    pub max_time: f64,
+    /// Give up if not armed after this long (s).
+    pub arm_timeout: f64,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Print progress once a second.
+    pub progress: bool,
+}
+
+/// One control cycle, handed from the real-time thread to the logger.
+#[derive(Debug, Clone, Copy)]
+struct Record {
+    t: f64,
+    tel: Telemetry,
+    pos: Ne,
+    altitude: f64,
+    va: f64,
+    surfaces: [f64; 4],
+    sup: SupervisorState,
+    plant: PlantReport,
+    bus: BusState,
+}
+
+/// The end of a gateway run.
+#[derive(Debug, Clone, Serialize)]
+pub struct GatewayOutcome {
+    /// The mission landed and stopped.
+    pub completed: bool,
+    /// Why the run ended.
+    pub reason: String,
+    /// Metrics from the gateway's own measurements (no simulator truth).
+    pub metrics: RunMetrics,
+    /// Loop timing.
+    pub timing: LoopReport,
+    /// Real-time set-up.
+    pub rt: RtSetup,
+    /// Receive counters.
+    pub rx: crate::bus_codec::RxStats,
+    /// Transport counters.
+    pub tx: crate::can_bus::TransportStats,
+    /// SocketCAN error counters.
+    pub bus_errors: BusErrors,
+    /// Final supervisor state.
+    pub supervisor: SupervisorState,
+    /// Telemetry records dropped because the queue was full.
+    pub telemetry_dropped: u64,
+}
+
+/// Runs `hil gateway` until the mission ends, [`STOP`] is set or a limit
+/// is reached.
+pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
+    let (db, map) = bench_bus()?;
+    let mission = paper_mission_with_loiter(o.loiter_seconds)?;
+    let spec = RunSpec {
+        adaptive: o.params.adaptive.enabled,
+        alpha_d: o.params.alpha_d,
+        ..RunSpec::nominal(0)
+    };
+    let ap = controller::Autopilot::new(o.params, mission)?;
+    let ids: Vec<(u32, bool)> = db
+        .messages
+        .iter()
+        .filter(|m| m.transmitter.as_deref() != Some("GATEWAY"))
+        .map(|m| (m.id, m.extended))
+        .collect();
+    let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
+    let mut port = SocketCanPort::open(&o.can, &ids)
+        .map_err(|e| io(&format!("CAN interface {}", o.can), e))?;
+    let (mut prod, mut cons) = rtrb::RingBuffer::<Record>::new(8192);
+    let done = AtomicBool::new(false);
+    let opts = o.clone();
+    let (rt_result, log_result) = std::thread::scope(|s| {
+        let logger = s.spawn(|| {
+            let mut acc = MetricAccumulator::default();
+            let mut samples: Vec<Sample> = Vec::new();
+            let mut last_print = 0.0;
+            let mut k = 0u64;
+            loop {
+                let finished = done.load(Ordering::Acquire);
+                while let Ok(r) = cons.pop() {
+                    let path_error = paper_mission_with_loiter(opts.loiter_seconds).map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
+                    acc.add(&r.tel, r.tel.roll, r.tel.pitch, path_error);
+                    if k.is_multiple_of(5) {
+                        samples.push(Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error });
+                    }
+                    k += 1;
+                    if opts.progress && r.t - last_print >= 1.0 {
+                        last_print = r.t;
+                        eprintln!(
+                            "t={:6.1}s {:?} {:?} leg {} alt {:5.1} m bank {:5.1}° armed={} failsafe={:?} faulty={:04b} bus={:?} plant t={:.1}",
+                            r.t, r.tel.mode, r.tel.phase, r.tel.leg, r.altitude, r.tel.roll.to_degrees(), r.sup.armed, r.sup.failsafe, r.sup.faulty, r.bus, r.plant.sim_time
+                        );
+                    }
+                }
+                if finished {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            (acc, samples)
+        });
+        let rt = s.spawn(|| {
+            let setup = setup_current_thread(opts.priority, opts.cpu);
+            let period = 1.0 / opts.rate_hz;
+            let mut timer = PeriodicTimer::new(period);
+            let mut stats = LoopStats::default();
+            let t0 = monotonic();
+            let mut last = t0;
+            let mut dropped = 0u64;
+            let reason;
+            let mut completed = false;
+            loop {
+                let (latency, missed) = timer.wait();
+                let start = PeriodicTimer::now_ns();
+                let now = monotonic();
+                let dt = (now - last).clamp(0.002, 0.04);
+                last = now;
+                stats.wake.record(latency);
+                stats.overruns += missed;
+                ctl.set_loop_overruns(stats.overruns);
+                let act = ctl.step_bus(&mut port, now - t0, dt);
+                let sup = *ctl.supervisor();
+                let ap = ctl.autopilot();
+                let ch = ctl.channels();
+                use dbc::Channel::*;
+                let rec = Record {
+                    t: now - t0,
+                    tel: *ap.telemetry(),
+                    pos: Ne::new(ch.get(GnssNorth), ch.get(GnssEast)),
+                    altitude: ch.get(BaroAlt),
+                    va: ch.get(AirTas),
+                    surfaces: [
+                        ch.get(FbLeftAileronPos),
+                        ch.get(FbRightAileronPos),
+                        ch.get(FbElevatorPos),
+                        ch.get(FbRudderPos),
+                    ],
+                    sup,
+                    plant: *ctl.plant_report(),
+                    bus: port.bus_state(),
+                };
+                if prod.push(rec).is_err() {
+                    dropped += 1;
+                }
+                stats.compute.record(PeriodicTimer::now_ns() - start);
+                let _ = act;
+                if ap.mission_complete() {
+                    completed = true;
+                    reason = "mission complete: landed and stopped".to_string();
+                    break;
+                }
+                if ctl.plant_report().crashed {
+                    reason = "the plant reports a crash".to_string();
+                    break;
+                }
+                if !sup.armed && now - t0 > opts.arm_timeout {
+                    let missing: Vec<&str> = (0..4)
+                        .filter(|i| sup.missing_feedback & (1 << i) != 0)
+                        .map(|i| SURFACE_NAMES[i])
+                        .collect();
+                    reason = format!(
+                        "not armed after {:.0} s: no servo feedback from {}",
+                        opts.arm_timeout,
+                        missing.join(", ")
+                    );
+                    break;
+                }
+                if now - t0 > opts.max_time {
+                    reason = format!("gave up after {:.0} s", opts.max_time);
+                    break;
+                }
+                if STOP.load(Ordering::Relaxed) {
+                    reason = "stopped by signal".to_string();
+                    break;
+                }
+            }
+            done.store(true, Ordering::Release);
+            (
+                setup,
+                stats,
+                completed,
+                reason,
+                dropped,
+                *ctl.rx_stats(),
+                *ctl.supervisor(),
+                port.stats(),
+                *port.errors(),
+            )
+        });
+        (rt.join(), logger.join())
+    });
+    let (rt, stats, completed, reason, dropped, rx, sup, tx, bus_errors) =
+        rt_result.map_err(|_| GatewayError::Output {
+            path: "real-time thread".into(),
+            message: "panicked".into(),
+        })?;
+    let (acc, samples) = log_result.map_err(|_| GatewayError::Output {
+        path: "logger thread".into(),
+        message: "panicked".into(),
+    })?;
+    let metrics = acc.finish(
+        &spec,
+        completed,
+        None,
+        samples.last().map(|s| s.t).unwrap_or(0.0),
+    );
+    std::fs::create_dir_all(&o.out).map_err(|e| io(&o.out.display().to_string(), e))?;
+    crate::report::write_timeseries(&o.out.join("timeseries.csv"), &samples)?;
+    let outcome = GatewayOutcome {
+        completed,
+        reason,
+        metrics,
+        timing: stats.report(),
+        rt,
+        rx,
+        tx,
+        bus_errors,
+        supervisor: sup,
+        telemetry_dropped: dropped,
+    };
+    crate::report::write_json(&o.out.join("metrics.json"), &outcome.metrics)?;
+    crate::report::write_json(&o.out.join("gateway.json"), &outcome)?;
+    Ok(outcome)
+}
+
+/// `hil plant` options.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// CAN interface.
+    pub can: String,
+    /// Faults at start or at a time.
+    pub faults: Vec<Fault>,
+    /// Wind.
+    pub wind: WindConfig,
+    /// Seed.
+    pub seed: u64,
+    /// Stop after this long (s of wall time).
+    pub duration: f64,
+    /// SCHED_FIFO priority.
+    pub priority: i32,
+    /// Read `fault SPEC` lines from standard input while running.
+    pub stdin_commands: bool,
+}
+
+/// The end of a plant run.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlantOutcome {
+    /// Why it ended.
+    pub reason: String,
+    /// Sim time reached (s).
+    pub sim_time: f64,
+    /// Crashed.
+    pub crashed: bool,
+    /// Landed and stopped.
+    pub landed: bool,
+    /// Physics steps that had to be caught up after late wake-ups.
+    pub caught_up: u64,
+    /// Receive counters.
+    pub rx: crate::bus_codec::RxStats,
+    /// Real-time set-up.
+    pub rt: RtSetup,
+}
+
+/// Runs `hil plant` until the aircraft has landed and stopped, crashed,
+/// [`STOP`] is set or `duration` has passed.
+pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
+    let (db, map) = bench_bus()?;
+    let mut cfg = PlantConfig::aerosonde(o.seed);
+    cfg.wind = o.wind;
+    cfg.faults = o.faults.clone();
+    let plant = Plant::new(cfg)?;
+    let ids: Vec<(u32, bool)> = db
+        .messages
+        .iter()
+        .filter(|m| m.transmitter.as_deref() == Some("GATEWAY"))
+        .map(|m| (m.id, m.extended))
+        .collect();
+    let mut node = PlantNode::new(plant, db, &map);
+    let mut port = SocketCanPort::open(&o.can, &ids)
+        .map_err(|e| io(&format!("CAN interface {}", o.can), e))?;
+    let (mut fprod, mut fcons) = rtrb::RingBuffer::<Fault>::new(16);
+    if o.stdin_commands {
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            while std::io::stdin()
+                .read_line(&mut line)
+                .map(|n| n > 0)
+                .unwrap_or(false)
+            {
+                let l = line.trim();
+                if let Some(spec) = l.strip_prefix("fault ") {
+                    match spec.parse::<Fault>() {
+                        Ok(f) => {
+                            if fprod.push(f).is_ok() {
+                                eprintln!("plant: fault {f} queued");
+                            }
+                        }
+                        Err(e) => eprintln!("plant: {e}"),
+                    }
+                } else if !l.is_empty() {
+                    eprintln!(
+                        "plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T])"
+                    );
+                }
+                line.clear();
+            }
+        });
+    }
+    let rt = setup_current_thread(o.priority, None);
+    for w in &rt.warnings {
+        eprintln!("plant: warning: {w}");
+    }
+    let dt = node.plant().dt();
+    let mut timer = PeriodicTimer::new(dt);
+    let start = monotonic();
+    let mut caught_up = 0u64;
+    let mut stopped_since: Option<f64> = None;
+    let reason = loop {
+        let (_, missed) = timer.wait();
+        while let Ok(f) = fcons.pop() {
+            if let Err(e) = node.plant_mut().inject(f) {
+                eprintln!("plant: {e}");
+            }
+        }
+        let n = 1 + missed.min(50);
+        caught_up += n - 1;
+        for _ in 0..n {
+            node.tick(&mut port);
+        }
+        let st = *node.plant().status();
+        let now = monotonic() - start;
+        if st.crash.is_some() {
+            // keep reporting the crash for a moment so the gateway sees it
+            if stopped_since.is_none() {
+                stopped_since = Some(now);
+            }
+            if now - stopped_since.unwrap_or(now) > 0.5 {
+                break format!("crashed: {:?}", st.crash);
+            }
+            continue;
+        }
+        let v = node.plant().truth().vel;
+        let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        if st.on_ground && st.has_flown && node.plant().time() > 5.0 && speed < 0.5 {
+            let since = *stopped_since.get_or_insert(now);
+            if now - since > 2.0 {
+                break "landed and stopped".to_string();
+            }
+        }
+        if now > o.duration {
+            break format!("duration of {:.0} s reached", o.duration);
+        }
+        if STOP.load(Ordering::Relaxed) {
+            break "stopped by signal".to_string();
+        }
+    };
+    let st = *node.plant().status();
+    Ok(PlantOutcome {
+        reason,
+        sim_time: node.plant().time(),
+        crashed: st.crash.is_some(),
+        landed: st.on_ground && st.crash.is_none() && st.has_flown,
+        caught_up,
+        rx: *node.rx_stats(),
+        rt,
+    })
+}

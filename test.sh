@@ -1,7 +1,30 @@
 #!/usr/bin/env bash
 # The single entry point for every test of the project (what CI runs).
-# Unit, property and closed-loop tests run with cargo-nextest; the test
-# profile is optimised (see Cargo.toml) so the lockstep flights stay fast.
+#  1. unit, property, no-allocation and closed-loop tests with cargo-nextest
+#     (the test profile is optimised, see Cargo.toml);
+#  2. the vcan suite (tests/tests/vcan.rs): real `hil plant` and
+#     `hil gateway` processes over SocketCAN. It runs natively where vcan0
+#     exists, and otherwise inside a QEMU guest booted from Debian's kernel
+#     (scripts/vcan-guest.sh; needs qemu-system-x86, cpio, busybox-static).
 set -euo pipefail
 cd "$(dirname "$0")"
-cargo nextest run --workspace --no-fail-fast "$@"
+cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
+
+echo "building the vcan suite (release)…"
+cargo build --release -p gateway --bin hil
+test_bin=$(cargo test --release -p tests --test vcan --no-run --message-format=json 2>/dev/null |
+  python3 -c 'import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("executable") and m.get("target", {}).get("name") == "vcan":
+        print(m["executable"])')
+[ -n "$test_bin" ] || { echo "could not build the vcan suite" >&2; exit 1; }
+if [ -e /sys/class/net/vcan0 ]; then
+  echo "vcan0 exists: running the vcan suite natively"
+  HIL_BIN=target/release/hil VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 | tee target/vcan-native.log
+  n=$(grep -c '^test vcan_.* \.\.\. ' target/vcan-native.log || true)
+  echo "vcan suite: $n tests ran natively on vcan0"
+else
+  echo "no vcan0 on this host: running the vcan suite inside a QEMU guest"
+  scripts/vcan-guest.sh target/release/hil "$test_bin"
+fi

@@ -182,7 +182,8 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 stats.wake.record(latency);
                 stats.overruns += missed;
                 ctl.set_loop_overruns(stats.overruns);
-                let act = ctl.step_bus(&mut port, now - t0, dt);
+                // one clock: received frames are stamped with CLOCK_MONOTONIC too
+                let act = ctl.step_bus(&mut port, now, dt);
                 let sup = *ctl.supervisor();
                 let ap = ctl.autopilot();
                 let ch = ctl.channels();

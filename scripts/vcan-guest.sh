@@ -1,0 +1,78 @@
+#!/usr/bin/env bash
+# Runs the vcan test suite inside a QEMU guest booted from Debian's own
+# kernel package, for hosts whose kernel has no SocketCAN.
+#   scripts/vcan-guest.sh HIL_BIN VCAN_TEST_BIN
+# Needs qemu-system-x86_64, cpio, busybox (static), iproute2 and apt-get
+# download access to Debian's archive (for the kernel package). Prints the
+# guest's test output and a summary line; exits with the suite's status.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+hil_bin=$(readlink -f "$1")
+test_bin=$(readlink -f "$2")
+work=${VCAN_GUEST_DIR:-$root/target/vcan-guest}
+mkdir -p "$work"
+cd "$work"
+
+for t in qemu-system-x86_64 cpio busybox ldd; do
+  command -v "$t" >/dev/null || { echo "vcan-guest: $t is missing (apt-get install qemu-system-x86 cpio busybox-static)" >&2; exit 2; }
+done
+
+# 1. The kernel: exactly the package linux-image-amd64 depends on.
+pkg=$(apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/ {print $2; exit}')
+[ -n "$pkg" ] || { echo "vcan-guest: cannot resolve linux-image-amd64 (run apt-get update)" >&2; exit 2; }
+if [ ! -d "kernel-$pkg" ]; then
+  ls "${pkg}"_*.deb >/dev/null 2>&1 || apt-get download "$pkg" 2>&1 | grep -v '^W: Download is performed unsandboxed' || true
+  deb=$(ls "${pkg}"_*.deb | head -n1)
+  rm -rf "kernel-$pkg.tmp" && dpkg -x "$deb" "kernel-$pkg.tmp" && mv "kernel-$pkg.tmp" "kernel-$pkg"
+fi
+vmlinuz=$(ls "kernel-$pkg"/boot/vmlinuz-* | head -n1)
+moddir=$(ls -d "kernel-$pkg"/lib/modules/* | head -n1)
+
+# 2. The initramfs: busybox, the CAN modules, iproute2's ip, the binaries and their libraries.
+rm -rf initramfs && mkdir -p initramfs/{bin,sbin,proc,sys,dev,tmp,modules,etc}
+cp "$(command -v busybox)" initramfs/bin/busybox
+for a in sh mount mkdir cat echo sleep insmod ls dmesg; do ln -sf busybox "initramfs/bin/$a"; done
+copy_with_libs() { # SRC DEST
+  cp "$1" "initramfs$2"
+  ldd "$1" 2>/dev/null | awk '{for (i = 1; i <= NF; i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
+    mkdir -p "initramfs$(dirname "$lib")"
+    cp -L "$lib" "initramfs$lib"
+  done
+}
+copy_with_libs "$(command -v ip)" /sbin/ip
+copy_with_libs "$hil_bin" /bin/hil
+copy_with_libs "$test_bin" /bin/vcan-tests
+for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
+  src="$moddir/kernel/$m"
+  if [ -f "$src" ]; then cp "$src" initramfs/modules/
+  elif [ -f "$src.xz" ]; then xz -dc "$src.xz" > "initramfs/modules/$(basename "$m")"
+  else echo "vcan-guest: module $m not found in $pkg" >&2; exit 2; fi
+done
+cat > initramfs/init <<'INIT'
+#!/bin/sh
+mount -t proc proc /proc
+mount -t sysfs sys /sys
+mount -t devtmpfs dev /dev
+mount -t tmpfs tmp /tmp
+for m in can can-raw can-dev vcan; do insmod /modules/$m.ko || echo "VCAN-GUEST: insmod $m failed"; done
+ip link set up lo
+ip link add dev vcan0 type vcan
+ip link set dev vcan0 up
+echo "VCAN-GUEST: kernel $(cat /proc/version | cut -d' ' -f3), vcan0 $(cat /sys/class/net/vcan0/operstate 2>/dev/null)"
+HIL_BIN=/bin/hil VCAN_IFACE=vcan0 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1
+echo "VCAN-GUEST-EXIT: $?"
+echo o > /proc/sysrq-trigger
+sleep 5
+INIT
+chmod +x initramfs/init
+(cd initramfs && find . | cpio -o -H newc --quiet | gzip -1) > initrd.gz
+
+# 3. Boot (TCG: KVM hangs in the firmware on these hosts).
+echo "vcan-guest: booting $pkg under QEMU (TCG) with $(du -h initrd.gz | cut -f1) of initramfs"
+timeout "${VCAN_GUEST_TIMEOUT:-1500}" qemu-system-x86_64 -accel tcg -m 2048 -smp 2 -nographic -no-reboot \
+  -kernel "$vmlinuz" -initrd initrd.gz -append "console=ttyS0 quiet panic=-1" < /dev/null | tee console.log | grep -v '^\s*$' || true
+status=$(grep -a 'VCAN-GUEST-EXIT:' console.log | tail -n1 | awk '{print $2}' | tr -d '\r')
+summary=$(grep -a '^test result:' console.log | tail -n1 | tr -d '\r')
+ran=$(grep -ac '^test vcan_.* \.\.\. ' console.log || true)
+echo "vcan suite: $ran tests ran inside a QEMU guest (kernel $pkg): ${summary:-no result}"
+[ "${status:-1}" = "0" ]

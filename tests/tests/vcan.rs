@@ -1,0 +1,388 @@
+//! The vcan suite: real `hil plant` and `hil gateway` processes over a real
+//! SocketCAN interface. Needs an interface that exists and is up
+//! (`VCAN_IFACE`, default `vcan0`) and the `hil` binary (`HIL_BIN`).
+//! `./test.sh` runs this binary natively where vcan0 exists and inside a
+//! QEMU guest otherwise (scripts/vcan-guest.sh); plain `cargo nextest`
+//! excludes it.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use dbc::{Crc8Variant, Frame, bench_database};
+use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, StandardId};
+
+fn iface() -> String {
+    std::env::var("VCAN_IFACE").unwrap_or_else(|_| "vcan0".into())
+}
+
+fn hil() -> PathBuf {
+    match std::env::var("HIL_BIN") {
+        Ok(p) => PathBuf::from(p),
+        Err(_) => panic!("set HIL_BIN to the hil binary (./test.sh does)"),
+    }
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hil-vcan-{name}-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&d);
+    d
+}
+
+struct Proc {
+    child: Child,
+    lines: Arc<Mutex<Vec<(Instant, String)>>>,
+}
+
+impl Proc {
+    fn spawn(args: &[&str], stdin: bool) -> Proc {
+        let mut cmd = Command::new(hil());
+        cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+        cmd.stdin(if stdin { Stdio::piped() } else { Stdio::null() });
+        let mut child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {:?} {args:?}: {e}", hil()));
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        for r in [
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            let l = lines.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(r).lines().map_while(Result::ok) {
+                    if let Ok(mut g) = l.lock() {
+                        g.push((Instant::now(), line));
+                    }
+                }
+            });
+        }
+        Proc { child, lines }
+    }
+
+    fn wait(&mut self, limit: Duration) -> Option<i32> {
+        let t0 = Instant::now();
+        while t0.elapsed() < limit {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s.code().unwrap_or(-1));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    fn terminate(&mut self) -> Option<i32> {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let r = self.wait(Duration::from_secs(10));
+        if r.is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        r
+    }
+
+    fn output(&self) -> String {
+        self.lines
+            .lock()
+            .map(|g| {
+                g.iter()
+                    .map(|(_, l)| l.as_str())
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            })
+            .unwrap_or_default()
+    }
+
+    fn send_line(&mut self, s: &str) {
+        if let Some(i) = self.child.stdin.as_mut() {
+            let _ = writeln!(i, "{s}");
+            let _ = i.flush();
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn gateway(out: &PathBuf, extra: &[&str]) -> Proc {
+    let i = iface();
+    let mut a = vec![
+        "gateway",
+        "--can",
+        &i,
+        "--out",
+        out.to_str().unwrap_or("/tmp"),
+        "--loiter-seconds",
+        "5",
+        "--max-time",
+        "240",
+    ];
+    a.extend_from_slice(extra);
+    Proc::spawn(&a, false)
+}
+
+fn plant(extra: &[&str], stdin: bool) -> Proc {
+    let i = iface();
+    let mut a: Vec<&str> = vec!["plant", "--can", &i, "--duration", "300"];
+    a.extend_from_slice(extra);
+    if !stdin {
+        a.push("--no-stdin");
+    }
+    Proc::spawn(&a, stdin)
+}
+
+fn json(path: &PathBuf) -> serde_json::Value {
+    let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&s).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Captures frames on the interface from a socket of our own.
+fn capture(limit: Duration) -> Vec<(Instant, Frame)> {
+    let s = CanSocket::open(&iface()).unwrap_or_else(|e| panic!("open {}: {e}", iface()));
+    let _ = s.set_read_timeout(Duration::from_millis(50));
+    let t0 = Instant::now();
+    let mut v = Vec::new();
+    while t0.elapsed() < limit {
+        if let Ok(CanFrame::Data(d)) = s.read_frame() {
+            v.push((
+                Instant::now(),
+                Frame::new(d.raw_id(), d.is_extended(), d.data()),
+            ));
+        }
+    }
+    v
+}
+
+fn send_raw(s: &CanSocket, id: u16, data: &[u8]) {
+    if let Some(sid) = StandardId::new(id)
+        && let Some(f) = CanFrame::new(sid, data)
+    {
+        let _ = s.write_frame(&f);
+    }
+}
+
+#[test]
+fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
+    let out = out_dir("mission");
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &["--adaptive"]);
+    let code = g.wait(Duration::from_secs(260));
+    p.terminate();
+    assert_eq!(
+        code,
+        Some(0),
+        "gateway output:\n{}\nplant output:\n{}",
+        g.output(),
+        p.output()
+    );
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true);
+    let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
+    assert!(j < 6.0, "J_traj {j} m (gateway-measured)");
+    let phi = m["J_phi"].as_f64().unwrap_or(f64::NAN);
+    assert!(phi < 0.15, "J_phi {phi} rad");
+    let gw = json(&out.join("gateway.json"));
+    assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
+}
+
+#[test]
+fn vcan_frames_on_the_wire_decode_with_the_dbc() {
+    let db = bench_database().expect("bench db");
+    let mut p = plant(&[], false);
+    std::thread::sleep(Duration::from_millis(300));
+    let frames = capture(Duration::from_secs(2));
+    p.terminate();
+    assert!(frames.len() > 200, "only {} frames in 2 s", frames.len());
+    let mut imu = 0;
+    for (_, f) in &frames {
+        let (m, values) = db.decode_frame(f).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(
+            values.iter().all(|v| v.is_finite()),
+            "{}: {values:?}",
+            m.name
+        );
+        let (_, crc_ok) = m
+            .e2e_fields(f.payload(), Crc8Variant::SaeJ1850)
+            .expect("e2e message");
+        assert!(crc_ok, "{} {f}: bad CRC", m.name);
+        if m.name == "IMU_RATES" {
+            imu += 1;
+        }
+    }
+    // 250 Hz nominal; the guest's timers are coarse, so only a loose bound
+    assert!(imu > 100, "IMU_RATES frames in 2 s: {imu}");
+    for name in [
+        "ATTITUDE",
+        "AIR_DATA",
+        "GNSS_POS",
+        "SERVO_FB_LA",
+        "PLANT_STATUS",
+    ] {
+        let id = db.by_name(name).map(|m| m.id).unwrap_or(0);
+        assert!(
+            frames.iter().any(|(_, f)| f.id == id),
+            "no {name} on the wire"
+        );
+    }
+}
+
+#[test]
+fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
+    let out = out_dir("badinput");
+    let db = bench_database().expect("bench db");
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &[]);
+    std::thread::sleep(Duration::from_secs(4));
+    let s = CanSocket::open(&iface()).expect("socket");
+    let _ = s.set_nonblocking(true);
+    let imu = db.by_name("IMU_RATES").expect("IMU_RATES");
+    // wrong DLC
+    for _ in 0..20 {
+        send_raw(&s, imu.id as u16, &[1, 2, 3]);
+    }
+    // bad CRC: a valid frame with one bit flipped
+    let (mut f, _) = imu
+        .encode(&[0.0, 0.0, 0.0, 0.0, 0.0], 3, Crc8Variant::SaeJ1850)
+        .expect("encode");
+    f.data[5] ^= 0x40;
+    for _ in 0..20 {
+        send_raw(&s, f.id as u16, f.payload());
+    }
+    // stale counter: the same valid frame repeated
+    let (f, _) = imu
+        .encode(&[0.0, 0.0, 0.0, 0.0, 0.0], 9, Crc8Variant::SaeJ1850)
+        .expect("encode");
+    for _ in 0..20 {
+        send_raw(&s, f.id as u16, f.payload());
+    }
+    // unknown IDs and a flood of 10 000 junk frames/s for 2 s
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    while t0.elapsed() < Duration::from_secs(2) {
+        for k in 0..10u16 {
+            send_raw(&s, 0x600 + k, &[0xAA; 8]);
+            n += 1;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        g.child.try_wait().map(|s| s.is_none()).unwrap_or(false),
+        "the gateway died:\n{}",
+        g.output()
+    );
+    g.terminate();
+    p.terminate();
+    let gw = json(&out.join("gateway.json"));
+    let rx = &gw["rx"];
+    assert!(rx["wrong_length"].as_u64().unwrap_or(0) >= 1, "{rx}");
+    assert!(rx["e2e"]["crc_error"].as_u64().unwrap_or(0) >= 1, "{rx}");
+    assert!(
+        rx["e2e"]["repeated"].as_u64().unwrap_or(0)
+            + rx["e2e"]["wrong_sequence"].as_u64().unwrap_or(0)
+            >= 1,
+        "{rx}"
+    );
+    // the kernel filter keeps unknown IDs away from the gateway socket; the
+    // flood must not have stopped the loop
+    assert!(
+        gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 500,
+        "{}",
+        gw["timing"]
+    );
+    assert!(n > 5000, "flood sent {n} frames");
+}
+
+#[test]
+fn vcan_plant_killed_gives_failsafe_and_restart_recovers() {
+    let out = out_dir("kill");
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &[]);
+    std::thread::sleep(Duration::from_secs(6));
+    let _ = p.child.kill();
+    let _ = p.child.wait();
+    std::thread::sleep(Duration::from_secs(2));
+    let mut p2 = plant(&[], false);
+    std::thread::sleep(Duration::from_secs(4));
+    g.terminate();
+    p2.terminate();
+    let gw = json(&out.join("gateway.json"));
+    let sup = &gw["supervisor"];
+    assert!(
+        sup["failsafe_entries"].as_u64().unwrap_or(0) >= 1,
+        "{sup}\n{}",
+        g.output()
+    );
+    assert!(
+        sup["recoveries"].as_u64().unwrap_or(0) >= 1,
+        "{sup}\n{}",
+        g.output()
+    );
+    assert!(
+        g.output().contains("Failsafe")
+            || g.output().contains("sensor_timeout")
+            || g.output().contains("SensorTimeout"),
+        "{}",
+        g.output()
+    );
+}
+
+#[test]
+fn vcan_stuck_aileron_is_flagged_within_one_second() {
+    let out = out_dir("stuck");
+    let db = bench_database().expect("bench db");
+    let gw_status = db.by_name("GW_STATUS").expect("GW_STATUS").clone();
+    let ps = db.by_name("PLANT_STATUS").expect("PLANT_STATUS").clone();
+    let mut p = plant(&[], true);
+    let mut g = gateway(&out, &[]);
+    std::thread::sleep(Duration::from_secs(8));
+    let listener = std::thread::spawn(capture_for_stuck);
+    std::thread::sleep(Duration::from_millis(300));
+    p.send_line("fault left_aileron:stuck:10");
+    let frames = listener.join().unwrap_or_default();
+    g.terminate();
+    p.terminate();
+    let first = |m: &dbc::Message, sig: &str| -> Option<Instant> {
+        let i = m.signal_index(sig)?;
+        frames.iter().find_map(|(t, f)| {
+            if f.id != m.id {
+                return None;
+            }
+            let mut v = vec![0.0; m.signals.len()];
+            m.decode(f.payload(), &mut v).ok()?;
+            (v[i] as u32 & 1 == 1).then_some(*t)
+        })
+    };
+    let injected = first(&ps, "PS_ActiveFaults")
+        .unwrap_or_else(|| panic!("the plant never reported the fault\n{}", p.output()));
+    let flagged = first(&gw_status, "GW_FaultySurfaces")
+        .unwrap_or_else(|| panic!("the gateway never flagged the left aileron\n{}", g.output()));
+    let dt = flagged.saturating_duration_since(injected);
+    // status frames are 10 Hz: allow their 0.1 s period on top of the 1 s
+    assert!(
+        dt < Duration::from_millis(1100),
+        "flagged {dt:?} after the plant reported the fault"
+    );
+    let _ = out;
+}
+
+fn capture_for_stuck() -> Vec<(Instant, Frame)> {
+    capture(Duration::from_secs(4))
+}

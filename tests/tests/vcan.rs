@@ -121,7 +121,7 @@ impl Drop for Proc {
     }
 }
 
-fn gateway(out: &PathBuf, extra: &[&str]) -> Proc {
+fn gateway(out: &std::path::Path, extra: &[&str]) -> Proc {
     let i = iface();
     let mut a = vec![
         "gateway",
@@ -148,7 +148,7 @@ fn plant(extra: &[&str], stdin: bool) -> Proc {
     Proc::spawn(&a, stdin)
 }
 
-fn json(path: &PathBuf) -> serde_json::Value {
+fn json(path: &std::path::Path) -> serde_json::Value {
     let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&s).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

@@ -194,10 +194,28 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     );
     let m = json(&out.join("metrics.json"));
     assert_eq!(m["completed"], true);
+    // Bounds on the gateway-measured metrics. Inside the QEMU guest (TCG)
+    // wake-ups are late by milliseconds with stalls of tens of ms, so the
+    // flight is rougher there than on a real host.
+    let guest = std::env::var("VCAN_GUEST").is_ok();
+    let (traj_max, phi_max) = if guest { (30.0, 0.3) } else { (6.0, 0.15) };
     let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
-    assert!(j < 6.0, "J_traj {j} m (gateway-measured)");
     let phi = m["J_phi"].as_f64().unwrap_or(f64::NAN);
-    assert!(phi < 0.15, "J_phi {phi} rad");
+    let report = format!(
+        "{}\n{}",
+        g.output()
+            .lines()
+            .rev()
+            .take(4)
+            .collect::<Vec<_>>()
+            .join("\n"),
+        p.output()
+    );
+    assert!(
+        j < traj_max,
+        "J_traj {j} m (gateway-measured), bound {traj_max}\n{report}"
+    );
+    assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
     let gw = json(&out.join("gateway.json"));
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
 }

@@ -430,3 +430,56 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         rt,
     })
 }
+
+/// `hil latency`: the gateway's real-time loop (same set-up, timer and
+/// control-path work on the in-memory bus with a plant node feeding it)
+/// without CAN hardware, for a latency comparison with `cyclictest` run
+/// side by side. Returns the timing report.
+pub fn run_latency(
+    seconds: f64,
+    rate_hz: f64,
+    priority: i32,
+    cpu: Option<usize>,
+) -> Result<(RtSetup, LoopReport), GatewayError> {
+    let (db, map) = bench_bus()?;
+    let ap = controller::Autopilot::new(
+        AutopilotParams {
+            adaptive: controller::params::AdaptiveParams {
+                enabled: true,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        crate::scenario::paper_mission()?,
+    )?;
+    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map);
+    let mut node = PlantNode::new(Plant::new(PlantConfig::aerosonde(1))?, db, &map);
+    let mut bus = crate::can_bus::MemBus::new(256);
+    let ticks = ((1.0 / rate_hz) / node.plant().dt()).round().max(1.0) as usize;
+    let handle = std::thread::spawn(move || {
+        let setup = setup_current_thread(priority, cpu);
+        let mut timer = PeriodicTimer::new(1.0 / rate_hz);
+        let mut stats = LoopStats::default();
+        let n = (seconds * rate_hz) as u64;
+        for _ in 0..n {
+            let (lat, missed) = timer.wait();
+            let start = PeriodicTimer::now_ns();
+            stats.wake.record(lat);
+            stats.overruns += missed;
+            let now = node.plant().time();
+            let _ = ctl.step_bus(&mut bus.port(crate::can_bus::End::A), now, 1.0 / rate_hz);
+            stats.compute.record(PeriodicTimer::now_ns() - start);
+            for _ in 0..ticks {
+                node.tick(&mut bus.port(crate::can_bus::End::B));
+            }
+            if STOP.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        (setup, stats.report())
+    });
+    handle.join().map_err(|_| GatewayError::Output {
+        path: "latency thread".into(),
+        message: "panicked".into(),
+    })
+}

@@ -134,6 +134,24 @@ enum Cmd {
         #[arg(long)]
         no_stdin: bool,
     },
+    /// Measure the real-time loop's wake-up latency and compute time without CAN (compare with cyclictest).
+    Latency {
+        /// Duration (s).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Loop rate (Hz).
+        #[arg(long, default_value_t = 250.0)]
+        rate: f64,
+        /// SCHED_FIFO priority.
+        #[arg(long, default_value_t = 80)]
+        priority: i32,
+        /// Pin to this CPU.
+        #[arg(long)]
+        cpu: Option<usize>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
@@ -419,6 +437,38 @@ fn run(cli: Cli) -> Result<()> {
             );
             if r.crashed {
                 bail!("the aircraft crashed");
+            }
+            Ok(())
+        }
+        Cmd::Latency {
+            seconds,
+            rate,
+            priority,
+            cpu,
+            json,
+        } => {
+            if !(seconds > 0.0 && (10.0..=10_000.0).contains(&rate)) {
+                bail!("--seconds must be > 0 and --rate within 10..10000 Hz");
+            }
+            gateway::bench::install_stop_handler();
+            let (setup, r) = gateway::bench::run_latency(seconds, rate, priority, cpu)
+                .context("latency loop")?;
+            for w in &setup.warnings {
+                eprintln!("warning: {w}");
+            }
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{} cycles at {rate} Hz: wake-up latency p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; compute p50 {:.0} µs, p99 {:.0} µs; overruns {}",
+                    r.wake.n,
+                    r.wake.p50_us,
+                    r.wake.p99_us,
+                    r.wake.max_us,
+                    r.compute.p50_us,
+                    r.compute.p99_us,
+                    r.overruns
+                );
             }
             Ok(())
         }

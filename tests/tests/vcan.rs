@@ -170,12 +170,18 @@ fn capture(limit: Duration) -> Vec<(Instant, Frame)> {
     v
 }
 
-fn send_raw(s: &CanSocket, id: u16, data: &[u8]) {
-    if let Some(sid) = StandardId::new(id)
-        && let Some(f) = CanFrame::new(sid, data)
-    {
-        let _ = s.write_frame(&f);
+fn send_raw(s: &CanSocket, id: u16, data: &[u8]) -> bool {
+    let Some(f) = StandardId::new(id).and_then(|sid| CanFrame::new(sid, data)) else {
+        return false;
+    };
+    // vcan's queue is short (ENOBUFS): retry briefly rather than lose the frame
+    for _ in 0..200 {
+        if s.write_frame(&f).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_micros(50));
     }
+    false
 }
 
 #[test]
@@ -291,14 +297,19 @@ fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
         send_raw(&s, f.id as u16, f.payload());
     }
     // unknown IDs and a flood of 10 000 junk frames/s for 2 s
+    // paced by elapsed time, so a coarse sleep (in the guest) still gives 10 000/s
+    let flood = CanSocket::open(&iface()).expect("socket");
     let t0 = Instant::now();
     let mut n = 0u64;
     while t0.elapsed() < Duration::from_secs(2) {
-        for k in 0..10u16 {
-            send_raw(&s, 0x600 + k, &[0xAA; 8]);
+        let due = (t0.elapsed().as_secs_f64() * 10_000.0) as u64;
+        while n < due {
+            if !send_raw(&flood, 0x600 + (n % 16) as u16, &[0xAA; 8]) {
+                break;
+            }
             n += 1;
         }
-        std::thread::sleep(Duration::from_millis(1));
+        std::thread::sleep(Duration::from_micros(500));
     }
     std::thread::sleep(Duration::from_secs(2));
     assert!(
@@ -325,7 +336,7 @@ fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
         "{}",
         gw["timing"]
     );
-    assert!(n > 5000, "flood sent {n} frames");
+    assert!(n >= 19_000, "flood sent {n} frames in 2 s");
 }
 
 #[test]

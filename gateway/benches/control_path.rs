@@ -1,0 +1,55 @@
+//! Frame-in to frame-out latency on the in-memory bus: one control cycle
+//! of `ControlPath::step_bus` (drain and decode the sensor and feedback
+//! frames of one 4 ms period, supervise, estimate, autopilot step with all
+//! RCAC laws, encode and send five command frames). The plant node that
+//! produces the frames runs outside the timed section.
+
+use std::time::{Duration, Instant};
+
+use controller::{Autopilot, AutopilotParams};
+use criterion::{Criterion, criterion_group, criterion_main};
+use gateway::can_bus::{End, MemBus};
+use gateway::control_path::ControlPath;
+use gateway::lockstep::bench_bus;
+use gateway::plant_node::PlantNode;
+use gateway::scenario::paper_mission;
+use plant_sim::{Plant, PlantConfig};
+
+fn bench(c: &mut Criterion) {
+    let (db, map) = bench_bus().expect("bench bus");
+    let mut params = AutopilotParams::default();
+    params.adaptive.enabled = true;
+    let ap = Autopilot::new(params, paper_mission().expect("mission")).expect("autopilot");
+    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map);
+    let mut node = PlantNode::new(
+        Plant::new(PlantConfig::aerosonde(5)).expect("plant"),
+        db,
+        &map,
+    );
+    let mut bus = MemBus::new(256);
+    for _ in 0..3000 {
+        let now = node.plant().time();
+        ctl.step_bus(&mut bus.port(End::A), now, 0.004);
+        for _ in 0..4 {
+            node.tick(&mut bus.port(End::B));
+        }
+    }
+    c.bench_function("frame_in_to_frame_out_in_memory", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                for _ in 0..4 {
+                    node.tick(&mut bus.port(End::B));
+                }
+                let now = node.plant().time();
+                let t0 = Instant::now();
+                std::hint::black_box(ctl.step_bus(&mut bus.port(End::A), now, 0.004));
+                total += t0.elapsed();
+            }
+            total
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,91 @@
+//! The real-time control path (drain and decode frames, supervise,
+//! estimate, autopilot step, encode and send) allocates nothing: a counting
+//! allocator over 10 000 cycles on the in-memory bus, after warm-up, with
+//! the plant node feeding real frames.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use controller::{Autopilot, AutopilotParams};
+use gateway::can_bus::{End, MemBus};
+use gateway::control_path::ControlPath;
+use gateway::lockstep::bench_bus;
+use gateway::plant_node::PlantNode;
+use gateway::scenario::paper_mission;
+use plant_sim::{Plant, PlantConfig};
+
+struct Counting;
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+std::thread_local! {
+    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if COUNTING.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if COUNTING.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+#[test]
+fn control_path_cycles_allocate_nothing() {
+    let (db, map) = bench_bus().expect("bench bus");
+    let mut params = AutopilotParams::default();
+    params.adaptive.enabled = true;
+    let ap = Autopilot::new(params, paper_mission().expect("mission")).expect("autopilot");
+    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map);
+    let mut node = PlantNode::new(
+        Plant::new(PlantConfig::aerosonde(3)).expect("plant"),
+        db,
+        &map,
+    );
+    let mut bus = MemBus::new(256);
+    let mut cycle = |ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus, count: bool| {
+        let now = node.plant().time();
+        COUNTING.with(|c| c.set(count));
+        let out = ctl.step_bus(&mut bus.port(End::A), now, 0.004);
+        COUNTING.with(|c| c.set(false));
+        for _ in 0..4 {
+            node.tick(&mut bus.port(End::B));
+        }
+        out
+    };
+    for _ in 0..2000 {
+        cycle(&mut ctl, &mut node, &mut bus, false);
+    }
+    assert!(ctl.supervisor().armed, "armed during warm-up");
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut commanded = 0;
+    for _ in 0..10_000 {
+        if cycle(&mut ctl, &mut node, &mut bus, true).is_some() {
+            commanded += 1;
+        }
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(commanded, 10_000);
+    assert!(
+        ctl.rx_stats().accepted > 10_000,
+        "frames flowed: {:?}",
+        ctl.rx_stats()
+    );
+    assert_eq!(
+        after - before,
+        0,
+        "the control path allocated {} times",
+        after - before
+    );
+}

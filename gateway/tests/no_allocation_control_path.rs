@@ -54,7 +54,7 @@ fn control_path_cycles_allocate_nothing() {
         &map,
     );
     let mut bus = MemBus::new(256);
-    let mut cycle = |ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus, count: bool| {
+    let cycle = |ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus, count: bool| {
         let now = node.plant().time();
         COUNTING.with(|c| c.set(count));
         let out = ctl.step_bus(&mut bus.port(End::A), now, 0.004);

@@ -209,7 +209,16 @@ impl PlantNode {
             return;
         }
         self.fill_sensors(now);
-        let fb = self.plant.servo_feedback();
+        // servo feedback draws noise: sample it only when a feedback frame is due
+        let fb_due = self
+            .tx
+            .iter()
+            .any(|s| s.servo.is_some() && self.tick % s.period_ticks == s.phase);
+        let fb = if fb_due {
+            self.plant.servo_feedback()
+        } else {
+            [plant_sim::servo::ServoFeedback::default(); 4]
+        };
         for k in 0..self.tx.len() {
             let s = self.tx[k];
             if self.tick % s.period_ticks != s.phase {
@@ -258,8 +267,8 @@ impl PlantNode {
     }
 
     fn fill_sensors(&mut self, now: f64) {
-        let s = *self.plant.sensors();
-        let t = *self.plant.truth();
+        let s = self.plant.sensors();
+        let t = self.plant.truth();
         let o = &mut self.out;
         use Channel::*;
         for (c, v) in [

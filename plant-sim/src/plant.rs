@@ -492,7 +492,7 @@ impl Plant {
         self.wind.step(dt);
         let wind = self.wind_input();
         let surf = self.surfaces_effective();
-        let af = self.cfg.airframe;
+        let af = &self.cfg.airframe;
         let mass = af.mass.mass;
         let gm = self.gm;
         let ground = self.cfg.ground;
@@ -504,7 +504,7 @@ impl Plant {
         let prop =
             crate::propulsion::propeller(&af.propulsion, af.geometry.rho, self.truth.va, thr_eff);
         let mut f = |x: &StateVec| -> StateVec {
-            let l = loads_with_prop(&af, x, &wind, &surf, prop);
+            let l = loads_with_prop(af, x, &wind, &surf, prop);
             let mut force = l.force;
             let mut moment = l.moment;
             if on_rail {
@@ -588,7 +588,7 @@ impl Plant {
         }
         self.x = x1;
         // Truth and sensors at the new state, with this step's propeller.
-        let l = loads_with_prop(&af, &self.x, &wind, &surf, prop);
+        let l = loads_with_prop(af, &self.x, &wind, &surf, prop);
         self.update_truth(&l);
         self.sample_sensors();
     }

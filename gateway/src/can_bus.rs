@@ -71,6 +71,7 @@ pub struct MemBus {
     to_a: Queue,
     to_b: Queue,
     stats: [TransportStats; 2],
+    capture: Option<Vec<RxFrame>>,
 }
 
 /// Which end of a [`MemBus`].
@@ -89,7 +90,19 @@ impl MemBus {
             to_a: Queue::new(cap),
             to_b: Queue::new(cap),
             stats: [TransportStats::default(); 2],
+            capture: None,
         }
+    }
+
+    /// Records every frame sent on the bus (for a candump log). Not for
+    /// the real-time path: the record grows.
+    pub fn capture(&mut self, on: bool) {
+        self.capture = if on { Some(Vec::new()) } else { None };
+    }
+
+    /// The recorded frames, in send order.
+    pub fn captured(&self) -> &[RxFrame] {
+        self.capture.as_deref().unwrap_or(&[])
     }
 
     /// The port of one end.
@@ -112,6 +125,9 @@ pub struct MemPort<'a> {
 impl CanPort for MemPort<'_> {
     fn send(&mut self, f: &Frame, time: f64) {
         let rx = RxFrame { frame: *f, time };
+        if let Some(c) = self.bus.capture.as_mut() {
+            c.push(rx);
+        }
         let (q, other) = match self.end {
             End::A => (&mut self.bus.to_b, End::B),
             End::B => (&mut self.bus.to_a, End::A),

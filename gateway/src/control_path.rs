@@ -41,6 +41,7 @@ pub struct ControlPath {
     sup: Supervisor,
     resume_mode: Mode,
     gw_status: Option<(usize, [usize; 8])>,
+    gw_setpoints: Option<(usize, [usize; 4])>,
     plant_status: Option<(usize, [usize; 5])>,
     scratch: Vec<f64>,
     cycles: u64,
@@ -96,6 +97,14 @@ impl ControlPath {
             }
             Some((m, idx))
         });
+        let gw_setpoints = db.index_of_name("GW_SETPOINTS").and_then(|m| {
+            let names = ["GWS_RollSp", "GWS_PitchSp", "GWS_Leg", "GWS_Phase"];
+            let mut idx = [0usize; 4];
+            for (k, n) in names.iter().enumerate() {
+                idx[k] = sig(m, n)?;
+            }
+            Some((m, idx))
+        });
         let plant_status = db.index_of_name("PLANT_STATUS").and_then(|m| {
             let names = [
                 "PS_SimTime",
@@ -129,6 +138,7 @@ impl ControlPath {
             sup: Supervisor::new(sup),
             resume_mode: Mode::Mission,
             gw_status,
+            gw_setpoints,
             plant_status,
             scratch: vec![0.0; longest],
             cycles: 0,
@@ -227,7 +237,26 @@ impl ControlPath {
         }
         let act = self.step_with_sensors(&s, dt);
         self.send_commands(port, &act, now);
+        if self.cycles.is_multiple_of(5) {
+            self.send_setpoints(port, now);
+        }
         Some(act)
+    }
+
+    fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
+        let Some((m, idx)) = self.gw_setpoints else {
+            return;
+        };
+        let t = self.ap.telemetry();
+        let v = &mut self.scratch;
+        v.iter_mut().for_each(|x| *x = 0.0);
+        v[idx[0]] = t.roll_sp;
+        v[idx[1]] = t.pitch_sp;
+        v[idx[2]] = f64::from(t.leg.min(15));
+        v[idx[3]] = t.phase as u8 as f64;
+        if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+            port.send(&f, now);
+        }
     }
 
     fn send_status(&mut self, port: &mut impl CanPort, now: f64) {

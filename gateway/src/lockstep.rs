@@ -59,6 +59,8 @@ pub struct FlightResult {
     pub sim_time: f64,
     /// Bus counters.
     pub bus: BusReport,
+    /// Every frame on the bus, if captured.
+    pub frames: Vec<crate::can_bus::RxFrame>,
 }
 
 /// Maps the autopilot's outputs to the plant's inputs (same units).
@@ -101,6 +103,8 @@ pub struct RunnerOptions {
     pub record_hz: f64,
     /// Frames or direct calls.
     pub exchange: Exchange,
+    /// Keep every bus frame (for a candump log).
+    pub capture_frames: bool,
 }
 
 impl Default for RunnerOptions {
@@ -108,6 +112,7 @@ impl Default for RunnerOptions {
         Self {
             record_hz: 50.0,
             exchange: Exchange::Frames,
+            capture_frames: false,
         }
     }
 }
@@ -136,6 +141,7 @@ pub fn fly(
     let mut ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map);
     let mut node = PlantNode::new(plant, db, &map);
     let mut bus = MemBus::new(256);
+    bus.capture(opts.capture_frames);
     let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
         .round()
         .max(1.0) as u64;
@@ -230,6 +236,7 @@ pub fn fly(
             gateway_tx: bus.stats(End::A),
             plant_tx: bus.stats(End::B),
         },
+        frames: bus.captured().to_vec(),
     })
 }
 

@@ -152,6 +152,17 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Decode a candump log through the DBC and recompute the flight's metrics.
+    Replay {
+        /// The candump -L log (e.g. out/fly/flight.candump).
+        log: PathBuf,
+        /// DBC file (default: the bench database).
+        #[arg(long)]
+        dbc: Option<PathBuf>,
+        /// Loiter time of the mission flown (s).
+        #[arg(long, default_value_t = 60.0)]
+        loiter_seconds: f64,
+    },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
@@ -241,6 +252,7 @@ fn run(cli: Cli) -> Result<()> {
                 &base,
                 RunnerOptions {
                     exchange,
+                    capture_frames: exchange == Exchange::Frames,
                     ..RunnerOptions::default()
                 },
             )
@@ -262,6 +274,7 @@ fn run(cli: Cli) -> Result<()> {
                     RunnerOptions {
                         record_hz: 0.0,
                         exchange,
+                        capture_frames: false,
                     },
                 )
                 .context("reference flight")?
@@ -271,6 +284,10 @@ fn run(cli: Cli) -> Result<()> {
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             report::write_json(&out.join("metrics.json"), &metrics)?;
             report::write_timeseries(&out.join("timeseries.csv"), &result.samples)?;
+            gateway::ulog::write(&out.join("flight.ulg"), &result.samples, "hil-lockstep")?;
+            if !result.frames.is_empty() {
+                gateway::candump_log::write(&out.join("flight.candump"), &result.frames, "vcan0")?;
+            }
             if !no_plots {
                 gateway::plots::flight_plots(&out, &result, &base).context("plots")?;
             }
@@ -470,6 +487,19 @@ fn run(cli: Cli) -> Result<()> {
                     r.overruns
                 );
             }
+            Ok(())
+        }
+        Cmd::Replay {
+            log,
+            dbc,
+            loiter_seconds,
+        } => {
+            let db = gateway::dbc_tool::open(dbc.as_deref()).context("loading the DBC")?;
+            let text = std::fs::read_to_string(&log)
+                .with_context(|| format!("reading {}", log.display()))?;
+            let frames = gateway::candump_log::parse(&text, &log.display().to_string())?;
+            let m = gateway::candump_log::replay(&db, &frames, loiter_seconds)?;
+            println!("{}", serde_json::to_string_pretty(&m)?);
             Ok(())
         }
         Cmd::Params => {

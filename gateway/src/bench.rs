@@ -69,6 +69,8 @@ pub struct GatewayOptions {
     pub out: PathBuf,
     /// Print progress once a second.
     pub progress: bool,
+    /// zenoh telemetry (None: off).
+    pub telemetry: Option<crate::telemetry::TelemetryConfig>,
 }
 
 /// One control cycle, handed from the real-time thread to the logger.
@@ -135,6 +137,15 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let opts = o.clone();
     let (rt_result, log_result) = std::thread::scope(|s| {
         let logger = s.spawn(|| {
+            // Telemetry is published from this (non-real-time) thread; a
+            // failure to open it never stops the flight.
+            let mut telemetry = opts.telemetry.clone().and_then(|c| match crate::telemetry::TelemetryPublisher::open(c) {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    eprintln!("warning: telemetry disabled: {e}");
+                    None
+                }
+            });
             let mut acc = MetricAccumulator::default();
             let mut samples: Vec<Sample> = Vec::new();
             let mut last_print = 0.0;
@@ -144,8 +155,17 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 while let Ok(r) = cons.pop() {
                     let path_error = paper_mission_with_loiter(opts.loiter_seconds).map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
                     acc.add(&r.tel, r.tel.roll, r.tel.pitch, path_error);
+                    let sample = Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error };
+                    if let Some(tp) = telemetry.as_mut() {
+                        let stats = crate::telemetry::StatsView {
+                            status: serde_json::json!({"armed": r.sup.armed, "failsafe": r.sup.failsafe, "lost_channel": r.sup.lost_channel, "missing_feedback": r.sup.missing_feedback, "bus_state": r.bus, "plant_sim_time": r.plant.sim_time}),
+                            faults: serde_json::json!({"active": r.plant.active_faults, "faulty_surfaces": r.sup.faulty, "crashed": r.plant.crashed}),
+                            ..Default::default()
+                        };
+                        tp.publish(&sample, &stats);
+                    }
                     if k.is_multiple_of(5) {
-                        samples.push(Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error });
+                        samples.push(sample);
                     }
                     k += 1;
                     if opts.progress && r.t - last_print >= 1.0 {

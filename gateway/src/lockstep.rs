@@ -105,6 +105,8 @@ pub struct RunnerOptions {
     pub exchange: Exchange,
     /// Keep every bus frame (for a candump log).
     pub capture_frames: bool,
+    /// Pace the simulation at wall-clock speed (for live dashboards).
+    pub realtime: bool,
 }
 
 impl Default for RunnerOptions {
@@ -113,6 +115,7 @@ impl Default for RunnerOptions {
             record_hz: 50.0,
             exchange: Exchange::Frames,
             capture_frames: false,
+            realtime: false,
         }
     }
 }
@@ -131,6 +134,17 @@ pub fn fly(
     base: &AutopilotParams,
     opts: RunnerOptions,
 ) -> Result<FlightResult, GatewayError> {
+    fly_with(spec, base, opts, |_| {})
+}
+
+/// As [`fly`], calling `on_step` with every control step's sample.
+pub fn fly_with(
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions,
+    mut on_step: impl FnMut(&Sample),
+) -> Result<FlightResult, GatewayError> {
+    let wall0 = std::time::Instant::now();
     let mission = paper_mission()?;
     let params = spec.autopilot_params(base);
     let ap = Autopilot::new(params, mission)?;
@@ -180,6 +194,30 @@ pub fn fly(
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
         let path_error = ap.mission().path_error(tel.leg as usize, pos);
         acc.add(&tel, truth.euler[0], truth.euler[1], path_error);
+        let sample = Sample {
+            t: truth.time,
+            phase: tel.phase,
+            leg: tel.leg,
+            pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
+            va: truth.va,
+            roll: truth.euler[0],
+            pitch: truth.euler[1],
+            telemetry: tel,
+            surfaces: [
+                truth.surfaces.left_aileron,
+                truth.surfaces.right_aileron,
+                truth.surfaces.elevator,
+                truth.surfaces.rudder,
+            ],
+            path_error,
+        };
+        on_step(&sample);
+        if opts.realtime {
+            let ahead = truth.time - wall0.elapsed().as_secs_f64();
+            if ahead > 0.0 {
+                std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+            }
+        }
         if k.is_multiple_of(record_every) {
             samples.push(Sample {
                 t: truth.time,

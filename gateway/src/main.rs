@@ -52,6 +52,11 @@ enum Cmd {
         /// How controller and plant exchange values: CAN frames through the bench DBC, or direct calls.
         #[arg(long, value_enum, default_value_t = Exchange::Frames)]
         exchange: Exchange,
+        /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).
+        #[arg(long)]
+        realtime: bool,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// Fly the paper's matrix in parallel and write results.json, report.md and plots.
     Sweep {
@@ -109,6 +114,11 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Do not publish zenoh telemetry.
+        #[arg(long)]
+        no_telemetry: bool,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the DBC's rates).
     Plant {
@@ -163,6 +173,18 @@ enum Cmd {
         #[arg(long, default_value_t = 60.0)]
         loiter_seconds: f64,
     },
+    /// Terminal dashboard of a live flight, fed by zenoh telemetry (q to quit).
+    Monitor {
+        /// Vehicle id.
+        #[arg(long, default_value = "sim")]
+        vehicle: String,
+        /// Endpoint of the publisher or a router (default tcp/127.0.0.1:7447); repeatable.
+        #[arg(long)]
+        zenoh_connect: Vec<String>,
+        /// zenoh configuration file (JSON5).
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
     /// Print the default autopilot parameters as TOML (a starting point for --params).
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
@@ -173,6 +195,39 @@ enum Cmd {
         #[command(subcommand)]
         cmd: DbcCmd,
     },
+}
+
+/// zenoh options shared by the publishing and subscribing commands.
+#[derive(clap::Args, Clone)]
+struct ZenohArgs {
+    /// Vehicle id in the key expressions hil/<vehicle>/<topic>.
+    #[arg(long, default_value = "sim")]
+    vehicle: String,
+    /// Endpoint to connect to (a router or a remote peer), e.g. tcp/192.0.2.1:7447; repeatable.
+    #[arg(long)]
+    zenoh_connect: Vec<String>,
+    /// Endpoint to listen on for dashboards (publishers only).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    zenoh_listen: String,
+    /// zenoh configuration file (JSON5), e.g. for TLS and access control.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+}
+
+impl ZenohArgs {
+    fn telemetry(&self) -> gateway::telemetry::TelemetryConfig {
+        gateway::telemetry::TelemetryConfig {
+            vehicle: self.vehicle.clone(),
+            connect: self.zenoh_connect.clone(),
+            listen: if self.zenoh_listen.is_empty() {
+                Vec::new()
+            } else {
+                vec![self.zenoh_listen.clone()]
+            },
+            config_file: self.zenoh_config.clone(),
+            ..Default::default()
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -233,6 +288,8 @@ fn run(cli: Cli) -> Result<()> {
             out,
             no_plots,
             exchange,
+            realtime,
+            zenoh,
         } => {
             if !(0.0..=1.0).contains(&alpha_d) {
                 bail!("--alpha-d must be within 0..1, got {alpha_d}");
@@ -247,16 +304,29 @@ fn run(cli: Cli) -> Result<()> {
                 wind,
                 ..RunSpec::nominal(seed)
             };
-            let result = fly(
-                &spec,
-                &base,
-                RunnerOptions {
-                    exchange,
-                    capture_frames: exchange == Exchange::Frames,
-                    ..RunnerOptions::default()
-                },
-            )
-            .context("flight")?;
+            let opts = RunnerOptions {
+                exchange,
+                capture_frames: exchange == Exchange::Frames,
+                realtime,
+                ..RunnerOptions::default()
+            };
+            let result = if realtime {
+                let mut tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())
+                    .context("zenoh telemetry")?;
+                eprintln!(
+                    "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {}`",
+                    zenoh.vehicle, zenoh.zenoh_listen, zenoh.vehicle
+                );
+                let stats = gateway::telemetry::StatsView {
+                    status: serde_json::json!({"armed": true, "failsafe": "none", "source": "lockstep"}),
+                    faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
+                    ..Default::default()
+                };
+                gateway::lockstep::fly_with(&spec, &base, opts, |s| tp.publish(s, &stats))
+                    .context("flight")?
+            } else {
+                fly(&spec, &base, opts).context("flight")?
+            };
             let mut metrics = result.metrics.clone();
             // Normalise by the healthy nominal with the same seed and wind.
             let reference = if !adaptive && alpha_d == 1.0 && fault.is_none() {
@@ -274,7 +344,7 @@ fn run(cli: Cli) -> Result<()> {
                     RunnerOptions {
                         record_hz: 0.0,
                         exchange,
-                        capture_frames: false,
+                        ..RunnerOptions::default()
                     },
                 )
                 .context("reference flight")?
@@ -359,6 +429,8 @@ fn run(cli: Cli) -> Result<()> {
             arm_timeout,
             out,
             quiet,
+            no_telemetry,
+            zenoh,
         } => {
             if !(0.0..=1.0).contains(&alpha_d) {
                 bail!("--alpha-d must be within 0..1, got {alpha_d}");
@@ -381,6 +453,11 @@ fn run(cli: Cli) -> Result<()> {
                 arm_timeout,
                 out: out.clone(),
                 progress: !quiet,
+                telemetry: if no_telemetry {
+                    None
+                } else {
+                    Some(zenoh.telemetry())
+                },
             };
             let r = gateway::bench::run_gateway(&o).context("gateway")?;
             for w in &r.rt.warnings {
@@ -502,6 +579,12 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&m)?);
             Ok(())
         }
+        Cmd::Monitor {
+            vehicle,
+            zenoh_connect,
+            zenoh_config,
+        } => gateway::monitor::run(&vehicle, &zenoh_connect, zenoh_config.as_deref())
+            .context("monitor"),
         Cmd::Params => {
             print!("{}", AutopilotParams::default().to_toml_string()?);
             Ok(())

@@ -460,7 +460,29 @@ pub fn run_latency(
     rate_hz: f64,
     priority: i32,
     cpu: Option<usize>,
+    telemetry: Option<crate::telemetry::TelemetryConfig>,
 ) -> Result<(RtSetup, LoopReport), GatewayError> {
+    // Optional telemetry: the loop hands a sample per cycle to a publisher
+    // thread through a bounded SPSC queue, exactly as `hil gateway` does.
+    let (mut prod, mut cons) = rtrb::RingBuffer::<Sample>::new(4096);
+    let publishing = telemetry.is_some();
+    let done = std::sync::Arc::new(AtomicBool::new(false));
+    let done2 = done.clone();
+    let publisher = telemetry.map(|cfg| {
+        std::thread::spawn(move || -> Result<u64, GatewayError> {
+            let mut tp = crate::telemetry::TelemetryPublisher::open(cfg)?;
+            let stats = crate::telemetry::StatsView::default();
+            let mut n = 0;
+            while !done2.load(Ordering::Acquire) {
+                while let Ok(s) = cons.pop() {
+                    tp.publish(&s, &stats);
+                    n += 1;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Ok(n)
+        })
+    });
     let (db, map) = bench_bus()?;
     let ap = controller::Autopilot::new(
         AutopilotParams {
@@ -488,6 +510,27 @@ pub fn run_latency(
             stats.overruns += missed;
             let now = node.plant().time();
             let _ = ctl.step_bus(&mut bus.port(crate::can_bus::End::A), now, 1.0 / rate_hz);
+            if publishing {
+                let t = node.plant().truth();
+                let tel = *ctl.autopilot().telemetry();
+                let _ = prod.push(Sample {
+                    t: t.time,
+                    phase: tel.phase,
+                    leg: tel.leg,
+                    pos: [t.pos[0], t.pos[1], -t.pos[2]],
+                    va: t.va,
+                    roll: t.euler[0],
+                    pitch: t.euler[1],
+                    telemetry: tel,
+                    surfaces: [
+                        t.surfaces.left_aileron,
+                        t.surfaces.right_aileron,
+                        t.surfaces.elevator,
+                        t.surfaces.rudder,
+                    ],
+                    path_error: 0.0,
+                });
+            }
             stats.compute.record(PeriodicTimer::now_ns() - start);
             for _ in 0..ticks {
                 node.tick(&mut bus.port(crate::can_bus::End::B));
@@ -498,8 +541,16 @@ pub fn run_latency(
         }
         (setup, stats.report())
     });
-    handle.join().map_err(|_| GatewayError::Output {
+    let r = handle.join().map_err(|_| GatewayError::Output {
         path: "latency thread".into(),
         message: "panicked".into(),
-    })
+    });
+    done.store(true, Ordering::Release);
+    if let Some(p) = publisher {
+        p.join().map_err(|_| GatewayError::Output {
+            path: "telemetry thread".into(),
+            message: "panicked".into(),
+        })??;
+    }
+    r
 }

@@ -11,9 +11,13 @@ use dbc::Frame;
 pub struct RxFrame {
     /// The frame.
     pub frame: Frame,
-    /// Receive timestamp (s).
+    /// Receive timestamp (s, on the node's clock).
     pub time: f64,
 }
+
+/// The kernel's receive timestamp of the last frame a SocketCAN port read
+/// (SO_TIMESTAMPNS, wall clock, s); NaN where the transport has none.
+pub type KernelStamp = f64;
 
 /// What a transport counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]

@@ -161,6 +161,11 @@ enum Cmd {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Also publish zenoh telemetry from a separate thread (as the gateway does).
+        #[arg(long)]
+        telemetry: bool,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
     },
     /// Decode a candump log through the DBC and recompute the flight's metrics.
     Replay {
@@ -540,13 +545,21 @@ fn run(cli: Cli) -> Result<()> {
             priority,
             cpu,
             json,
+            telemetry,
+            zenoh,
         } => {
             if !(seconds > 0.0 && (10.0..=10_000.0).contains(&rate)) {
                 bail!("--seconds must be > 0 and --rate within 10..10000 Hz");
             }
             gateway::bench::install_stop_handler();
-            let (setup, r) = gateway::bench::run_latency(seconds, rate, priority, cpu)
-                .context("latency loop")?;
+            let (setup, r) = gateway::bench::run_latency(
+                seconds,
+                rate,
+                priority,
+                cpu,
+                telemetry.then(|| zenoh.telemetry()),
+            )
+            .context("latency loop")?;
             for w in &setup.warnings {
                 eprintln!("warning: {w}");
             }

@@ -100,6 +100,8 @@ pub struct SocketCanPort {
     pending: [Option<dbc::Frame>; PENDING],
     retry_at: f64,
     clock: fn() -> f64,
+    last_kernel_stamp: f64,
+    stamped: u64,
 }
 
 /// CLOCK_MONOTONIC in seconds.
@@ -126,6 +128,8 @@ impl SocketCanPort {
             pending: [None; PENDING],
             retry_at: 0.0,
             clock: monotonic,
+            last_kernel_stamp: f64::NAN,
+            stamped: 0,
         };
         p.sock = Some(p.open_socket()?);
         p.state = BusState::Active;
@@ -174,6 +178,17 @@ impl SocketCanPort {
     /// Error counters.
     pub fn errors(&self) -> &BusErrors {
         &self.errors
+    }
+
+    /// Kernel receive timestamp (SO_TIMESTAMPNS, Unix time in s) of the
+    /// last frame read; NaN if the kernel gave none.
+    pub fn last_kernel_stamp(&self) -> crate::can_bus::KernelStamp {
+        self.last_kernel_stamp
+    }
+
+    /// Frames that carried a kernel timestamp.
+    pub fn stamped_frames(&self) -> u64 {
+        self.stamped
     }
 
     fn broken(&mut self, now: f64) {
@@ -270,31 +285,31 @@ impl CanPort for SocketCanPort {
         self.maybe_reopen(now);
         loop {
             let s = self.sock.as_ref()?;
-            match s.read_frame() {
-                Ok(CanFrame::Data(d)) => {
-                    self.stats.received += 1;
-                    let f = dbc::Frame::new(d.raw_id(), d.is_extended(), d.data());
-                    return Some(RxFrame {
-                        frame: f,
-                        time: now,
-                    });
-                }
-                Ok(CanFrame::Remote(_)) => self.errors.remote_frames += 1,
-                Ok(CanFrame::Error(e)) => {
-                    self.errors.error_frames += 1;
-                    let st = decode_error(e.error_bits(), e.data());
-                    match st {
-                        BusState::Off => {
-                            self.errors.bus_off += 1;
-                            self.broken(now);
-                            return None;
-                        }
-                        BusState::Passive if self.state != BusState::Passive => {
-                            self.errors.passive += 1
-                        }
-                        _ => {}
+            match s.read_frame_with_timestamps() {
+                Ok((frame, ts)) => {
+                    if let Some(t) = ts
+                        .socket
+                        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    {
+                        self.last_kernel_stamp = t.as_secs_f64();
+                        self.stamped += 1;
                     }
-                    self.state = st;
+                    match frame {
+                        CanFrame::Data(d) => {
+                            self.stats.received += 1;
+                            let f = dbc::Frame::new(d.raw_id(), d.is_extended(), d.data());
+                            return Some(RxFrame {
+                                frame: f,
+                                time: now,
+                            });
+                        }
+                        CanFrame::Remote(_) => self.errors.remote_frames += 1,
+                        CanFrame::Error(e) => {
+                            if self.on_error_frame(e.error_bits(), e.data(), now) {
+                                return None;
+                            }
+                        }
+                    }
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => return None,
                 Err(_) => {
@@ -308,6 +323,25 @@ impl CanPort for SocketCanPort {
 
     fn stats(&self) -> TransportStats {
         self.stats
+    }
+}
+
+impl SocketCanPort {
+    /// Handles one error frame; true when the socket was closed (bus off).
+    fn on_error_frame(&mut self, class: u32, data: &[u8], now: f64) -> bool {
+        self.errors.error_frames += 1;
+        let st = decode_error(class, data);
+        match st {
+            BusState::Off => {
+                self.errors.bus_off += 1;
+                self.broken(now);
+                return true;
+            }
+            BusState::Passive if self.state != BusState::Passive => self.errors.passive += 1,
+            _ => {}
+        }
+        self.state = st;
+        false
     }
 }
 

@@ -415,3 +415,49 @@ fn vcan_stuck_aileron_is_flagged_within_one_second() {
 fn capture_for_stuck() -> Vec<(Instant, Frame)> {
     capture(Duration::from_secs(4))
 }
+
+fn ip_link(state: &str) {
+    let i = iface();
+    let ok = ["ip", "/sbin/ip", "/usr/sbin/ip"].iter().any(|ip| {
+        Command::new(ip)
+            .args(["link", "set", "dev", &i, state])
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false)
+    });
+    assert!(ok, "`ip link set dev {i} {state}` failed (needs root)");
+}
+
+#[test]
+fn vcan_interface_down_and_up_is_survived() {
+    let out = out_dir("ifdown");
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &[]);
+    std::thread::sleep(Duration::from_secs(5));
+    ip_link("down");
+    std::thread::sleep(Duration::from_secs(1));
+    ip_link("up");
+    std::thread::sleep(Duration::from_secs(5));
+    let gateway_alive = g.child.try_wait().map(|s| s.is_none()).unwrap_or(false);
+    let plant_alive = p.child.try_wait().map(|s| s.is_none()).unwrap_or(false);
+    g.terminate();
+    p.terminate();
+    assert!(gateway_alive, "the gateway died:\n{}", g.output());
+    assert!(plant_alive, "the plant died:\n{}", p.output());
+    let gw = json(&out.join("gateway.json"));
+    let sup = &gw["supervisor"];
+    assert!(
+        sup["failsafe_entries"].as_u64().unwrap_or(0) >= 1,
+        "sensor loss while down: {sup}"
+    );
+    assert!(
+        sup["recoveries"].as_u64().unwrap_or(0) >= 1,
+        "recovery after up: {sup}\n{}",
+        g.output()
+    );
+    let errs = &gw["bus_errors"];
+    assert!(
+        errs["io_errors"].as_u64().unwrap_or(0) + errs["reopened"].as_u64().unwrap_or(0) >= 1,
+        "the socket noticed: {errs}"
+    );
+}

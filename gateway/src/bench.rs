@@ -513,23 +513,7 @@ pub fn run_latency(
             if publishing {
                 let t = node.plant().truth();
                 let tel = *ctl.autopilot().telemetry();
-                let _ = prod.push(Sample {
-                    t: t.time,
-                    phase: tel.phase,
-                    leg: tel.leg,
-                    pos: [t.pos[0], t.pos[1], -t.pos[2]],
-                    va: t.va,
-                    roll: t.euler[0],
-                    pitch: t.euler[1],
-                    telemetry: tel,
-                    surfaces: [
-                        t.surfaces.left_aileron,
-                        t.surfaces.right_aileron,
-                        t.surfaces.elevator,
-                        t.surfaces.rudder,
-                    ],
-                    path_error: 0.0,
-                });
+                let _ = prod.push(Sample::of(t, tel, 0.0));
             }
             stats.compute.record(PeriodicTimer::now_ns() - start);
             for _ in 0..ticks {

@@ -46,6 +46,30 @@ pub struct Sample {
     pub path_error: f64,
 }
 
+impl Sample {
+    /// The sample of one control step: the true state, the autopilot's
+    /// snapshot and the distance to the path.
+    pub fn of(truth: &plant_sim::Truth, telemetry: Telemetry, path_error: f64) -> Self {
+        Self {
+            t: truth.time,
+            phase: telemetry.phase,
+            leg: telemetry.leg,
+            pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
+            va: truth.va,
+            roll: truth.euler[0],
+            pitch: truth.euler[1],
+            telemetry,
+            surfaces: [
+                truth.surfaces.left_aileron,
+                truth.surfaces.right_aileron,
+                truth.surfaces.elevator,
+                truth.surfaces.rudder,
+            ],
+            path_error,
+        }
+    }
+}
+
 /// The outcome of one flight.
 #[derive(Debug, Clone)]
 pub struct FlightResult {
@@ -194,23 +218,7 @@ pub fn fly_with(
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
         let path_error = ap.mission().path_error(tel.leg as usize, pos);
         acc.add(&tel, truth.euler[0], truth.euler[1], path_error);
-        let sample = Sample {
-            t: truth.time,
-            phase: tel.phase,
-            leg: tel.leg,
-            pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
-            va: truth.va,
-            roll: truth.euler[0],
-            pitch: truth.euler[1],
-            telemetry: tel,
-            surfaces: [
-                truth.surfaces.left_aileron,
-                truth.surfaces.right_aileron,
-                truth.surfaces.elevator,
-                truth.surfaces.rudder,
-            ],
-            path_error,
-        };
+        let sample = Sample::of(&truth, tel, path_error);
         on_step(&sample);
         if opts.realtime {
             let ahead = truth.time - wall0.elapsed().as_secs_f64();
@@ -219,23 +227,7 @@ pub fn fly_with(
             }
         }
         if k.is_multiple_of(record_every) {
-            samples.push(Sample {
-                t: truth.time,
-                phase: tel.phase,
-                leg: tel.leg,
-                pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
-                va: truth.va,
-                roll: truth.euler[0],
-                pitch: truth.euler[1],
-                telemetry: tel,
-                surfaces: [
-                    truth.surfaces.left_aileron,
-                    truth.surfaces.right_aileron,
-                    truth.surfaces.elevator,
-                    truth.surfaces.rudder,
-                ],
-                path_error,
-            });
+            samples.push(sample);
         }
         k += 1;
         if ap.mission_complete()

@@ -1,6 +1,9 @@
-//! The gateway: everything that touches the world. Today: the lockstep
-//! runner (controller and plant on one simulated clock), the sweep of the
-//! paper's matrix, reports and plots, and the `hil` command line.
+//! The gateway: everything that touches the world. The shared control
+//! path and plant node, their transports (in-memory bus, SocketCAN), the
+//! lockstep runner and the paper's sweep, the real-time `hil gateway` and
+//! `hil plant`, the supervisor, zenoh telemetry and the `hil monitor`
+//! dashboard, ULog and candump logs, reports and plots, and the `hil`
+//! command line.
 #![deny(missing_docs)]
 
 pub mod error;

@@ -10,21 +10,23 @@ set -euo pipefail
 cd "$(dirname "$0")"
 cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
 
-echo "building the vcan suite (release)…"
-cargo build --release -p gateway --bin hil
-test_bin=$(cargo test --release -p tests --test vcan --no-run --message-format=json 2>/dev/null |
+# The vcan suite's two binaries were built by the nextest run above (same
+# profile and features): `hil` for the gateway crate's integration tests,
+# and tests/tests/vcan.rs. Listing them costs no rebuild.
+hil_bin=target/debug/hil
+[ -x "$hil_bin" ] || cargo build --profile test -p gateway --bin hil
+test_bin=$(cargo nextest list --workspace --message-format json 2>/dev/null |
   python3 -c 'import json, sys
-for line in sys.stdin:
-    m = json.loads(line)
-    if m.get("executable") and m.get("target", {}).get("name") == "vcan":
-        print(m["executable"])')
+for name, suite in json.load(sys.stdin)["rust-suites"].items():
+    if name == "tests::vcan":
+        print(suite["binary-path"])')
 [ -n "$test_bin" ] || { echo "could not build the vcan suite" >&2; exit 1; }
 if [ -e /sys/class/net/vcan0 ]; then
   echo "vcan0 exists: running the vcan suite natively"
-  HIL_BIN=target/release/hil VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 | tee target/vcan-native.log
+  HIL_BIN="$hil_bin" VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 | tee target/vcan-native.log
   n=$(grep -c '^test vcan_.* \.\.\. ' target/vcan-native.log || true)
   echo "vcan suite: $n tests ran natively on vcan0"
 else
   echo "no vcan0 on this host: running the vcan suite inside a QEMU guest"
-  scripts/vcan-guest.sh target/release/hil "$test_bin"
+  scripts/vcan-guest.sh "$hil_bin" "$test_bin"
 fi

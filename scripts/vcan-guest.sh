@@ -42,6 +42,8 @@ copy_with_libs() { # SRC DEST
 copy_with_libs "$(command -v ip)" /sbin/ip
 copy_with_libs "$hil_bin" /bin/hil
 copy_with_libs "$test_bin" /bin/vcan-tests
+# debug info only bloats the initramfs
+if command -v strip >/dev/null; then strip --strip-debug initramfs/bin/hil initramfs/bin/vcan-tests; fi
 for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
   src="$moddir/kernel/$m"
   if [ -f "$src" ]; then cp "$src" initramfs/modules/

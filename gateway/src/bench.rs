@@ -146,6 +146,8 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                     None
                 }
             });
+            // the mission flown, built once for the path-error metric
+            let path_mission = paper_mission_with_loiter(opts.loiter_seconds).ok();
             let mut acc = MetricAccumulator::default();
             let mut samples: Vec<Sample> = Vec::new();
             let mut last_print = 0.0;
@@ -153,7 +155,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             loop {
                 let finished = done.load(Ordering::Acquire);
                 while let Ok(r) = cons.pop() {
-                    let path_error = paper_mission_with_loiter(opts.loiter_seconds).map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
+                    let path_error = path_mission.as_ref().map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
                     acc.add(&r.tel, r.tel.roll, r.tel.pitch, path_error);
                     let sample = Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error };
                     if let Some(tp) = telemetry.as_mut() {

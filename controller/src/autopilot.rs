@@ -84,6 +84,41 @@ pub enum Mode {
 
 const RATE_AXES: usize = 3;
 
+/// A first-order low-pass y ← y + a(x − y), a = dt/(dt + 1/(2π f_c));
+/// f_c = 0 passes the input through. It starts from its first input.
+#[derive(Debug, Clone, Copy)]
+struct LowPass {
+    tau: f64,
+    y: Option<f64>,
+}
+
+impl LowPass {
+    fn new(corner_hz: f64) -> Self {
+        let tau = if corner_hz > 0.0 {
+            1.0 / (2.0 * std::f64::consts::PI * corner_hz)
+        } else {
+            0.0
+        };
+        Self { tau, y: None }
+    }
+
+    fn update(&mut self, x: f64, dt: f64) -> f64 {
+        if self.tau == 0.0 || !x.is_finite() {
+            return x;
+        }
+        let y = match self.y {
+            Some(y) => y + dt / (dt + self.tau) * (x - y),
+            None => x,
+        };
+        self.y = Some(y);
+        y
+    }
+
+    fn reset(&mut self) {
+        self.y = None;
+    }
+}
+
 /// The autopilot: every loop's state. Build once, then call [`Autopilot::step`].
 #[derive(Debug, Clone)]
 pub struct Autopilot {
@@ -98,6 +133,9 @@ pub struct Autopilot {
     rcac_roll: Rcac<1>,
     rcac_rate: [Rcac<2>; RATE_AXES],
     gamma: [f64; RATE_AXES],
+    /// Low-passed error entries of the regressors: roll angle, pitch
+    /// angle, then p, q, r.
+    regressor_lpf: [LowPass; 5],
     telemetry: Telemetry,
     time: f64,
     rejected_measurements: u64,
@@ -129,6 +167,13 @@ impl Autopilot {
             rcac_roll: mk1(&ad.roll_angle),
             rcac_rate: [mk2(&ad.roll_rate), mk2(&ad.pitch_rate), mk2(&ad.yaw_rate)],
             gamma: [0.0; RATE_AXES],
+            regressor_lpf: [
+                LowPass::new(ad.roll_angle.regressor_lpf_hz),
+                LowPass::new(ad.pitch_angle.regressor_lpf_hz),
+                LowPass::new(ad.roll_rate.regressor_lpf_hz),
+                LowPass::new(ad.pitch_rate.regressor_lpf_hz),
+                LowPass::new(ad.yaw_rate.regressor_lpf_hz),
+            ],
             telemetry: Telemetry::default(),
             time: 0.0,
             rejected_measurements: 0,
@@ -273,13 +318,27 @@ impl Autopilot {
         let e_pitch = pitch_sp - m.pitch;
         let k_roll = alpha / p.attitude.roll_tc;
         let k_pitch = alpha / p.attitude.pitch_tc;
+        if !adapt {
+            // Paused laws keep θ and P but forget their histories, so the
+            // first update after resuming pairs z with fresh φ and u.
+            self.rcac_roll.pause();
+            self.rcac_pitch.pause();
+            for r in &mut self.rcac_rate {
+                r.pause();
+            }
+            for f in &mut self.regressor_lpf {
+                f.reset();
+            }
+        }
         let u_roll = if adapt {
-            self.rcac_roll.step(e_roll, [e_roll])
+            let phi = self.regressor_lpf[0].update(e_roll, dt);
+            self.rcac_roll.step(e_roll, [phi])
         } else {
             0.0
         };
         let u_pitch = if adapt {
-            self.rcac_pitch.step(e_pitch, [e_pitch])
+            let phi = self.regressor_lpf[1].update(e_pitch, dt);
+            self.rcac_pitch.step(e_pitch, [phi])
         } else {
             0.0
         };
@@ -331,7 +390,8 @@ impl Autopilot {
                 self.gamma[i] = (self.gamma[i] + dg).clamp(-gmax, gmax);
             }
             u_rate[i] = if adapt {
-                self.rcac_rate[i].step(e, [e, self.gamma[i]])
+                let phi_e = self.regressor_lpf[2 + i].update(e, dt);
+                self.rcac_rate[i].step(e, [phi_e, self.gamma[i]])
             } else {
                 0.0
             };

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControllerError;
-use crate::rcac::RcacConfig;
+use crate::rcac::{FilterTaps, RcacConfig};
 
 pub(crate) fn check_finite(field: &str, v: f64) -> Result<(), ControllerError> {
     if v.is_finite() {
@@ -345,6 +345,11 @@ pub enum DegradationForm {
 pub struct AdaptiveLaw {
     /// Whether the law runs (when adaptation is on at all).
     pub enabled: bool,
+    /// Corner frequency (Hz) of a first-order low-pass on the error entry
+    /// of the regressor φ (0 = off). z stays the raw error; u = φθ is then
+    /// free of the sensor noise above the corner. Its phase cost at f is
+    /// atan(f/f_c).
+    pub regressor_lpf_hz: f64,
     /// RCAC hyperparameters.
     pub rcac: RcacConfig,
 }
@@ -353,6 +358,7 @@ impl Default for AdaptiveLaw {
     fn default() -> Self {
         Self {
             enabled: true,
+            regressor_lpf_hz: 0.0,
             rcac: RcacConfig::default(),
         }
     }
@@ -380,31 +386,66 @@ pub struct AdaptiveParams {
     pub adapt_in_stabilized: bool,
 }
 
+/// Markov parameters H_1 … H_32 of the roll-rate loop that u_ω,p sees:
+/// from a one-step normalised roll command to z = p_s − p at 250 Hz,
+/// through the servos (2 ms delay, 20 ms lag, 600 °/s) and the sensors,
+/// at 22 m/s. Measured with
+/// `cargo run --release -p gateway --example loop_markov_parameters`.
+pub const ROLL_RATE_MARKOV: [f64; 32] = [
+    -0.0026, -0.0334, -0.0627, -0.0840, -0.0989, -0.1089, -0.1150, -0.1181, -0.1189, -0.1179,
+    -0.1156, -0.1124, -0.1085, -0.1042, -0.0996, -0.0948, -0.0900, -0.0852, -0.0806, -0.0760,
+    -0.0717, -0.0675, -0.0635, -0.0597, -0.0562, -0.0528, -0.0497, -0.0467, -0.0440, -0.0414,
+    -0.0390, -0.0368,
+];
+
+/// The pitch-rate loop's Markov parameters (as [`ROLL_RATE_MARKOV`]).
+pub const PITCH_RATE_MARKOV: [f64; 32] = [
+    -0.0007, -0.0095, -0.0183, -0.0252, -0.0306, -0.0348, -0.0380, -0.0403, -0.0419, -0.0430,
+    -0.0435, -0.0438, -0.0437, -0.0433, -0.0427, -0.0420, -0.0411, -0.0401, -0.0390, -0.0378,
+    -0.0365, -0.0353, -0.0339, -0.0326, -0.0312, -0.0298, -0.0284, -0.0269, -0.0255, -0.0241,
+    -0.0227, -0.0213,
+];
+
+/// The yaw-rate loop's Markov parameters (as [`ROLL_RATE_MARKOV`]).
+pub const YAW_RATE_MARKOV: [f64; 32] = [
+    -0.0005, -0.0066, -0.0128, -0.0179, -0.0220, -0.0253, -0.0280, -0.0301, -0.0318, -0.0332,
+    -0.0343, -0.0351, -0.0357, -0.0362, -0.0366, -0.0368, -0.0370, -0.0371, -0.0371, -0.0371,
+    -0.0370, -0.0369, -0.0367, -0.0366, -0.0364, -0.0362, -0.0359, -0.0357, -0.0354, -0.0352,
+    -0.0349, -0.0346,
+];
+
 impl Default for AdaptiveParams {
     /// u_Θ, u_Φ: the paper's SITL hyperparameters (P0 = 1, R_u = 0.001,
-    /// σ = −0.1, R_z = 1) with λ = 0.9997 (the paper states no λ).
+    /// σ = −0.1, R_z = 1) with λ = 0.9997 (the paper states no λ) and the
+    /// regressor's error entry low-passed at 1 Hz.
     /// u_ω (p, q, r): this project's choice, documented in the README
-    /// ("RCAC hyperparameters"): P0 = 3 (roll, pitch) / 1 (yaw), R_u = 0.01,
-    /// σ = −1, λ = 0.9997, |u| ≤ 1. All laws carry a covariance wind-up guard.
+    /// ("RCAC hyperparameters"): G_f = the loop's 32 measured Markov
+    /// parameters, P0 = 1.5, R_u = 0.01, λ = 0.9998, |u| ≤ 1, regressor
+    /// error low-passed at 10 Hz. All laws carry a covariance wind-up guard.
     fn default() -> Self {
-        const LAMBDA: f64 = 0.9997;
+        const ANGLE_LAMBDA: f64 = 0.9997;
+        const RATE_LAMBDA: f64 = 0.9998;
+        const RATE_P0: f64 = 1.5;
         let angle = AdaptiveLaw {
             enabled: true,
+            regressor_lpf_hz: 1.0,
             rcac: RcacConfig {
-                lambda: LAMBDA,
+                lambda: ANGLE_LAMBDA,
                 trace_p_max: 10.0,
                 ..RcacConfig::default()
             },
         };
-        let rate = |p0: f64| AdaptiveLaw {
+        let rate = |markov: &[f64; 32]| AdaptiveLaw {
             enabled: true,
+            regressor_lpf_hz: 10.0,
             rcac: RcacConfig {
-                p0,
+                p0: RATE_P0,
                 ru: 0.01,
-                sigma: -1.0,
-                lambda: LAMBDA,
+                sigma: markov[0],
+                filter: FilterTaps::new(markov).unwrap_or_default(),
+                lambda: RATE_LAMBDA,
                 u_max: 1.0,
-                trace_p_max: 20.0 * p0,
+                trace_p_max: 40.0 * RATE_P0,
                 ..RcacConfig::default()
             },
         };
@@ -412,9 +453,9 @@ impl Default for AdaptiveParams {
             enabled: false,
             pitch_angle: angle,
             roll_angle: angle,
-            roll_rate: rate(3.0),
-            pitch_rate: rate(3.0),
-            yaw_rate: rate(1.0),
+            roll_rate: rate(&ROLL_RATE_MARKOV),
+            pitch_rate: rate(&PITCH_RATE_MARKOV),
+            yaw_rate: rate(&YAW_RATE_MARKOV),
             gamma_scaled: false,
             adapt_in_stabilized: true,
         }
@@ -581,11 +622,21 @@ impl AutopilotParams {
         check_range("allocation.rudder_max", al.rudder_max, 0.01, 1.0)?;
 
         let ad = &self.adaptive;
-        ad.pitch_angle.rcac.validate("adaptive.pitch_angle.rcac")?;
-        ad.roll_angle.rcac.validate("adaptive.roll_angle.rcac")?;
-        ad.roll_rate.rcac.validate("adaptive.roll_rate.rcac")?;
-        ad.pitch_rate.rcac.validate("adaptive.pitch_rate.rcac")?;
-        ad.yaw_rate.rcac.validate("adaptive.yaw_rate.rcac")?;
+        for (name, law) in [
+            ("pitch_angle", &ad.pitch_angle),
+            ("roll_angle", &ad.roll_angle),
+            ("roll_rate", &ad.roll_rate),
+            ("pitch_rate", &ad.pitch_rate),
+            ("yaw_rate", &ad.yaw_rate),
+        ] {
+            law.rcac.validate(&format!("adaptive.{name}.rcac"))?;
+            check_range(
+                &format!("adaptive.{name}.regressor_lpf_hz"),
+                law.regressor_lpf_hz,
+                0.0,
+                1000.0,
+            )?;
+        }
 
         check_range("failsafe.throttle", self.failsafe.throttle, 0.0, 1.0)?;
         check_range("failsafe.pitch", self.failsafe.pitch, -0.5, 0.5)?;

@@ -24,6 +24,8 @@ pub struct RcacSnapshot {
     pub steps: u64,
     /// Updates skipped or rejected by the guards.
     pub guarded: u64,
+    /// Covariance resets to P0 after a loss of positive definiteness.
+    pub p_resets: u64,
 }
 
 impl RcacSnapshot {
@@ -40,6 +42,7 @@ impl RcacSnapshot {
             trace_p: r.trace_p(),
             steps: r.step_count(),
             guarded: r.skipped_updates() + r.rejected_updates(),
+            p_resets: r.p_resets(),
         }
     }
 }

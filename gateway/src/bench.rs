@@ -148,7 +148,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             });
             // the mission flown, built once for the path-error metric
             let path_mission = paper_mission_with_loiter(opts.loiter_seconds).ok();
-            let mut acc = MetricAccumulator::default();
+            let mut acc = MetricAccumulator::new(MetricAccumulator::limits_of(&opts.params));
             let mut samples: Vec<Sample> = Vec::new();
             let mut last_print = 0.0;
             let mut k = 0u64;
@@ -156,7 +156,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 let finished = done.load(Ordering::Acquire);
                 while let Ok(r) = cons.pop() {
                     let path_error = path_mission.as_ref().map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
-                    acc.add(&r.tel, r.tel.roll, r.tel.pitch, path_error);
+                    acc.add(&r.tel, [r.tel.roll, r.tel.pitch], [r.tel.rates.p, r.tel.rates.q, r.tel.rates.r], path_error, r.sup.faulty);
                     let sample = Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error };
                     if let Some(tp) = telemetry.as_mut() {
                         let stats = crate::telemetry::StatsView {

@@ -72,6 +72,10 @@ pub struct ReplayMetrics {
     pub landed: bool,
     /// The plant reported a crash.
     pub crashed: bool,
+    /// Actuator activity (from the SERVO_CMD_* frames) and body-rate
+    /// roughness (from IMU_RATES, measured rates) over the window; not
+    /// normalised (a log holds one flight).
+    pub smoothness: crate::smoothness::Smoothness,
 }
 
 /// Replays `frames` through `db` and recomputes the metrics of the flight
@@ -103,6 +107,30 @@ pub fn replay(
     let leg = idx("GW_SETPOINTS", "GWS_Leg")?;
     let phase = idx("GW_SETPOINTS", "GWS_Phase")?;
     let crashed = idx("PLANT_STATUS", "PS_Crashed")?;
+    let cmds = [
+        idx("SERVO_CMD_LA", "LA_PosCmd")?,
+        idx("SERVO_CMD_RA", "RA_PosCmd")?,
+        idx("SERVO_CMD_EL", "EL_PosCmd")?,
+        idx("SERVO_CMD_RU", "RU_PosCmd")?,
+    ];
+    // The deflection limits are the command signals' ranges.
+    let limits = cmds.map(|(mi, si)| {
+        let sig = &db.messages[mi].signals[si];
+        sig.max
+            .unwrap_or(30.0)
+            .abs()
+            .min(sig.min.unwrap_or(-30.0).abs())
+            .to_radians()
+    });
+    let gyro = [
+        idx("IMU_RATES", "IMU_P")?,
+        idx("IMU_RATES", "IMU_Q")?,
+        idx("IMU_RATES", "IMU_R")?,
+    ];
+    let mut smooth = crate::smoothness::SmoothnessAccumulator::default();
+    let mut cmd = [f64::NAN; 4];
+    let mut rates = [f64::NAN; 3];
+    let mut in_window = false;
     let mut m = ReplayMetrics {
         frames: frames.len(),
         ..Default::default()
@@ -129,7 +157,15 @@ pub fn replay(
         {
             continue;
         }
-        if mi == roll.0 {
+        if let Some(i) = cmds.iter().position(|c| c.0 == mi) {
+            cmd[i] = vals[cmds[i].1].to_radians();
+            // The rudder command closes each cycle's burst of commands.
+            if i == 3 {
+                smooth.add(in_window, f.time, cmd, limits, rates);
+            }
+        } else if mi == gyro[0].0 {
+            rates = gyro.map(|g| vals[g.1]);
+        } else if mi == roll.0 {
             r = vals[roll.1];
             p = vals[pitch.1];
         } else if mi == north.0 {
@@ -138,6 +174,7 @@ pub fn replay(
             m.crashed |= vals[crashed.1] > 0.5;
         } else if mi == rsp.0 {
             let ph = vals[phase.1] as u8;
+            in_window = ph == FlightPhase::Cruise as u8;
             if ph == FlightPhase::Landed as u8 {
                 m.landed = true;
             }
@@ -153,6 +190,7 @@ pub fn replay(
     m.j_phi = (s_phi / n).sqrt();
     m.j_theta = (s_theta / n).sqrt();
     m.j_traj = (s_traj / n).sqrt();
+    m.smoothness = smooth.finish();
     Ok(m)
 }
 

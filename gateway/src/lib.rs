@@ -11,6 +11,7 @@ pub mod estimator;
 pub mod lockstep;
 pub mod metrics;
 pub mod scenario;
+pub mod smoothness;
 
 pub use error::GatewayError;
 pub mod bench;

@@ -189,7 +189,7 @@ pub fn fly_with(
     } else {
         u64::MAX
     };
-    let mut acc = MetricAccumulator::default();
+    let mut acc = MetricAccumulator::new(MetricAccumulator::limits_of(&params));
     let mut samples = Vec::with_capacity(if opts.record_hz > 0.0 {
         (spec.max_time * opts.record_hz) as usize + 1
     } else {
@@ -217,7 +217,13 @@ pub fn fly_with(
         let truth = *node.plant().truth();
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
         let path_error = ap.mission().path_error(tel.leg as usize, pos);
-        acc.add(&tel, truth.euler[0], truth.euler[1], path_error);
+        acc.add(
+            &tel,
+            [truth.euler[0], truth.euler[1]],
+            truth.rates,
+            path_error,
+            ctl.supervisor().faulty,
+        );
         let sample = Sample::of(&truth, tel, path_error);
         on_step(&sample);
         if opts.realtime {

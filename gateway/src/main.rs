@@ -49,6 +49,9 @@ enum Cmd {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// Rate of timeseries.csv and the flight log's topics (Hz, 1..250; 250 = every control step).
+        #[arg(long, default_value_t = 50.0)]
+        record_hz: f64,
         /// How controller and plant exchange values: CAN frames through the bench DBC, or direct calls.
         #[arg(long, value_enum, default_value_t = Exchange::Frames)]
         exchange: Exchange,
@@ -292,12 +295,16 @@ fn run(cli: Cli) -> Result<()> {
             params,
             out,
             no_plots,
+            record_hz,
             exchange,
             realtime,
             zenoh,
         } => {
             if !(0.0..=1.0).contains(&alpha_d) {
                 bail!("--alpha-d must be within 0..1, got {alpha_d}");
+            }
+            if !(1.0..=250.0).contains(&record_hz) {
+                bail!("--record-hz must be within 1..250 Hz, got {record_hz}");
             }
             let fault: Option<Fault> = fault.map(|f| f.parse()).transpose().context("--fault")?;
             let wind: WindConfig = wind.parse().context("--wind")?;
@@ -313,7 +320,7 @@ fn run(cli: Cli) -> Result<()> {
                 exchange,
                 capture_frames: exchange == Exchange::Frames,
                 realtime,
-                ..RunnerOptions::default()
+                record_hz,
             };
             let result = if realtime {
                 let mut tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())

@@ -8,6 +8,7 @@ use plant_sim::Crash;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::RunSpec;
+use crate::smoothness::{Smoothness, SmoothnessAccumulator, SmoothnessNorm, SmoothnessSummary};
 
 /// Running sums over the evaluation window.
 #[derive(Debug, Clone, Copy, Default)]
@@ -17,16 +18,57 @@ pub struct MetricAccumulator {
     s_theta: f64,
     s_traj: f64,
     last: Telemetry,
+    limits: [f64; 4],
+    smooth: SmoothnessAccumulator,
+    faulty: [Option<f64>; 4],
 }
 
 impl MetricAccumulator {
-    /// Adds one control step: the autopilot's setpoints against the true
-    /// attitude, and the true distance to the path.
-    pub fn add(&mut self, t: &Telemetry, roll: f64, pitch: f64, path_error: f64) {
-        if t.phase == FlightPhase::Cruise {
+    /// An empty accumulator for surfaces whose deflection limits (rad, bus
+    /// order) are `limits` (the autopilot's allocation limits).
+    pub fn new(limits: [f64; 4]) -> Self {
+        Self {
+            limits,
+            ..Self::default()
+        }
+    }
+
+    /// The deflection limits of the autopilot parameters `p` (bus order).
+    pub fn limits_of(p: &controller::AutopilotParams) -> [f64; 4] {
+        let a = &p.allocation;
+        [a.aileron_max, a.aileron_max, a.elevator_max, a.rudder_max]
+    }
+
+    /// Adds one control step: the autopilot's setpoints against the
+    /// attitude, the distance to the path, the body rates `rates` (rad/s)
+    /// for the roughness figures, and the supervisor's faulty-surface mask
+    /// (bit per surface, bus order).
+    pub fn add(
+        &mut self,
+        t: &Telemetry,
+        attitude: [f64; 2],
+        rates: [f64; 3],
+        path_error: f64,
+        faulty: u8,
+    ) {
+        for (i, f) in self.faulty.iter_mut().enumerate() {
+            if f.is_none() && faulty & (1 << i) != 0 {
+                *f = Some(t.time);
+            }
+        }
+        let in_window = t.phase == FlightPhase::Cruise;
+        let a = &t.actuators;
+        self.smooth.add(
+            in_window,
+            t.time,
+            [a.left_aileron, a.right_aileron, a.elevator, a.rudder],
+            self.limits,
+            rates,
+        );
+        if in_window {
             self.n += 1;
-            self.s_phi += (t.roll_sp - roll).powi(2);
-            self.s_theta += (t.pitch_sp - pitch).powi(2);
+            self.s_phi += (t.roll_sp - attitude[0]).powi(2);
+            self.s_theta += (t.pitch_sp - attitude[1]).powi(2);
             self.s_traj += path_error * path_error;
             self.last = *t;
         }
@@ -64,6 +106,17 @@ impl MetricAccumulator {
             j_phi_norm: None,
             j_theta_norm: None,
             j_traj_norm: None,
+            smoothness: self.smooth.finish(),
+            smoothness_norm: None,
+            smoothness_summary: SmoothnessSummary::default(),
+            surface_flagged_at: crate::smoothness::PerSurface::from_array(self.faulty),
+            rcac_p_resets: [
+                self.last.rcac_roll.p_resets,
+                self.last.rcac_pitch.p_resets,
+                self.last.rcac_rate[0].p_resets,
+                self.last.rcac_rate[1].p_resets,
+                self.last.rcac_rate[2].p_resets,
+            ],
             theta_roll: self.last.rcac_roll.theta[0],
             theta_pitch: self.last.rcac_pitch.theta[0],
             k_roll: self.last.k_roll,
@@ -113,6 +166,18 @@ pub struct RunMetrics {
     /// J_traj normalised.
     #[serde(rename = "J_traj_norm")]
     pub j_traj_norm: Option<f64>,
+    /// Actuator activity and body-rate roughness over the window.
+    pub smoothness: Smoothness,
+    /// The same figures normalised by the healthy nominal.
+    pub smoothness_norm: Option<SmoothnessNorm>,
+    /// The worst normalised figures, the faulty surface left out.
+    pub smoothness_summary: SmoothnessSummary,
+    /// Sim time (s) at which the supervisor first flagged each surface as
+    /// faulty (commanded and measured positions disagreeing), if it did.
+    pub surface_flagged_at: crate::smoothness::PerSurface<Option<f64>>,
+    /// Covariance resets after a loss of positive definiteness, per RCAC law
+    /// (roll angle, pitch angle, roll rate, pitch rate, yaw rate).
+    pub rcac_p_resets: [u64; 5],
     /// θ_Φ at the end of the window.
     pub theta_roll: f64,
     /// θ_Θ at the end of the window.
@@ -136,5 +201,22 @@ impl RunMetrics {
         self.j_phi_norm = n(self.j_phi, reference.j_phi);
         self.j_theta_norm = n(self.j_theta, reference.j_theta);
         self.j_traj_norm = n(self.j_traj, reference.j_traj);
+        let norm = self.smoothness.normalise(&reference.smoothness);
+        self.smoothness_summary =
+            SmoothnessSummary::of(&self.smoothness, Some(&norm), self.faulty_surface());
+        self.smoothness_norm = Some(norm);
+    }
+
+    /// Bus index of the surface with an injected fault, if any (parsed
+    /// from the fault spec's channel).
+    pub fn faulty_surface(&self) -> Option<usize> {
+        let f: plant_sim::Fault = self.fault.as_deref()?.parse().ok()?;
+        match f.channel {
+            plant_sim::Channel::LeftAileron => Some(0),
+            plant_sim::Channel::RightAileron => Some(1),
+            plant_sim::Channel::Elevator => Some(2),
+            plant_sim::Channel::Rudder => Some(3),
+            plant_sim::Channel::Throttle => None,
+        }
     }
 }

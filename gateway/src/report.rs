@@ -28,7 +28,8 @@ pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), GatewayError> 
 /// Column names of `timeseries.csv`.
 pub const CSV_HEADER: &str = "t,phase,leg,north,east,alt,va,roll,roll_sp,pitch,pitch_sp,p,p_sp,q,q_sp,r,r_sp,\
 theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,cmd_el,cmd_ru,throttle,\
-pos_la,pos_ra,pos_el,pos_ru,path_error";
+pos_la,pos_ra,pos_el,pos_ru,path_error,\
+theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch";
 
 /// Writes the time series (SI units, angles in rad).
 pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
@@ -41,7 +42,7 @@ pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayEr
         let phase = serde_json::to_string(&x.phase).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3}",
+            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4}",
             x.t,
             phase.trim_matches('"'),
             x.leg,
@@ -77,7 +78,16 @@ pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayEr
             x.surfaces[1],
             x.surfaces[2],
             x.surfaces[3],
-            x.path_error
+            x.path_error,
+            t.rcac_rate[0].theta[0],
+            t.rcac_rate[0].theta[1],
+            t.rcac_rate[1].theta[0],
+            t.rcac_rate[1].theta[1],
+            t.rcac_rate[2].theta[0],
+            t.rcac_rate[2].theta[1],
+            t.rcac_rate[0].trace_p,
+            t.rcac_roll.trace_p,
+            t.rcac_pitch.trace_p,
         );
     }
     std::fs::write(path, s).map_err(|e| out_err(path, e))
@@ -103,31 +113,75 @@ pub fn metrics_line(m: &RunMetrics) -> String {
     )
 }
 
-/// The normalised-metric table (Markdown).
+fn pct(v: f64) -> String {
+    format!("{:.1}", 100.0 * v)
+}
+
+fn ratio(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "—".into())
+}
+
+fn outcome(m: &RunMetrics) -> &'static str {
+    if m.completed {
+        "yes"
+    } else if m.crashed {
+        "crashed"
+    } else {
+        "no"
+    }
+}
+
+/// The normalised-metric table (Markdown), with the smoothness columns:
+/// the largest fraction of the window any healthy surface spends at a
+/// deflection limit, the largest per-surface RMS command rate (°/s) and
+/// its ratio to the healthy nominal's, and the largest body-rate roughness
+/// ratio (p, q, r). The faulty surface of a fault case is left out of the
+/// surface columns.
 pub fn table(runs: &[RunMetrics]) -> String {
     let mut s = String::new();
-    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | θ_Φ end | θ_Θ end |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | at limit (%) | cmd rate (°/s) | rate/nom | roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for m in runs {
+        let exclude = m.faulty_surface();
+        let worst_rate = m
+            .smoothness
+            .surfaces
+            .to_array()
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != exclude)
+            .map(|(_, a)| a.rate_rms_dps)
+            .fold(0.0, f64::max);
+        let flagged: Vec<&str> = m
+            .surface_flagged_at
+            .to_array()
+            .iter()
+            .zip(crate::smoothness::SURFACE_NAMES)
+            .filter(|(f, _)| f.is_some())
+            .map(|(_, n)| n)
+            .collect();
         let _ = writeln!(
             s,
-            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {:.1} | {} | {} | {} | {:.3} | {:.3} |",
             m.alpha_d,
             if m.adaptive { "on" } else { "off" },
             m.fault.as_deref().unwrap_or("—"),
-            if m.completed {
-                "yes"
-            } else if m.crashed {
-                "crashed"
-            } else {
-                "no"
-            },
+            outcome(m),
             m.j_phi,
             m.j_theta,
             m.j_traj,
             num(m.j_phi_norm),
             num(m.j_theta_norm),
             num(m.j_traj_norm),
+            pct(m.smoothness_summary.at_limit_max),
+            worst_rate,
+            ratio(m.smoothness_summary.rate_ratio_max),
+            ratio(m.smoothness_summary.roughness_ratio_max),
+            if flagged.is_empty() {
+                "—".to_string()
+            } else {
+                flagged.join(", ")
+            },
             m.theta_roll,
             m.theta_pitch
         );

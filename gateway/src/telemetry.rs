@@ -45,6 +45,9 @@ pub struct TelemetryConfig {
     pub state_hz: f64,
     /// Rate of faults, loop, bus, status (Hz).
     pub stats_hz: f64,
+    /// Deflection limits of the surfaces (rad, bus order), for the
+    /// live actuator-activity figures of the `actuators` topic.
+    pub surface_limits: [f64; 4],
 }
 
 impl Default for TelemetryConfig {
@@ -56,6 +59,7 @@ impl Default for TelemetryConfig {
             config_file: None,
             state_hz: 50.0,
             stats_hz: 10.0,
+            surface_limits: [30f64.to_radians(); 4],
         }
     }
 }
@@ -105,6 +109,7 @@ pub struct TelemetryPublisher {
     seq: [u64; TOPICS.len()],
     next: [f64; TOPICS.len()],
     cfg: TelemetryConfig,
+    activity: crate::smoothness::RunningSmoothness,
     /// Samples that could not be handed to zenoh.
     pub failed: u64,
 }
@@ -147,6 +152,7 @@ impl TelemetryPublisher {
             seq: [0; TOPICS.len()],
             next: [0.0; TOPICS.len()],
             cfg,
+            activity: crate::smoothness::RunningSmoothness::new(1.0),
             failed: 0,
         })
     }
@@ -171,6 +177,14 @@ impl TelemetryPublisher {
     /// Publishes whatever is due at `s.t` (rate-limited per topic).
     pub fn publish(&mut self, s: &Sample, stats: &StatsView) {
         let t = s.t;
+        let a = &s.telemetry.actuators;
+        let r = &s.telemetry.rates;
+        self.activity.update(
+            s.telemetry.time,
+            [a.left_aileron, a.right_aileron, a.elevator, a.rudder],
+            self.cfg.surface_limits,
+            [r.p, r.q, r.r],
+        );
         let state_dt = 1.0 / self.cfg.state_hz.max(0.1);
         let stats_dt = 1.0 / self.cfg.stats_hz.max(0.1);
         for (i, topic) in TOPICS.iter().enumerate() {
@@ -179,7 +193,13 @@ impl TelemetryPublisher {
             }
             let fast = i < 5;
             self.next[i] = t + if fast { state_dt } else { stats_dt };
-            let body = topic_body(topic, s, stats);
+            let mut body = topic_body(topic, s, stats);
+            if *topic == "actuators"
+                && let Value::Object(m) = &mut body
+            {
+                // Actuator activity over the last ≈1 s (exponential window).
+                m.insert("activity".into(), json!(self.activity.snapshot()));
+            }
             self.put(i, t, body);
         }
     }

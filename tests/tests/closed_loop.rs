@@ -138,3 +138,84 @@ fn flights_are_deterministic_for_a_seed() {
         (a, b) => panic!("{a:?} {b:?}"),
     }
 }
+
+/// Issue F: smooth surfaces in every adaptive case of the matrix (the
+/// stuck surface itself excepted): no healthy surface at a deflection
+/// limit for more than 1 % of the window, per-surface RMS command rate at
+/// most 3× the healthy nominal's, body-rate roughness at most 2×.
+#[test]
+fn adaptive_control_is_smooth_in_every_case() {
+    let bounds = gateway::smoothness::SmoothnessBounds::default();
+    for m in runs().iter().filter(|m| m.adaptive) {
+        let v = m.smoothness_summary.violations(&bounds);
+        assert!(v.is_empty(), "{}: {}", m.label, v.join("; "));
+    }
+}
+
+/// No surface is flagged faulty in a healthy flight, adaptive or nominal;
+/// the stuck aileron (and only it) is flagged within 1 s of the fault.
+#[test]
+fn fault_detector_flags_only_the_stuck_aileron() {
+    for m in runs() {
+        let flagged = m.surface_flagged_at.to_array();
+        match m.faulty_surface() {
+            None => assert!(
+                flagged.iter().all(Option::is_none),
+                "{}: healthy surfaces flagged {:?}",
+                m.label,
+                m.surface_flagged_at
+            ),
+            Some(i) => {
+                let at = flagged[i].unwrap_or(f64::INFINITY);
+                assert!(at < 1.0, "{}: stuck surface flagged at {at} s", m.label);
+                for (j, f) in flagged.iter().enumerate() {
+                    assert!(j == i || f.is_none(), "{}: surface {j} flagged", m.label);
+                }
+            }
+        }
+    }
+}
+
+/// The smoothness metrics see chatter: the earlier u_ω defaults (G_f = σ/q
+/// with σ = −1, P0 = 3, no regressor low-pass) bang the ailerons, and the
+/// run object says so although J_traj looks fine.
+#[test]
+fn smoothness_metrics_catch_the_old_chattering_defaults() {
+    let mut p = AutopilotParams::default();
+    for (law, p0) in [
+        (&mut p.adaptive.roll_rate, 3.0),
+        (&mut p.adaptive.pitch_rate, 3.0),
+        (&mut p.adaptive.yaw_rate, 1.0),
+    ] {
+        law.regressor_lpf_hz = 0.0;
+        law.rcac.filter = controller::rcac::FilterTaps::default();
+        law.rcac.sigma = -1.0;
+        law.rcac.p0 = p0;
+        law.rcac.lambda = 0.9997;
+        law.rcac.trace_p_max = 20.0 * p0;
+    }
+    for law in [&mut p.adaptive.roll_angle, &mut p.adaptive.pitch_angle] {
+        law.regressor_lpf_hz = 0.0;
+    }
+    let spec = gateway::scenario::RunSpec {
+        adaptive: true,
+        ..gateway::scenario::RunSpec::nominal(1)
+    };
+    let opts = gateway::lockstep::RunnerOptions {
+        record_hz: 0.0,
+        ..Default::default()
+    };
+    let mut m = match gateway::lockstep::fly(&spec, &p, opts) {
+        Ok(r) => r.metrics,
+        Err(e) => panic!("{e}"),
+    };
+    m.normalise(find(1.0, false, None));
+    let s = m.smoothness_summary;
+    assert!(traj(&m) < 1.0, "J_traj alone cannot see it: {}", traj(&m));
+    assert!(s.at_limit_max > 0.2, "at limit {}", s.at_limit_max);
+    assert!(s.rate_ratio_max.unwrap_or(0.0) > 10.0, "{s:?}");
+    assert!(
+        !s.violations(&gateway::smoothness::SmoothnessBounds::default())
+            .is_empty()
+    );
+}

@@ -49,6 +49,7 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
     let t0 = Instant::now();
     let mut seen: BTreeMap<String, Vec<u64>> = BTreeMap::new();
     let mut bad = Vec::new();
+    let mut activity_max = 0.0f64;
     let result = fly_with(
         &spec,
         &AutopilotParams::default(),
@@ -83,6 +84,10 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
                             && v["sim_time"].is_f64()
                             && v["wall_time"].is_f64() =>
                     {
+                        if topic == "actuators" {
+                            let a = &v["activity"]["surfaces"]["left_aileron"]["rate_rms_dps"];
+                            activity_max = activity_max.max(a.as_f64().unwrap_or(-1.0));
+                        }
                         seen.entry(topic)
                             .or_default()
                             .push(v["seq"].as_u64().unwrap_or(0));
@@ -112,6 +117,11 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
             "{t}: sequence not increasing"
         );
     }
+    // the live actuator-activity figures arrive with the actuators topic
+    assert!(
+        activity_max > 0.0 && activity_max < 500.0,
+        "left aileron command rate in telemetry: {activity_max} °/s"
+    );
     // 50 Hz state over a ~115 s flight ≈ 5 700 samples (minus any dropped)
     assert!(
         seen["state"].len() > 3000,

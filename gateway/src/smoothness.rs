@@ -355,18 +355,16 @@ impl SmoothnessSummary {
             .filter(keep)
             .map(|i| surf[i].at_limit_frac)
             .fold(0.0, f64::max);
-        let max_opt = |it: &mut dyn Iterator<Item = Option<f64>>| {
-            it.fold(Some(0.0f64), |acc, v| match (acc, v) {
-                (Some(a), Some(b)) => Some(a.max(b)),
-                _ => None,
-            })
-        };
+        fn max_opt(it: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+            let mut it = it;
+            it.try_fold(0.0f64, |acc, v| v.map(|b| acc.max(b)))
+        }
         let (rate_ratio_max, roughness_ratio_max) = match n {
             Some(n) => {
                 let r = n.rate_rms.to_array();
                 (
-                    max_opt(&mut (0..4).filter(keep).map(|i| r[i])),
-                    max_opt(&mut [n.roughness_p, n.roughness_q, n.roughness_r].into_iter()),
+                    max_opt((0..4).filter(keep).map(|i| r[i])),
+                    max_opt([n.roughness_p, n.roughness_q, n.roughness_r].into_iter()),
                 )
             }
             None => (None, None),

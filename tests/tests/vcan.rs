@@ -222,6 +222,15 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
         "J_traj {j} m (gateway-measured), bound {traj_max}\n{report}"
     );
     assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
+    // A healthy adaptive flight: no surface flagged faulty (issue F).
+    let flagged = &m["surface_flagged_at"];
+    for s in ["left_aileron", "right_aileron", "elevator", "rudder"] {
+        assert!(
+            flagged[s].is_null(),
+            "{s} flagged at {}\n{report}",
+            flagged[s]
+        );
+    }
     let gw = json(&out.join("gateway.json"));
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
 }

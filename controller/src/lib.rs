@@ -36,7 +36,7 @@ pub use error::ControllerError;
 pub use l1_guidance::Ne;
 pub use mission::{FlightPhase, Leg, Mission};
 pub use params::AutopilotParams;
-pub use telemetry::Telemetry;
+pub use telemetry::{RcacSnapshot, Telemetry};
 
 /// Standard gravity (m/s²), as in the airframe model.
 pub const G: f64 = 9.81;

@@ -345,8 +345,8 @@ pub enum DegradationForm {
 pub struct AdaptiveLaw {
     /// Whether the law runs (when adaptation is on at all).
     pub enabled: bool,
-    /// Corner frequency (Hz) of a first-order low-pass on the error entry
-    /// of the regressor φ (0 = off). z stays the raw error; u = φθ is then
+    /// Corner frequency (Hz, 0..100; 0 = off) of a first-order low-pass
+    /// on the error entry of the regressor φ. z stays the raw error; u = φθ is then
     /// free of the sensor noise above the corner. Its phase cost at f is
     /// atan(f/f_c).
     pub regressor_lpf_hz: f64,
@@ -420,7 +420,7 @@ impl Default for AdaptiveParams {
     /// regressor's error entry low-passed at 1 Hz.
     /// u_ω (p, q, r): this project's choice, documented in the README
     /// ("RCAC hyperparameters"): G_f = the loop's 32 measured Markov
-    /// parameters, P0 = 1.5, R_u = 0.01, λ = 0.9998, |u| ≤ 1, regressor
+    /// parameters, P0 = 1.5, R_u = 0.01, λ = 0.9998, |θ_i| ≤ 1.5, |u| ≤ 1, regressor
     /// error low-passed at 10 Hz. All laws carry a covariance wind-up guard.
     fn default() -> Self {
         const ANGLE_LAMBDA: f64 = 0.9997;
@@ -444,6 +444,7 @@ impl Default for AdaptiveParams {
                 sigma: markov[0],
                 filter: FilterTaps::new(markov).unwrap_or_default(),
                 lambda: RATE_LAMBDA,
+                theta_max: 1.5,
                 u_max: 1.0,
                 trace_p_max: 40.0 * RATE_P0,
                 ..RcacConfig::default()
@@ -634,7 +635,7 @@ impl AutopilotParams {
                 &format!("adaptive.{name}.regressor_lpf_hz"),
                 law.regressor_lpf_hz,
                 0.0,
-                1000.0,
+                100.0,
             )?;
         }
 

@@ -190,6 +190,7 @@ impl RcacConfig {
     /// Checks every field; `prefix` names the configuration path in errors.
     pub fn validate(&self, prefix: &str) -> Result<(), ControllerError> {
         check_positive(&format!("{prefix}.p0"), self.p0)?;
+        check_range(&format!("{prefix}.p0"), self.p0, 0.0, 1e6)?;
         check_positive(&format!("{prefix}.rz"), self.rz)?;
         check_range(&format!("{prefix}.ru"), self.ru, 0.0, f64::MAX)?;
         check_finite(&format!("{prefix}.sigma"), self.sigma)?;
@@ -201,7 +202,7 @@ impl RcacConfig {
             });
         }
         for (i, h) in self.filter.as_slice().iter().enumerate() {
-            check_finite(&format!("{prefix}.filter[{i}]"), *h)?;
+            check_range(&format!("{prefix}.filter[{i}]"), *h, -1e3, 1e3)?;
         }
         if !self.filter.is_empty() && self.filter.as_slice().iter().all(|h| *h == 0.0) {
             return Err(ControllerError::InvalidParam {
@@ -240,10 +241,12 @@ pub struct Rcac<const N: usize> {
     fill: u64,
     theta: SVector<f64, N>,
     p: SMatrix<f64, N, N>,
-    /// φ_(k−1) … φ_(k−MAX_FILTER_TAPS).
+    /// Ring of φ_(k−1) … φ_(k−MAX_FILTER_TAPS): φ_(k−1−i) is at
+    /// `(head + i) % MAX_FILTER_TAPS`.
     phi_hist: [SVector<f64, N>; MAX_FILTER_TAPS],
-    /// u_(k−1) … u_(k−MAX_FILTER_TAPS).
+    /// Ring of u_(k−1) … u_(k−MAX_FILTER_TAPS), indexed as `phi_hist`.
     u_hist: [f64; MAX_FILTER_TAPS],
+    head: usize,
     u: f64,
     skipped: u64,
     rejected: u64,
@@ -263,6 +266,7 @@ impl<const N: usize> Rcac<N> {
             p: SMatrix::zeros(),
             phi_hist: [SVector::zeros(); MAX_FILTER_TAPS],
             u_hist: [0.0; MAX_FILTER_TAPS],
+            head: 0,
             u: 0.0,
             skipped: 0,
             rejected: 0,
@@ -329,8 +333,9 @@ impl<const N: usize> Rcac<N> {
             let mut u_f = 0.0;
             for (i, &h) in taps.iter().enumerate() {
                 if h != 0.0 {
-                    phi_f += self.phi_hist[i] * h;
-                    u_f += self.u_hist[i] * h;
+                    let j = (self.head + i) % MAX_FILTER_TAPS;
+                    phi_f += self.phi_hist[j] * h;
+                    u_f += self.u_hist[j] * h;
                 }
             }
             match self.rls_update(z, &phi, &phi_f, u_f) {
@@ -359,10 +364,9 @@ impl<const N: usize> Rcac<N> {
     }
 
     fn push_history(&mut self, phi: SVector<f64, N>, u: f64) {
-        self.phi_hist.copy_within(0..MAX_FILTER_TAPS - 1, 1);
-        self.phi_hist[0] = phi;
-        self.u_hist.copy_within(0..MAX_FILTER_TAPS - 1, 1);
-        self.u_hist[0] = u;
+        self.head = (self.head + MAX_FILTER_TAPS - 1) % MAX_FILTER_TAPS;
+        self.phi_hist[self.head] = phi;
+        self.u_hist[self.head] = u;
     }
 
     /// The RLS update.
@@ -977,6 +981,11 @@ mod tests {
         assert!(toml::from_str::<RcacConfig>(&long).is_err());
         let ok: RcacConfig = toml::from_str("filter = [0.0, -0.2]").unwrap_or_default();
         assert_eq!(ok.taps().as_slice(), &[0.0, -0.2]);
+        let huge = RcacConfig {
+            p0: 1e300,
+            ..RcacConfig::default()
+        };
+        assert!(huge.validate("x").is_err());
         let zeros = RcacConfig {
             filter: FilterTaps::new(&[0.0, 0.0]).unwrap_or_default(),
             ..RcacConfig::default()

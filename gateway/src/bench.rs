@@ -157,7 +157,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 while let Ok(r) = cons.pop() {
                     let path_error = path_mission.as_ref().map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
                     acc.add(&r.tel, [r.tel.roll, r.tel.pitch], [r.tel.rates.p, r.tel.rates.q, r.tel.rates.r], path_error, r.sup.faulty);
-                    let sample = Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, path_error };
+                    let sample = Sample { t: r.t, phase: r.tel.phase, leg: r.tel.leg, pos: [r.pos.n, r.pos.e, r.altitude], va: r.va, roll: r.tel.roll, pitch: r.tel.pitch, telemetry: r.tel, surfaces: r.surfaces, true_rates: [f64::NAN; 3], path_error };
                     if let Some(tp) = telemetry.as_mut() {
                         let stats = crate::telemetry::StatsView {
                             status: serde_json::json!({"armed": r.sup.armed, "failsafe": r.sup.failsafe, "lost_channel": r.sup.lost_channel, "missing_feedback": r.sup.missing_feedback, "bus_state": r.bus, "plant_sim_time": r.plant.sim_time}),

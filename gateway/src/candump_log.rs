@@ -186,7 +186,17 @@ pub fn replay(
             }
         }
     }
-    let n = m.window_samples.max(1) as f64;
+    if m.window_samples == 0 {
+        return Err(GatewayError::Output {
+            path: "replay".into(),
+            message: format!(
+                "no setpoint samples in the mission window among {} frames \
+                 ({} unknown): not a flight log, or the flight never reached point T",
+                m.frames, m.unknown
+            ),
+        });
+    }
+    let n = m.window_samples as f64;
     m.j_phi = (s_phi / n).sqrt();
     m.j_theta = (s_theta / n).sqrt();
     m.j_traj = (s_traj / n).sqrt();
@@ -197,6 +207,16 @@ pub fn replay(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_log_without_a_mission_window_is_an_error_not_a_perfect_flight() {
+        let db = match dbc::bench_database() {
+            Ok(db) => db,
+            Err(e) => panic!("{e}"),
+        };
+        let e = replay(&db, &[], 60.0).expect_err("empty log");
+        assert!(e.to_string().contains("no setpoint samples"), "{e}");
+    }
 
     #[test]
     fn log_round_trips() {

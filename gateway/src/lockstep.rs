@@ -42,6 +42,9 @@ pub struct Sample {
     pub telemetry: Telemetry,
     /// Measured surface positions (rad): left, right aileron, elevator, rudder.
     pub surfaces: [f64; 4],
+    /// True body rates p, q, r (rad/s); NaN where no truth exists (the
+    /// real-time gateway).
+    pub true_rates: [f64; 3],
     /// Distance to the desired path (m).
     pub path_error: f64,
 }
@@ -65,6 +68,7 @@ impl Sample {
                 truth.surfaces.elevator,
                 truth.surfaces.rudder,
             ],
+            true_rates: truth.rates,
             path_error,
         }
     }

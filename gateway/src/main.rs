@@ -306,6 +306,9 @@ fn run(cli: Cli) -> Result<()> {
             if !(1.0..=250.0).contains(&record_hz) {
                 bail!("--record-hz must be within 1..250 Hz, got {record_hz}");
             }
+            // One sample every n control steps (250 Hz / n).
+            let every = (gateway::lockstep::CONTROL_HZ / record_hz).round().max(1.0);
+            let record_hz = gateway::lockstep::CONTROL_HZ / every;
             let fault: Option<Fault> = fault.map(|f| f.parse()).transpose().context("--fault")?;
             let wind: WindConfig = wind.parse().context("--wind")?;
             let base = load_params(params.as_deref())?;
@@ -375,8 +378,8 @@ fn run(cli: Cli) -> Result<()> {
             }
             println!("{}", report::metrics_line(&metrics));
             println!("wrote {}", out.display());
-            if metrics.crashed {
-                bail!("the aircraft crashed: {:?}", metrics.crash);
+            if let Some(c) = metrics.crash {
+                bail!("the aircraft crashed: it {c}");
             }
             Ok(())
         }

@@ -110,17 +110,53 @@ impl MetricAccumulator {
             smoothness_norm: None,
             smoothness_summary: SmoothnessSummary::default(),
             surface_flagged_at: crate::smoothness::PerSurface::from_array(self.faulty),
-            rcac_p_resets: [
-                self.last.rcac_roll.p_resets,
-                self.last.rcac_pitch.p_resets,
-                self.last.rcac_rate[0].p_resets,
-                self.last.rcac_rate[1].p_resets,
-                self.last.rcac_rate[2].p_resets,
-            ],
+            rcac_guards: RcacGuards::of(&self.last),
             theta_roll: self.last.rcac_roll.theta[0],
             theta_pitch: self.last.rcac_pitch.theta[0],
             k_roll: self.last.k_roll,
             k_pitch: self.last.k_pitch,
+        }
+    }
+}
+
+/// What the guards of one RCAC law did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LawGuards {
+    /// Updates skipped (non-finite input) or rejected (non-finite result);
+    /// a law whose updates are all rejected never adapts.
+    pub guarded: u64,
+    /// Covariance resets to P0 after a loss of positive definiteness.
+    pub p_resets: u64,
+}
+
+/// [`LawGuards`] of the five RCAC laws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RcacGuards {
+    /// u_Φ.
+    pub roll_angle: LawGuards,
+    /// u_Θ.
+    pub pitch_angle: LawGuards,
+    /// u_ω,p.
+    pub roll_rate: LawGuards,
+    /// u_ω,q.
+    pub pitch_rate: LawGuards,
+    /// u_ω,r.
+    pub yaw_rate: LawGuards,
+}
+
+impl RcacGuards {
+    /// From a telemetry snapshot.
+    pub fn of(t: &Telemetry) -> Self {
+        let g = |r: &controller::RcacSnapshot| LawGuards {
+            guarded: r.guarded,
+            p_resets: r.p_resets,
+        };
+        Self {
+            roll_angle: g(&t.rcac_roll),
+            pitch_angle: g(&t.rcac_pitch),
+            roll_rate: g(&t.rcac_rate[0]),
+            pitch_rate: g(&t.rcac_rate[1]),
+            yaw_rate: g(&t.rcac_rate[2]),
         }
     }
 }
@@ -175,9 +211,8 @@ pub struct RunMetrics {
     /// Sim time (s) at which the supervisor first flagged each surface as
     /// faulty (commanded and measured positions disagreeing), if it did.
     pub surface_flagged_at: crate::smoothness::PerSurface<Option<f64>>,
-    /// Covariance resets after a loss of positive definiteness, per RCAC law
-    /// (roll angle, pitch angle, roll rate, pitch rate, yaw rate).
-    pub rcac_p_resets: [u64; 5],
+    /// What the RCAC guards did, per law, up to the end of the window.
+    pub rcac_guards: RcacGuards,
     /// θ_Φ at the end of the window.
     pub theta_roll: f64,
     /// θ_Θ at the end of the window.

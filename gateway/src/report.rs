@@ -29,7 +29,7 @@ pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), GatewayError> 
 pub const CSV_HEADER: &str = "t,phase,leg,north,east,alt,va,roll,roll_sp,pitch,pitch_sp,p,p_sp,q,q_sp,r,r_sp,\
 theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,cmd_el,cmd_ru,throttle,\
 pos_la,pos_ra,pos_el,pos_ru,path_error,\
-theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch";
+theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch,p_true,q_true,r_true";
 
 /// Writes the time series (SI units, angles in rad).
 pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
@@ -42,7 +42,7 @@ pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayEr
         let phase = serde_json::to_string(&x.phase).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4}",
+            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5}",
             x.t,
             phase.trim_matches('"'),
             x.leg,
@@ -88,6 +88,9 @@ pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayEr
             t.rcac_rate[0].trace_p,
             t.rcac_roll.trace_p,
             t.rcac_pitch.trace_p,
+            x.true_rates[0],
+            x.true_rates[1],
+            x.true_rates[2],
         );
     }
     std::fs::write(path, s).map_err(|e| out_err(path, e))
@@ -97,10 +100,12 @@ fn num(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.3}")).unwrap_or_else(|| "—".into())
 }
 
-/// One line for the terminal.
+/// One line for the terminal (J figures and the worst smoothness
+/// figures, normalised values in brackets).
 pub fn metrics_line(m: &RunMetrics) -> String {
+    let s = &m.smoothness_summary;
     format!(
-        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({})",
+        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({}) at_limit={:.1}% cmd_rate/nom={} roughness/nom={}",
         m.label,
         m.completed,
         m.crashed,
@@ -109,7 +114,10 @@ pub fn metrics_line(m: &RunMetrics) -> String {
         m.j_theta,
         num(m.j_theta_norm),
         m.j_traj,
-        num(m.j_traj_norm)
+        num(m.j_traj_norm),
+        100.0 * s.at_limit_max,
+        ratio(s.rate_ratio_max),
+        ratio(s.roughness_ratio_max)
     )
 }
 
@@ -139,7 +147,7 @@ fn outcome(m: &RunMetrics) -> &'static str {
 /// surface columns.
 pub fn table(runs: &[RunMetrics]) -> String {
     let mut s = String::new();
-    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | at limit (%) | cmd rate (°/s) | rate/nom | roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
+    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | max at limit (%) | max cmd rate (°/s) | max cmd rate/nom | max roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for m in runs {
         let exclude = m.faulty_surface();

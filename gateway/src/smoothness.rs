@@ -204,8 +204,25 @@ impl SmoothnessAccumulator {
         self.prev = Some((t, commands, rates));
     }
 
-    /// The figures of the window (all zero for an empty window).
+    /// The figures of the window (NaN, written as null, for a window
+    /// without two consecutive samples).
     pub fn finish(&self) -> Smoothness {
+        if self.n_diff == 0 {
+            let nan = SurfaceActivity {
+                rate_rms_dps: f64::NAN,
+                at_limit_frac: f64::NAN,
+                tv_dps: f64::NAN,
+            };
+            return Smoothness {
+                surfaces: PerSurface::from_array([nan; 4]),
+                rate_roughness: RateRoughness {
+                    p: f64::NAN,
+                    q: f64::NAN,
+                    r: f64::NAN,
+                },
+                sample_dt: f64::NAN,
+            };
+        }
         let nd = self.n_diff.max(1) as f64;
         let n = self.n.max(1) as f64;
         let dur = if self.duration > 0.0 {
@@ -334,7 +351,7 @@ impl Default for SmoothnessBounds {
 }
 
 /// The worst figures of a run, with the faulty surface (bus index) left
-/// out of the surface figures.
+/// out of the surface figures (NaN / None when the window was empty).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct SmoothnessSummary {
     /// Largest fraction at a limit over the healthy surfaces.
@@ -354,7 +371,7 @@ impl SmoothnessSummary {
         let at_limit_max = (0..4)
             .filter(keep)
             .map(|i| surf[i].at_limit_frac)
-            .fold(0.0, f64::max);
+            .fold(f64::NAN, f64::max);
         fn max_opt(it: impl Iterator<Item = Option<f64>>) -> Option<f64> {
             let mut it = it;
             it.try_fold(0.0f64, |acc, v| v.map(|b| acc.max(b)))
@@ -379,7 +396,9 @@ impl SmoothnessSummary {
     /// The bounds violated, in words (empty when all hold).
     pub fn violations(&self, b: &SmoothnessBounds) -> Vec<String> {
         let mut v = Vec::new();
-        if self.at_limit_max > b.at_limit_max {
+        if self.at_limit_max.is_nan() {
+            v.push("no smoothness figures: the window was empty".into());
+        } else if self.at_limit_max > b.at_limit_max {
             v.push(format!(
                 "a surface at its limit for {:.1} % of the window (bound {:.1} %)",
                 100.0 * self.at_limit_max,
@@ -474,6 +493,15 @@ mod tests {
         let s = a.finish();
         assert_eq!(s.surfaces.rudder.rate_rms_dps, 0.0);
         assert_eq!(s.rate_roughness.q, 0.0);
+    }
+
+    #[test]
+    fn an_empty_window_is_not_a_perfect_one() {
+        let s = SmoothnessAccumulator::default().finish();
+        assert!(s.surfaces.left_aileron.rate_rms_dps.is_nan());
+        assert!(s.rate_roughness.p.is_nan());
+        let sum = SmoothnessSummary::of(&s, Some(&s.normalise(&s)), None);
+        assert!(!sum.violations(&SmoothnessBounds::default()).is_empty());
     }
 
     #[test]

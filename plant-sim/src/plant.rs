@@ -202,6 +202,25 @@ pub enum Crash {
     Diverged,
 }
 
+impl std::fmt::Display for Crash {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Crash::SinkRate { sink_rate } => {
+                write!(f, "hit the ground sinking at {sink_rate:.2} m/s")
+            }
+            Crash::Bank { bank } => {
+                write!(f, "touched the ground banked {:.1}°", bank.to_degrees())
+            }
+            Crash::Pitch { pitch } => write!(
+                f,
+                "touched the ground nose first (pitch {:.1}°)",
+                pitch.to_degrees()
+            ),
+            Crash::Diverged => write!(f, "the simulation diverged (non-finite state)"),
+        }
+    }
+}
+
 /// The true vehicle state.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Truth {

@@ -193,6 +193,7 @@ fn smoothness_metrics_catch_the_old_chattering_defaults() {
         law.rcac.p0 = p0;
         law.rcac.lambda = 0.9997;
         law.rcac.trace_p_max = 20.0 * p0;
+        law.rcac.theta_max = f64::INFINITY;
     }
     for law in [&mut p.adaptive.roll_angle, &mut p.adaptive.pitch_angle] {
         law.regressor_lpf_hz = 0.0;

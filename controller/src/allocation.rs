@@ -8,6 +8,7 @@
 //! Pitch up needs trailing edge up (the Aerosonde's C_mδe < 0), yaw right
 //! needs trailing edge left (C_nδr < 0), hence the minus signs below.
 
+use crate::limit::Limit;
 use crate::params::AllocationParams;
 
 /// Normalised axis commands after clamping and trim.
@@ -40,14 +41,14 @@ pub struct ActuatorCommands {
 
 /// Mixes axis commands to surfaces, each limited to its maximum.
 pub fn allocate(c: &AxisCommands, p: &AllocationParams) -> ActuatorCommands {
-    let sat = |v: f64, m: f64| if v.is_finite() { v.clamp(-m, m) } else { 0.0 };
+    let sat = |v: f64, m: f64| if v.is_finite() { v.limit(-m, m) } else { 0.0 };
     ActuatorCommands {
         left_aileron: sat(c.roll * p.aileron_max, p.aileron_max),
         right_aileron: sat(-c.roll * p.aileron_max, p.aileron_max),
         elevator: sat(-c.pitch * p.elevator_max, p.elevator_max),
         rudder: sat(-c.yaw * p.rudder_max, p.rudder_max),
         throttle: if c.throttle.is_finite() {
-            c.throttle.clamp(0.0, 1.0)
+            c.throttle.limit(0.0, 1.0)
         } else {
             0.0
         },

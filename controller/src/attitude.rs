@@ -2,6 +2,7 @@
 //! body-rate transform (PX4's signs) and the body-rate setpoint clamps.
 
 use crate::G;
+use crate::limit::Limit;
 use crate::params::{AttitudeParams, RateParams};
 
 /// Euler-angle rates (rad/s).
@@ -47,8 +48,8 @@ pub fn coordinated_turn_rate(
     }
     let lim = 80f64.to_radians().min(roll_sp.abs());
     let phi_c = roll
-        .clamp(-80f64.to_radians(), 80f64.to_radians())
-        .clamp(-lim, lim);
+        .limit(-80f64.to_radians(), 80f64.to_radians())
+        .limit(-lim, lim);
     G * phi_c.tan() * pitch.cos() / ias.max(airspeed_min)
 }
 
@@ -68,9 +69,9 @@ pub fn euler_to_body(rates: EulerRates, roll: f64, pitch: f64) -> BodyRates {
 /// Clamps a body-rate setpoint to FW_R_RMAX, FW_P_RMAX_POS/NEG, FW_Y_RMAX.
 pub fn clamp_body_rates(w: BodyRates, a: &AttitudeParams) -> BodyRates {
     BodyRates {
-        p: w.p.clamp(-a.roll_rate_max, a.roll_rate_max),
-        q: w.q.clamp(-a.pitch_rate_max_neg, a.pitch_rate_max_pos),
-        r: w.r.clamp(-a.yaw_rate_max, a.yaw_rate_max),
+        p: w.p.limit(-a.roll_rate_max, a.roll_rate_max),
+        q: w.q.limit(-a.pitch_rate_max_neg, a.pitch_rate_max_pos),
+        r: w.r.limit(-a.yaw_rate_max, a.yaw_rate_max),
     }
 }
 
@@ -85,7 +86,7 @@ pub fn airspeed_scaler(ias: f64, r: &RateParams) -> f64 {
     } else {
         r.airspeed_trim
     };
-    r.airspeed_trim / v.clamp(r.airspeed_min, r.airspeed_max)
+    r.airspeed_trim / v.limit(r.airspeed_min, r.airspeed_max)
 }
 
 #[cfg(test)]

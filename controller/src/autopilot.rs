@@ -2,6 +2,7 @@
 //! mission → L1 + TECS → attitude P loops (+ u_Φ, u_Θ) → Euler→body →
 //! rate loops (+ u_ω) → allocation.
 
+use crate::limit::Limit;
 use serde::{Deserialize, Serialize};
 
 use crate::allocation::{ActuatorCommands, AxisCommands, allocate};
@@ -207,9 +208,9 @@ impl Autopilot {
         if roll.is_finite() && pitch.is_finite() && throttle.is_finite() {
             let a = &self.params.attitude;
             self.stabilized = (
-                roll.clamp(-a.roll_limit, a.roll_limit),
-                pitch.clamp(a.pitch_limit_min, a.pitch_limit_max),
-                throttle.clamp(0.0, 1.0),
+                roll.limit(-a.roll_limit, a.roll_limit),
+                pitch.limit(a.pitch_limit_min, a.pitch_limit_max),
+                throttle.limit(0.0, 1.0),
             );
         }
     }
@@ -232,7 +233,7 @@ impl Autopilot {
     /// One control step. `dt` is clamped to [0.002, 0.04] s as in PX4.
     pub fn step(&mut self, m: &Measurements, dt: f64) -> ActuatorCommands {
         let dt = if dt.is_finite() {
-            dt.clamp(0.002, 0.04)
+            dt.limit(0.002, 0.04)
         } else {
             0.004
         };
@@ -387,7 +388,7 @@ impl Autopilot {
                     dg = dg.min(0.0);
                 }
                 let gmax = gains[i].imax.max(1e-3);
-                self.gamma[i] = (self.gamma[i] + dg).clamp(-gmax, gmax);
+                self.gamma[i] = (self.gamma[i] + dg).limit(-gmax, gmax);
             }
             u_rate[i] = if adapt {
                 let phi_e = self.regressor_lpf[2 + i].update(e, dt);
@@ -397,7 +398,7 @@ impl Autopilot {
             };
             let total = fixed + u_rate[i];
             self.rate_axes[i].set_last_output(total);
-            cmd[i] = total.clamp(-1.0, 1.0) + trims[i];
+            cmd[i] = total.limit(-1.0, 1.0) + trims[i];
         }
         let axis = AxisCommands {
             roll: cmd[0],

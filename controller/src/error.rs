@@ -19,7 +19,7 @@ pub enum ControllerError {
         reason: &'static str,
     },
     /// The parameter file is not valid TOML or has unknown/mistyped fields.
-    #[error("parameter file: {0}")]
+    #[error("{0}")]
     Toml(String),
     /// The mission is not flyable as written.
     #[error("mission: {0}")]

@@ -5,6 +5,7 @@
 //! Positions are local north/east (m); velocities are ground velocities.
 //! A positive lateral acceleration turns right (positive bank).
 
+use crate::limit::Limit;
 use std::ops::Sub;
 
 use crate::params::L1Params;
@@ -128,13 +129,13 @@ impl L1Guidance {
             b_to_p_u.cross(vel).atan2(vel.dot(b_to_p_u.scale(-1.0)))
         } else {
             let eta2 = vel.cross(ab_u).atan2(vel.dot(ab_u));
-            let s = (crosstrack / l1.max(0.1)).clamp(
+            let s = (crosstrack / l1.max(0.1)).limit(
                 -std::f64::consts::FRAC_1_SQRT_2,
                 std::f64::consts::FRAC_1_SQRT_2,
             );
             s.asin() + eta2
         };
-        let eta = eta.clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
+        let eta = eta.limit(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
         L1Output {
             lateral_accel: self.gain() * vg * vg / l1 * eta.sin(),
             crosstrack,
@@ -148,7 +149,7 @@ impl L1Guidance {
         let eta = u
             .cross(vel)
             .atan2(vel.dot(u.scale(-1.0)))
-            .clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
+            .limit(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
         L1Output {
             lateral_accel: self.gain() * vg * vg / l1 * eta.sin(),
             crosstrack: pos.sub(target).norm(),
@@ -171,7 +172,7 @@ impl L1Guidance {
         let ltrack_vel_center = -vel.dot(u);
         let eta = xtrack_vel_center
             .atan2(ltrack_vel_center)
-            .clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
+            .limit(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
         let accel_center = self.gain() * vg * vg / l1 * eta.sin();
         let xtrack_vel_circle = -ltrack_vel_center;
         let xtrack_err = dist - radius;
@@ -199,10 +200,10 @@ impl L1Guidance {
     pub fn roll_setpoint(&mut self, lateral_accel: f64, roll_limit: f64, dt: f64) -> f64 {
         let target = (lateral_accel / crate::G)
             .atan()
-            .clamp(-roll_limit, roll_limit);
+            .limit(-roll_limit, roll_limit);
         let target = if target.is_finite() { target } else { 0.0 };
         let max_step = self.params.roll_slew_max * dt;
-        self.roll_sp += (target - self.roll_sp).clamp(-max_step, max_step);
+        self.roll_sp += (target - self.roll_sp).limit(-max_step, max_step);
         self.roll_sp
     }
 

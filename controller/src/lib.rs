@@ -22,6 +22,7 @@ pub mod attitude;
 pub mod autopilot;
 pub mod error;
 pub mod l1_guidance;
+pub mod limit;
 pub mod mission;
 pub mod params;
 pub mod rate_loop;

@@ -2,6 +2,7 @@
 //! climb-out, waypoints, a timed loiter, a landing approach with flare) and
 //! the navigator that turns the active leg into guidance demands.
 
+use crate::limit::Limit;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ControllerError;
@@ -186,7 +187,7 @@ fn segment_distance(a: Ne, b: Ne, p: Ne) -> f64 {
     if l2 < 1e-9 {
         return p.sub(a).norm();
     }
-    let t = (p.sub(a).dot(ab) / l2).clamp(0.0, 1.0);
+    let t = (p.sub(a).dot(ab) / l2).limit(0.0, 1.0);
     p.sub(Ne::new(a.n + ab.n * t, a.e + ab.e * t)).norm()
 }
 

@@ -482,6 +482,19 @@ impl Default for FailsafeParams {
     }
 }
 
+/// Lays `user` over `base`: tables merge key by key, any other value
+/// replaces the base's.
+fn overlay(base: &mut toml::Table, user: toml::Table) {
+    for (k, v) in user {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(u)) => overlay(b, u),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 /// Every parameter of the autopilot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -527,8 +540,24 @@ impl Default for AutopilotParams {
 
 impl AutopilotParams {
     /// Parses and validates a TOML document; missing fields take defaults.
+    ///
+    /// The document is laid over the defaults table by table, so a partial
+    /// table (`[rate.roll]` with only `ff`) keeps the defaults of its other
+    /// fields. Unknown fields are still rejected.
     pub fn from_toml_str(s: &str) -> Result<Self, ControllerError> {
-        let p: Self = toml::from_str(s).map_err(|e| ControllerError::Toml(e.to_string()))?;
+        let terr = |e: &dyn std::fmt::Display| ControllerError::Toml(e.to_string());
+        let user: toml::Table = toml::from_str(s).map_err(|e| terr(&e))?;
+        let mut merged = toml::Table::try_from(Self::default()).map_err(|e| terr(&e))?;
+        overlay(&mut merged, user);
+        let p: Self = match toml::Value::Table(merged).try_into() {
+            Ok(p) => p,
+            // Prefer the error of the document itself (it carries the line).
+            Err(e) => {
+                return Err(toml::from_str::<Self>(s)
+                    .err()
+                    .map_or(terr(&e), |e| terr(&e)));
+            }
+        };
         p.validate()?;
         Ok(p)
     }
@@ -642,6 +671,54 @@ impl AutopilotParams {
         check_range("failsafe.throttle", self.failsafe.throttle, 0.0, 1.0)?;
         check_range("failsafe.pitch", self.failsafe.pitch, -0.5, 0.5)?;
         check_range("alpha_d", self.alpha_d, 0.0, 1.0)?;
+        self.validate_pairs()
+    }
+
+    /// The cross-field constraints: every lower bound below its upper bound,
+    /// and every setpoint the loops clamp within the limits it is clamped to.
+    fn validate_pairs(&self) -> Result<(), ControllerError> {
+        let a = &self.attitude;
+        let order = |field: &str, v: f64, ok: bool, reason: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ControllerError::InvalidParam {
+                    field: field.into(),
+                    value: v,
+                    reason,
+                })
+            }
+        };
+        order(
+            "attitude.pitch_limit_min",
+            a.pitch_limit_min,
+            a.pitch_limit_min < a.pitch_limit_max,
+            "must be below attitude.pitch_limit_max",
+        )?;
+        order(
+            "landing.takeoff_pitch",
+            self.landing.takeoff_pitch,
+            self.landing.takeoff_pitch <= a.pitch_limit_max,
+            "must not exceed attitude.pitch_limit_max (TECS clamps the climb-out pitch between them)",
+        )?;
+        order(
+            "landing.flare_pitch",
+            self.landing.flare_pitch,
+            self.landing.flare_pitch <= a.pitch_limit_max,
+            "must not exceed attitude.pitch_limit_max",
+        )?;
+        order(
+            "failsafe.pitch",
+            self.failsafe.pitch,
+            (a.pitch_limit_min..=a.pitch_limit_max).contains(&self.failsafe.pitch),
+            "must lie within attitude.pitch_limit_min .. attitude.pitch_limit_max",
+        )?;
+        order(
+            "tecs.sink_min",
+            self.tecs.sink_min,
+            self.tecs.sink_min <= self.tecs.sink_max,
+            "must not exceed tecs.sink_max",
+        )?;
         Ok(())
     }
 }
@@ -657,6 +734,28 @@ mod tests {
         let s = p.to_toml_string().expect("serialise");
         let q = AutopilotParams::from_toml_str(&s).expect("parse back");
         assert_eq!(p, q);
+    }
+
+    #[test]
+    fn partial_table_takes_the_defaults_of_its_own_fields() {
+        let p = AutopilotParams::from_toml_str("[rate.roll]\nff = 0.3\n")
+            .unwrap_or_else(|e| panic!("{e}"));
+        let d = AutopilotParams::default();
+        assert_eq!(p.rate.roll.ff, 0.3);
+        assert_eq!(p.rate.roll.p, d.rate.roll.p);
+        assert_eq!(p.rate.pitch, d.rate.pitch);
+        let p = AutopilotParams::from_toml_str("[adaptive.roll_rate.rcac]\np0 = 2.0\n")
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(p.adaptive.roll_rate.rcac.p0, 2.0);
+        assert_eq!(
+            p.adaptive.roll_rate.rcac.filter,
+            d.adaptive.roll_rate.rcac.filter
+        );
+        // unknown fields are still errors, and name the field
+        let e = AutopilotParams::from_toml_str("[rate.roll]\nfff = 0.3\n").unwrap_err();
+        assert!(e.to_string().contains("fff"), "{e}");
+        let e = AutopilotParams::from_toml_str("[rate.roll]\nff = \"x\"\n").unwrap_err();
+        assert!(e.to_string().contains("ff"), "{e}");
     }
 
     #[test]
@@ -701,6 +800,22 @@ mod tests {
             matches!(e, ControllerError::Toml(ref m) if m.contains("alpah_d")),
             "{e}"
         );
+    }
+
+    #[test]
+    fn cross_field_limits_are_validated() {
+        // TECS clamps the climb-out pitch between takeoff_pitch and
+        // pitch_limit_max: this file used to pass and then panic in flight.
+        let e = AutopilotParams::from_toml_str("[attitude]\npitch_limit_max = 0.1\n").unwrap_err();
+        assert_eq!(field_of(e), "landing.takeoff_pitch");
+        let e =
+            AutopilotParams::from_toml_str("[tecs]\nsink_min = 9.0\nsink_max = 5.0\n").unwrap_err();
+        assert_eq!(field_of(e), "tecs.sink_min");
+        let e = AutopilotParams::from_toml_str(
+            "[failsafe]\npitch = 0.4\n[attitude]\npitch_limit_max = 0.35\n",
+        )
+        .unwrap_err();
+        assert_eq!(field_of(e), "failsafe.pitch");
     }
 
     #[test]

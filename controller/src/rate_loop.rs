@@ -1,6 +1,7 @@
 //! The body-rate loop of one axis: feed-forward + PI with airspeed scaling
 //! (s for FF, s² for P and I), PX4's anti-windup and IMAX.
 
+use crate::limit::Limit;
 use crate::params::{AxisGains, DegradationForm};
 
 /// One axis of the rate controller.
@@ -48,7 +49,7 @@ impl RateAxis {
             } else if self.last_output > 1.0 {
                 delta = delta.min(0.0);
             }
-            self.integrator = (self.integrator + ki * delta).clamp(-g.imax, g.imax);
+            self.integrator = (self.integrator + ki * delta).limit(-g.imax, g.imax);
         }
         let sp = if x.setpoint.is_finite() {
             x.setpoint

@@ -3,6 +3,7 @@
 //! throttle command.
 
 use crate::G;
+use crate::limit::Limit;
 use crate::params::TecsParams;
 
 /// What TECS needs from the vehicle each step.
@@ -118,18 +119,18 @@ impl Tecs {
         // Height demand.
         let h_sp_raw = 0.5 * (d.altitude + self.h_demand);
         let h_prev = self.h_demand;
-        self.h_demand = h_sp_raw.clamp(h_prev - p.sink_max * dt, h_prev + p.climb_max * dt);
+        self.h_demand = h_sp_raw.limit(h_prev - p.sink_max * dt, h_prev + p.climb_max * dt);
         let h_adj_prev = self.h_adj;
         self.h_adj = 0.1 * self.h_demand + 0.9 * self.h_adj;
         let hdot_sp = ((self.h_adj - x.altitude) / p.alt_tc
             + p.hrate_ff * (self.h_adj - h_adj_prev) / dt)
-            .clamp(-p.sink_max, p.climb_max);
+            .limit(-p.sink_max, p.climb_max);
 
         // Speed demand.
         let ste_max = G * p.climb_max;
         let ste_min = -G * p.sink_min;
         let tas_sp = d.tas;
-        let vdot_sp = ((tas_sp - v) / p.tas_tc).clamp(0.5 * ste_min / v, 0.5 * ste_max / v);
+        let vdot_sp = ((tas_sp - v) / p.tas_tc).limit(0.5 * ste_min / v, 0.5 * ste_max / v);
 
         // Energy rates.
         let spe_rate_sp = G * hdot_sp;
@@ -140,7 +141,7 @@ impl Tecs {
         // Throttle.
         let cos_phi = x.roll.cos().max(0.2);
         let ste_rate_sp =
-            (spe_rate_sp + ske_rate_sp + p.rll2thr * (1.0 / cos_phi - 1.0)).clamp(ste_min, ste_max);
+            (spe_rate_sp + ske_rate_sp + p.rll2thr * (1.0 / cos_phi - 1.0)).limit(ste_min, ste_max);
         let ste_rate_err = ste_rate_sp - (spe_rate + ske_rate);
         let a = dt / (dt + p.ste_rate_tc);
         self.ste_rate_error_f += a * (ste_rate_err - self.ste_rate_error_f);
@@ -157,21 +158,21 @@ impl Tecs {
         } else if self.throttle <= p.thr_min {
             integ_in = integ_in.max(0.0);
         }
-        self.thr_integ = (self.thr_integ + integ_in * dt * to_thr).clamp(-0.5, 0.5);
+        self.thr_integ = (self.thr_integ + integ_in * dt * to_thr).limit(-0.5, 0.5);
         let throttle = if d.climbout {
             thr_max
         } else {
             ff + self.ste_rate_error_f * p.thr_damp * to_thr + self.thr_integ
         };
-        self.throttle = throttle.clamp(p.thr_min, thr_max);
+        self.throttle = throttle.limit(p.thr_min, thr_max);
 
         // Pitch: specific energy balance.
         let mut w_k = p.spdweight;
         if d.climbout {
             w_k = 2.0;
         }
-        let w_p = (2.0 - w_k).clamp(0.0, 1.0);
-        let w_k = w_k.clamp(0.0, 1.0);
+        let w_p = (2.0 - w_k).limit(0.0, 1.0);
+        let w_k = w_k.limit(0.0, 1.0);
         let seb_rate_sp = spe_rate_sp * w_p - ske_rate_sp * w_k;
         let seb_rate_err = seb_rate_sp - (spe_rate * w_p - ske_rate * w_k);
         let climb_to_seb = v * G;
@@ -184,10 +185,10 @@ impl Tecs {
         self.pitch_integ += pin * dt;
         let seb_corr = seb_rate_err * p.ptch_damp + self.pitch_integ + seb_rate_sp;
         self.pitch_unc = seb_corr / climb_to_seb + p.pitch_offset;
-        let target = self.pitch_unc.clamp(d.pitch_min, d.pitch_max);
+        let target = self.pitch_unc.limit(d.pitch_min, d.pitch_max);
         let max_step = dt * p.vert_acc / v;
-        self.pitch_sp += (target - self.pitch_sp).clamp(-max_step, max_step);
-        self.pitch_sp = self.pitch_sp.clamp(d.pitch_min, d.pitch_max);
+        self.pitch_sp += (target - self.pitch_sp).limit(-max_step, max_step);
+        self.pitch_sp = self.pitch_sp.limit(d.pitch_min, d.pitch_max);
         if !self.pitch_sp.is_finite() {
             self.initialised = false;
             self.pitch_sp = 0.0;

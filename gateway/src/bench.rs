@@ -46,6 +46,22 @@ fn io(what: &str, e: std::io::Error) -> GatewayError {
     }
 }
 
+/// Opening a CAN interface, with a hint when it does not exist.
+fn can_open_error(iface: &str, e: std::io::Error) -> GatewayError {
+    let hint = if e.raw_os_error() == Some(libc::ENODEV) {
+        format!(
+            ": there is no interface `{iface}`; create virtual ones with \
+             `sudo ./vcan-setup.sh` (see the README), or name a real one with --can"
+        )
+    } else {
+        String::new()
+    };
+    GatewayError::Output {
+        path: format!("CAN interface {iface}"),
+        message: format!("{e}{hint}"),
+    }
+}
+
 /// `hil gateway` options.
 #[derive(Debug, Clone)]
 pub struct GatewayOptions {
@@ -130,8 +146,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         .map(|m| (m.id, m.extended))
         .collect();
     let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
-    let mut port = SocketCanPort::open(&o.can, &ids)
-        .map_err(|e| io(&format!("CAN interface {}", o.can), e))?;
+    let mut port = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
     let (mut prod, mut cons) = rtrb::RingBuffer::<Record>::new(8192);
     let done = AtomicBool::new(false);
     let opts = o.clone();
@@ -285,12 +300,13 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         path: "logger thread".into(),
         message: "panicked".into(),
     })?;
-    let metrics = acc.finish(
+    let mut metrics = acc.finish(
         &spec,
         completed,
         None,
         samples.last().map(|s| s.t).unwrap_or(0.0),
     );
+    metrics.why_ended.clone_from(&reason);
     std::fs::create_dir_all(&o.out).map_err(|e| io(&o.out.display().to_string(), e))?;
     crate::report::write_timeseries(&o.out.join("timeseries.csv"), &samples)?;
     let outcome = GatewayOutcome {
@@ -363,8 +379,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         .map(|m| (m.id, m.extended))
         .collect();
     let mut node = PlantNode::new(plant, db, &map);
-    let mut port = SocketCanPort::open(&o.can, &ids)
-        .map_err(|e| io(&format!("CAN interface {}", o.can), e))?;
+    let mut port = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
     let (mut fprod, mut fcons) = rtrb::RingBuffer::<Fault>::new(16);
     if o.stdin_commands {
         std::thread::spawn(move || {

@@ -21,6 +21,10 @@ use crate::scenario::{RunSpec, paper_mission};
 /// Control rate (Hz): PX4's 250 Hz lockstep.
 pub const CONTROL_HZ: f64 = 250.0;
 
+/// How long (s of controller time) the lockstep runner waits for the plant
+/// to be armed (every servo's feedback live) before it gives up.
+pub const ARM_TIMEOUT: f64 = 10.0;
+
 /// One row of the recorded time series.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
@@ -201,6 +205,7 @@ pub fn fly_with(
     });
     let mut fresh = node.plant().sensors().fresh;
     let mut k: u64 = 0;
+    let mut ended: Option<String> = None;
     loop {
         // Control path.
         let now = node.plant().time();
@@ -240,10 +245,31 @@ pub fn fly_with(
             samples.push(sample);
         }
         k += 1;
-        if ap.mission_complete()
-            || node.plant().status().crash.is_some()
-            || node.plant().time() >= spec.max_time
+        // Every run is bounded: by the mission, a crash, the plant's clock,
+        // and (through frames) an arming timeout on the controller's clock,
+        // since an unarmed plant never advances its own.
+        let controller_time = k as f64 * dt_control;
+        if ap.mission_complete() {
+            ended = Some("mission completed".into());
+        } else if let Some(c) = node.plant().status().crash {
+            ended = Some(format!("crashed: it {c}"));
+        } else if node.plant().time() >= spec.max_time {
+            ended = Some(format!(
+                "time limit: {:.0} s of flight without completing the mission",
+                spec.max_time
+            ));
+        } else if opts.exchange == Exchange::Frames
+            && !node.armed()
+            && controller_time >= ARM_TIMEOUT
         {
+            ended = Some(not_armed_reason(ctl.supervisor().missing_feedback));
+        } else if controller_time >= spec.max_time + ARM_TIMEOUT {
+            ended = Some(format!(
+                "time limit: {:.0} s of controller time",
+                spec.max_time + ARM_TIMEOUT
+            ));
+        }
+        if ended.is_some() {
             break;
         }
         // Plant physics until the next control step.
@@ -259,12 +285,13 @@ pub fn fly_with(
     }
     let status = *node.plant().status();
     let complete = ctl.autopilot().mission_complete();
-    let metrics = acc.finish(
+    let mut metrics = acc.finish(
         spec,
         complete && status.crash.is_none(),
         status.crash,
         node.plant().time(),
     );
+    metrics.why_ended = ended.unwrap_or_default();
     Ok(FlightResult {
         spec: spec.clone(),
         metrics,
@@ -278,6 +305,24 @@ pub fn fly_with(
         },
         frames: bus.captured().to_vec(),
     })
+}
+
+/// Why an unarmed flight gave up, naming the surfaces without feedback.
+fn not_armed_reason(missing: u8) -> String {
+    let names: Vec<&str> = crate::supervisor::SURFACE_NAMES
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| missing & (1 << i) != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if names.is_empty() {
+        format!("not armed after {ARM_TIMEOUT:.0} s")
+    } else {
+        format!(
+            "not armed after {ARM_TIMEOUT:.0} s: no servo feedback from {}",
+            names.join(", ")
+        )
+    }
 }
 
 /// Bus counters of a flight (all zero for the direct exchange).

@@ -25,10 +25,10 @@ struct Cli {
 enum Cmd {
     /// Fly one lockstep mission (controller and plant on a simulated clock).
     Fly {
-        /// Degradation factor α_d applied to all 11 fixed gains (0 = cold start).
-        #[arg(long, default_value_t = 1.0)]
-        alpha_d: f64,
-        /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω).
+        /// Degradation factor α_d ∈ [0, 1] applied to all 11 fixed gains (0 = cold start) [default: the parameter file's, else 1].
+        #[arg(long, value_parser = parse_alpha)]
+        alpha_d: Option<f64>,
+        /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω) [default: the parameter file's `adaptive.enabled`, else off].
         #[arg(long)]
         adaptive: bool,
         /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (grammar in the README; a bad spec prints it).
@@ -84,13 +84,13 @@ enum Cmd {
         /// CAN interface (e.g. vcan0, can0).
         #[arg(long)]
         can: String,
-        /// Autopilot parameter file (TOML).
-        #[arg(long)]
+        /// Autopilot parameter file (TOML; `--params` as in `fly` and `sweep`).
+        #[arg(long, visible_alias = "params")]
         config: Option<PathBuf>,
-        /// Degradation factor α_d.
-        #[arg(long, default_value_t = 1.0)]
-        alpha_d: f64,
-        /// Enable RCAC.
+        /// Degradation factor α_d ∈ [0, 1] [default: the parameter file's, else 1].
+        #[arg(long, value_parser = parse_alpha)]
+        alpha_d: Option<f64>,
+        /// Enable RCAC [default: the parameter file's `adaptive.enabled`, else off].
         #[arg(long)]
         adaptive: bool,
         /// Loiter time in seconds (the paper's 60; shorter for bench tests).
@@ -104,6 +104,7 @@ enum Cmd {
         priority: i32,
         /// Pin the control thread to this CPU.
         #[arg(long)]
+        #[arg(value_parser = parse_cpu)]
         cpu: Option<usize>,
         /// Give up after this many seconds.
         #[arg(long, default_value_t = 600.0)]
@@ -160,6 +161,7 @@ enum Cmd {
         priority: i32,
         /// Pin to this CPU.
         #[arg(long)]
+        #[arg(value_parser = parse_cpu)]
         cpu: Option<usize>,
         /// Print the report as JSON.
         #[arg(long)]
@@ -189,7 +191,10 @@ enum Cmd {
         /// Endpoint of the publisher or a router (default tcp/127.0.0.1:7447); repeatable.
         #[arg(long)]
         zenoh_connect: Vec<String>,
-        /// zenoh configuration file (JSON5).
+        /// Also listen on this endpoint (for publishers that connect to the dashboard); by default the dashboard only connects and listens nowhere.
+        #[arg(long, value_parser = parse_endpoint)]
+        zenoh_listen: Option<String>,
+        /// zenoh configuration file (JSON5); multicast scouting stays off.
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
     },
@@ -214,10 +219,10 @@ struct ZenohArgs {
     /// Endpoint to connect to (a router or a remote peer), e.g. tcp/192.0.2.1:7447; repeatable.
     #[arg(long)]
     zenoh_connect: Vec<String>,
-    /// Endpoint to listen on for dashboards (publishers only).
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    /// Endpoint to listen on for dashboards (publishers only; loopback by default).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447", value_parser = parse_endpoint)]
     zenoh_listen: String,
-    /// zenoh configuration file (JSON5), e.g. for TLS and access control.
+    /// zenoh configuration file (JSON5), e.g. for TLS and access control; multicast scouting stays off.
     #[arg(long)]
     zenoh_config: Option<PathBuf>,
 }
@@ -227,11 +232,7 @@ impl ZenohArgs {
         gateway::telemetry::TelemetryConfig {
             vehicle: self.vehicle.clone(),
             connect: self.zenoh_connect.clone(),
-            listen: if self.zenoh_listen.is_empty() {
-                Vec::new()
-            } else {
-                vec![self.zenoh_listen.clone()]
-            },
+            listen: vec![self.zenoh_listen.clone()],
             config_file: self.zenoh_config.clone(),
             ..Default::default()
         }
@@ -274,7 +275,49 @@ fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
     }
 }
 
+/// A zenoh endpoint such as `tcp/127.0.0.1:7447` (an empty one would make
+/// zenoh listen on every interface).
+fn parse_endpoint(s: &str) -> std::result::Result<String, String> {
+    match s.split_once('/') {
+        Some((proto, addr)) if !proto.is_empty() && !addr.is_empty() => Ok(s.to_string()),
+        _ => Err(format!(
+            "`{s}` is not a zenoh endpoint (PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447)"
+        )),
+    }
+}
+
+/// `--alpha-d`: a degradation factor in [0, 1].
+fn parse_alpha(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(a) if (0.0..=1.0).contains(&a) => Ok(a),
+        Ok(a) => Err(format!("α_d must be within 0..1, got {a}")),
+        Err(_) => Err(format!("`{s}` is not a number")),
+    }
+}
+
+/// `--cpu`: a CPU of this machine.
+fn parse_cpu(s: &str) -> std::result::Result<usize, String> {
+    let c: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a CPU number"))?;
+    if gateway::realtime::cpu_is_valid(c) {
+        Ok(c)
+    } else {
+        Err(format!(
+            "CPU {c} does not exist: this machine has CPUs 0..{}",
+            gateway::realtime::online_cpus() - 1
+        ))
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    // A closed pipe (`hil … | head`) ends the process quietly, as for any
+    // Unix filter, instead of a panic in println!.
+    // SAFETY: restoring the default disposition of SIGPIPE at start-up,
+    // before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -300,9 +343,6 @@ fn run(cli: Cli) -> Result<()> {
             realtime,
             zenoh,
         } => {
-            if !(0.0..=1.0).contains(&alpha_d) {
-                bail!("--alpha-d must be within 0..1, got {alpha_d}");
-            }
             if !(1.0..=250.0).contains(&record_hz) {
                 bail!("--record-hz must be within 1..250 Hz, got {record_hz}");
             }
@@ -312,6 +352,9 @@ fn run(cli: Cli) -> Result<()> {
             let fault: Option<Fault> = fault.map(|f| f.parse()).transpose().context("--fault")?;
             let wind: WindConfig = wind.parse().context("--wind")?;
             let base = load_params(params.as_deref())?;
+            // The command line overrides the parameter file only where given.
+            let alpha_d = alpha_d.unwrap_or(base.alpha_d);
+            let adaptive = adaptive || base.adaptive.enabled;
             let mut spec = RunSpec {
                 alpha_d,
                 adaptive,
@@ -381,6 +424,9 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(c) = metrics.crash {
                 bail!("the aircraft crashed: it {c}");
             }
+            if !metrics.completed {
+                bail!("the mission was not completed: {}", metrics.why_ended);
+            }
             Ok(())
         }
         Cmd::Sweep {
@@ -447,14 +493,11 @@ fn run(cli: Cli) -> Result<()> {
             no_telemetry,
             zenoh,
         } => {
-            if !(0.0..=1.0).contains(&alpha_d) {
-                bail!("--alpha-d must be within 0..1, got {alpha_d}");
-            }
             if !(rate.is_finite() && (10.0..=2000.0).contains(&rate)) {
                 bail!("--rate must be within 10..2000 Hz, got {rate}");
             }
             let mut params = load_params(config.as_deref())?;
-            params.alpha_d = alpha_d;
+            params.alpha_d = alpha_d.unwrap_or(params.alpha_d);
             params.adaptive.enabled = params.adaptive.enabled || adaptive;
             gateway::bench::install_stop_handler();
             let o = gateway::bench::GatewayOptions {
@@ -605,9 +648,15 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Monitor {
             vehicle,
             zenoh_connect,
+            zenoh_listen,
             zenoh_config,
-        } => gateway::monitor::run(&vehicle, &zenoh_connect, zenoh_config.as_deref())
-            .context("monitor"),
+        } => gateway::monitor::run(
+            &vehicle,
+            &zenoh_connect,
+            zenoh_listen.as_slice(),
+            zenoh_config.as_deref(),
+        )
+        .context("monitor"),
         Cmd::Params => {
             print!("{}", AutopilotParams::default().to_toml_string()?);
             Ok(())

@@ -99,6 +99,7 @@ impl MetricAccumulator {
             crashed: crash.is_some(),
             crash,
             sim_time,
+            why_ended: String::new(),
             window_samples: self.n,
             j_phi: rms(self.s_phi),
             j_theta: rms(self.s_theta),
@@ -182,6 +183,9 @@ pub struct RunMetrics {
     pub crash: Option<Crash>,
     /// Sim time at the end (s).
     pub sim_time: f64,
+    /// Why the run ended, in words ("mission completed", "crashed: …",
+    /// "not armed after 10 s: no servo feedback from rudder", …).
+    pub why_ended: String,
     /// Control steps in the evaluation window.
     pub window_samples: u64,
     /// J_Φ (rad).

@@ -342,9 +342,14 @@ pub fn render(f: &mut Frame, s: &MonitorState, now: Instant) {
 }
 
 /// Runs the dashboard until `q` or Ctrl-C.
+///
+/// The dashboard connects to `connect` (default the local publisher) and
+/// listens only on `listen` (none by default), so no other host can feed
+/// it telemetry unless asked.
 pub fn run(
     vehicle: &str,
     connect: &[String],
+    listen: &[String],
     config_file: Option<&std::path::Path>,
 ) -> Result<(), GatewayError> {
     let connect = if connect.is_empty() {
@@ -352,7 +357,7 @@ pub fn run(
     } else {
         connect.to_vec()
     };
-    let session = zenoh::open(zenoh_config(config_file, &[], &connect)?)
+    let session = zenoh::open(zenoh_config(config_file, listen, &connect)?)
         .wait()
         .map_err(|e| GatewayError::Output {
             path: "zenoh open".into(),

@@ -18,6 +18,18 @@ pub struct RtSetup {
     pub warnings: Vec<String>,
 }
 
+/// Number of CPUs configured on this machine.
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) };
+    usize::try_from(n).unwrap_or(1).max(1)
+}
+
+/// Whether `cpu` names a CPU of this machine (and fits a `cpu_set_t`).
+pub fn cpu_is_valid(cpu: usize) -> bool {
+    cpu < online_cpus() && cpu < libc::CPU_SETSIZE as usize
+}
+
 /// Asks for SCHED_FIFO at `priority`, locks memory, pins to `cpu`. Call
 /// from the thread that will run the loop. Missing privileges give
 /// warnings, not errors: the loop then runs without them.
@@ -44,7 +56,13 @@ pub fn setup_current_thread(priority: i32, cpu: Option<usize>) -> RtSetup {
                 std::io::Error::last_os_error()
             ));
         }
-        if let Some(c) = cpu {
+        if let Some(c) = cpu.filter(|c| !cpu_is_valid(*c)) {
+            r.warnings.push(format!(
+                "CPU {c} does not exist on this machine (0..{}): not pinned",
+                online_cpus()
+            ));
+        }
+        if let Some(c) = cpu.filter(|c| cpu_is_valid(*c)) {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             libc::CPU_SET(c, &mut set);
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {

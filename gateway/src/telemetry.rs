@@ -71,8 +71,11 @@ fn zerr(what: &str, e: impl std::fmt::Display) -> GatewayError {
     }
 }
 
-/// Builds the zenoh configuration: peer mode, no multicast scouting, the
-/// given endpoints.
+/// Builds the zenoh configuration: peer mode, no multicast scouting (also
+/// when a configuration file enables it: endpoints are always explicit),
+/// and exactly the given endpoints. With no `listen` endpoint the session
+/// listens nowhere (zenoh's own default would listen on every interface),
+/// unless a configuration file names its own.
 pub fn zenoh_config(
     config_file: Option<&std::path::Path>,
     listen: &[String],
@@ -87,11 +90,9 @@ pub fn zenoh_config(
     let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
     c.insert_json5("mode", "\"peer\"")
         .map_err(|e| zerr("config", e))?;
-    if config_file.is_none() {
-        c.insert_json5("scouting/multicast/enabled", "false")
-            .map_err(|e| zerr("config", e))?;
-    }
-    if !listen.is_empty() {
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .map_err(|e| zerr("config", e))?;
+    if !listen.is_empty() || config_file.is_none() {
         c.insert_json5("listen/endpoints", &list(listen))
             .map_err(|e| zerr("config", e))?;
     }
@@ -136,7 +137,20 @@ impl TelemetryPublisher {
             &cfg.connect,
         )?)
         .wait()
-        .map_err(|e| zerr("open", e))?;
+        .map_err(|e| {
+            let text = e.to_string();
+            if text.contains("in use") || text.contains("os error 98") {
+                GatewayError::Output {
+                    path: format!("zenoh listen {}", cfg.listen.join(", ")),
+                    message: "the address is already in use (is another flight, gateway or \
+                              latency run publishing there?); choose another endpoint with \
+                              --zenoh-listen, e.g. tcp/127.0.0.1:7448"
+                        .into(),
+                }
+            } else {
+                zerr("open", e)
+            }
+        })?;
         let mut pubs = Vec::new();
         for t in TOPICS {
             let p = session

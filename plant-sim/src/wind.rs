@@ -92,8 +92,8 @@ impl FromStr for WindConfig {
                     if !(v.is_finite() && (0.0..=30.0).contains(&v)) {
                         return Err(bad("speed must be within 0..30 m/s"));
                     }
-                    if !from.is_finite() {
-                        return Err(bad("direction must be finite"));
+                    if !(from.is_finite() && (0.0..=360.0).contains(&from)) {
+                        return Err(bad("direction must be within 0..360 degrees"));
                     }
                     // blowing FROM `from` means the air moves toward from + 180°
                     let to = (from + 180.0).to_radians();
@@ -187,7 +187,7 @@ mod tests {
                 .gusts
                 .is_some()
         );
-        for bad in ["5", "x@3", "5@y", "100@0", "gale"] {
+        for bad in ["5", "x@3", "5@y", "100@0", "gale", "5@400", "5@-10"] {
             let e = bad.parse::<WindConfig>().expect_err(bad).to_string();
             assert!(e.contains("SPEED@FROM"), "{e}");
         }

@@ -129,3 +129,28 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
         seen["state"].len()
     );
 }
+
+/// Without a listen endpoint a session listens nowhere (zenoh's own peer
+/// default is every interface), and multicast scouting is off even when a
+/// configuration file turns it on.
+#[test]
+fn sessions_listen_only_where_asked_and_never_scout() {
+    let c = match zenoh_config(None, &[], &["tcp/127.0.0.1:7447".to_string()]) {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    let listen = c.get_json("listen/endpoints").unwrap_or_default();
+    assert!(!listen.contains("tcp"), "listen endpoints {listen}");
+    let dir = std::env::temp_dir().join(format!("hil-zcfg-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&dir);
+    let f = dir.join("z.json5");
+    let _ = std::fs::write(&f, "{ scouting: { multicast: { enabled: true } } }");
+    let c = match zenoh_config(Some(&f), &[], &[]) {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(
+        c.get_json("scouting/multicast/enabled").unwrap_or_default(),
+        "false"
+    );
+}

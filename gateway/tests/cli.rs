@@ -1,0 +1,166 @@
+//! The `hil` command line as a user meets it: bad input gives a clear
+//! error and a non-zero exit, never a panic, a hang or a Debug dump.
+
+use std::io::Read;
+use std::process::{Command, Stdio};
+
+fn hil() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hil"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("hil-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Runs `hil args` and returns (exit code, stderr).
+fn run(args: &[&str]) -> (Option<i32>, String) {
+    match hil().args(args).output() {
+        Ok(o) => (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        ),
+        Err(e) => panic!("running hil: {e}"),
+    }
+}
+
+fn no_panic(err: &str) {
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(!err.contains("Some("), "Debug dump: {err}");
+}
+
+/// A servo that never answers used to hang the lockstep runner (the
+/// unarmed plant never advanced its clock) while memory grew without
+/// bound; now the run ends after the arming timeout and says why.
+#[test]
+fn a_servo_that_never_answers_ends_the_run_with_the_reason() {
+    let out = tmp("dropout");
+    let o = out.to_string_lossy().into_owned();
+    let (code, err) = run(&[
+        "fly",
+        "--fault",
+        "rudder:dropout",
+        "--no-plots",
+        "--out",
+        &o,
+    ]);
+    no_panic(&err);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("not armed after 10 s: no servo feedback from rudder"),
+        "{err}"
+    );
+    let m: serde_json::Value = match std::fs::read_to_string(out.join("metrics.json")) {
+        Ok(t) => serde_json::from_str(&t).unwrap_or_default(),
+        Err(e) => panic!("metrics.json: {e}"),
+    };
+    assert_eq!(m["completed"], false);
+    let rows = std::fs::read_to_string(out.join("timeseries.csv"))
+        .map(|t| t.lines().count())
+        .unwrap_or(0);
+    assert!(rows <= 10 * 50 + 2, "{rows} rows recorded while waiting");
+}
+
+/// A mission that does not complete (no thrust) exits non-zero.
+#[test]
+fn an_incomplete_mission_exits_non_zero_with_the_reason() {
+    let o = tmp("thr").to_string_lossy().into_owned();
+    let (code, err) = run(&[
+        "fly",
+        "--fault",
+        "throttle:dropout",
+        "--no-plots",
+        "--out",
+        &o,
+    ]);
+    no_panic(&err);
+    assert_ne!(code, Some(0));
+    assert!(
+        err.contains("not completed") || err.contains("crashed"),
+        "{err}"
+    );
+}
+
+/// `pitch_limit_max` below the take-off pitch used to pass validation and
+/// then panic in TECS's clamp.
+#[test]
+fn inverted_limits_in_a_parameter_file_are_rejected_by_name() {
+    let dir = tmp("params");
+    let _ = std::fs::create_dir_all(&dir);
+    let p = dir.join("p.toml");
+    let _ = std::fs::write(&p, "[attitude]\npitch_limit_max = 0.1\n");
+    let p = p.to_string_lossy().into_owned();
+    for cmd in [vec!["fly", "--params", &p], vec!["sweep", "--params", &p]] {
+        let (code, err) = run(&cmd);
+        no_panic(&err);
+        assert_eq!(code, Some(1), "{err}");
+        assert!(err.contains("landing.takeoff_pitch"), "{err}");
+        assert!(!err.contains("parameter file: parameter file"), "{err}");
+    }
+}
+
+#[test]
+fn out_of_range_options_are_refused() {
+    for (args, needle) in [
+        (vec!["latency", "--cpu", "1024"], "does not exist"),
+        (vec!["fly", "--wind", "5@400"], "0..360"),
+        (vec!["fly", "--alpha-d", "1.5"], "0..1"),
+        (
+            vec!["gateway", "--zenoh-listen", ""],
+            "not a zenoh endpoint",
+        ),
+        (vec!["gateway", "--can", "nosuchcan0"], "vcan-setup.sh"),
+    ] {
+        let (code, err) = run(&args);
+        no_panic(&err);
+        assert_ne!(code, Some(0), "{args:?}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// `hil … | head` used to panic on EPIPE.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    let mut child = match hil()
+        .args(["params"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+    {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    drop(child.stdout.take()); // the reader goes away at once
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    let _ = child.wait();
+    no_panic(&err);
+    assert!(err.is_empty(), "{err}");
+}
+
+/// A parameter file's α_d and `[adaptive] enabled` hold unless the
+/// command line says otherwise.
+#[test]
+fn the_command_line_overrides_a_parameter_file_only_where_given() {
+    let dir = tmp("override");
+    let _ = std::fs::create_dir_all(&dir);
+    let p = dir.join("p.toml");
+    let _ = std::fs::write(
+        &p,
+        "alpha_d = 0.5\n[adaptive]\nenabled = true\n[rate.roll]\nff = 0.4\n",
+    );
+    let p = p.to_string_lossy().into_owned();
+    let out = dir.join("out");
+    let o = out.to_string_lossy().into_owned();
+    let (code, err) = run(&["fly", "--params", &p, "--no-plots", "--out", &o]);
+    assert_eq!(code, Some(0), "{err}");
+    let m: serde_json::Value = std::fs::read_to_string(out.join("metrics.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    assert_eq!(m["alpha_d"], 0.5);
+    assert_eq!(m["adaptive"], true);
+}

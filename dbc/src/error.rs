@@ -82,6 +82,17 @@ pub enum DbcError {
         /// Value.
         value: f64,
     },
+    /// A value is out of its signal's range (with `--strict`), or beyond
+    /// what the signal's type can hold at all (a float32 overflow).
+    #[error("signal {signal}: value {value} {reason}")]
+    OutOfRange {
+        /// Signal.
+        signal: String,
+        /// Value.
+        value: f64,
+        /// What the limit is.
+        reason: String,
+    },
     /// A frame text (candump syntax) is malformed.
     #[error(
         "bad frame `{text}`: {reason} (expected ID#HEX, e.g. 123#DEADBEEF or 1ABCDEF0#00, or a candump -L line)"

@@ -64,6 +64,10 @@ impl Frame {
                 )));
             }
         };
+        // from_str_radix alone would accept a leading `+`.
+        if !id_s.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(bad("the ID is not hexadecimal"));
+        }
         let id = u32::from_str_radix(id_s, 16).map_err(|_| bad("the ID is not hexadecimal"))?;
         if !extended && id > 0x7FF {
             return Err(bad("a standard ID must be at most 7FF"));
@@ -72,6 +76,9 @@ impl Frame {
             return Err(bad("an extended ID must be at most 1FFFFFFF"));
         }
         let hex: String = data_s.chars().filter(|c| *c != '.').collect();
+        if !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(bad("the data is not hexadecimal"));
+        }
         if !hex.len().is_multiple_of(2) {
             return Err(bad("the data must have an even number of hex digits"));
         }

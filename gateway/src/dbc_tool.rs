@@ -100,7 +100,16 @@ pub fn decode(db: &Database, text: &str) -> Result<String, DbcError> {
 /// `hil dbc encode MESSAGE SIGNAL=VALUE ...`: the frame as `ID#HEX`.
 /// Unset signals are 0; counter and CRC are filled in unless given. A value
 /// may be a value-table name (e.g. `GW_Mode=failsafe`).
-pub fn encode(db: &Database, message: &str, assignments: &[String]) -> Result<String, DbcError> {
+///
+/// Returns the frame and the names of the signals whose values were
+/// clamped to their ranges; with `strict` a clamp is an error instead. A
+/// value that a float signal cannot hold at all is always an error.
+pub fn encode(
+    db: &Database,
+    message: &str,
+    assignments: &[String],
+    strict: bool,
+) -> Result<(String, Vec<String>), DbcError> {
     let m = db
         .by_name(message)
         .ok_or_else(|| DbcError::UnknownMessage(message.to_string()))?;
@@ -133,6 +142,27 @@ pub fn encode(db: &Database, message: &str, assignments: &[String]) -> Result<St
                 }
             },
         };
+        if s.kind == dbc::signal::ValueKind::Float32
+            && v.is_finite()
+            && ((v - s.offset) / s.factor).abs() > f64::from(f32::MAX)
+        {
+            return Err(DbcError::OutOfRange {
+                signal: name.to_string(),
+                value: v,
+                reason: "overflows the float32 signal".into(),
+            });
+        }
+        if strict {
+            let lo = s.min.unwrap_or(f64::NEG_INFINITY);
+            let hi = s.max.unwrap_or(f64::INFINITY);
+            if !(lo..=hi).contains(&v) {
+                return Err(DbcError::OutOfRange {
+                    signal: name.to_string(),
+                    value: v,
+                    reason: format!("is outside the signal's range [{lo}, {hi}]"),
+                });
+            }
+        }
         match m.e2e {
             Some(e) if e.counter_signal == i => counter = v as u8,
             Some(e) if e.crc_signal == i => crc = Some(v as u64),
@@ -140,11 +170,25 @@ pub fn encode(db: &Database, message: &str, assignments: &[String]) -> Result<St
         }
         values[i] = v;
     }
-    let (mut f, _) = m.encode(&values, counter, Crc8Variant::SaeJ1850)?;
+    let (mut f, report) = m.encode(&values, counter, Crc8Variant::SaeJ1850)?;
     if let (Some(c), Some(e)) = (crc, m.e2e) {
         m.signals[e.crc_signal].put_raw(&mut f.data, c);
     }
-    Ok(f.to_string())
+    let clamped: Vec<String> = m
+        .signals
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i < 64 && report.clamped & (1 << i) != 0)
+        .map(|(_, s)| s.name.clone())
+        .collect();
+    if strict && !clamped.is_empty() {
+        return Err(DbcError::OutOfRange {
+            signal: clamped.join(", "),
+            value: f64::NAN,
+            reason: "does not fit the signal (clamped)".into(),
+        });
+    }
+    Ok((f.to_string(), clamped))
 }
 
 /// `hil dbc busload`: the table and the total.
@@ -186,7 +230,9 @@ mod tests {
     #[test]
     fn decode_prints_the_documented_json() {
         let db = open(None).expect("bench db");
-        let frame = encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=-12.5".into()]).expect("encode");
+        let frame = encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=-12.5".into()], false)
+            .expect("encode")
+            .0;
         let json: serde_json::Value =
             serde_json::from_str(&decode(&db, &frame).expect("decode")).expect("json");
         assert_eq!(json["id"], 256);
@@ -215,9 +261,9 @@ mod tests {
                 .to_string()
                 .contains("needs 4 data bytes, got 1")
         );
-        assert!(encode(&db, "NOPE", &[]).is_err());
+        assert!(encode(&db, "NOPE", &[], false).is_err());
         assert!(
-            encode(&db, "SERVO_CMD_LA", &["Nope=1".into()])
+            encode(&db, "SERVO_CMD_LA", &["Nope=1".into()], false)
                 .expect_err("signal")
                 .to_string()
                 .contains("Nope")
@@ -231,13 +277,48 @@ mod tests {
             &db,
             "SERVO_CMD_LA",
             &["LA_Counter=9".into(), "LA_CRC=0".into()],
+            false,
         )
-        .expect("encode");
+        .expect("encode")
+        .0;
         assert!(f.starts_with("100#0009"), "{f}");
-        let g = encode(&db, "GW_STATUS", &["GW_Mode=failsafe".into()]).expect("encode");
+        let g = encode(&db, "GW_STATUS", &["GW_Mode=failsafe".into()], false)
+            .expect("encode")
+            .0;
         let json: serde_json::Value =
             serde_json::from_str(&decode(&db, &g).expect("decode")).expect("json");
         assert_eq!(json["signals"]["GW_Mode"], 2.0);
+    }
+
+    /// Out-of-range values are clamped and reported; `strict` refuses them.
+    #[test]
+    fn clamped_signals_are_reported_and_strict_refuses_them() {
+        let db = open(None).expect("bench db");
+        let (f, clamped) =
+            encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=45".into()], false).expect("encode");
+        assert_eq!(clamped, vec!["LA_PosCmd".to_string()]);
+        let json: serde_json::Value =
+            serde_json::from_str(&decode(&db, &f).expect("decode")).expect("json");
+        assert_eq!(json["signals"]["LA_PosCmd"], 30.0);
+        let e = encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=45".into()], true)
+            .expect_err("strict")
+            .to_string();
+        assert!(e.contains("LA_PosCmd") && e.contains("range"), "{e}");
+        assert!(
+            encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=12".into()], true)
+                .expect("in range")
+                .1
+                .is_empty()
+        );
+    }
+
+    /// `u32::from_str_radix` accepts a leading `+`; frame syntax must not.
+    #[test]
+    fn a_plus_sign_is_not_hexadecimal() {
+        let db = open(None).expect("bench db");
+        for bad in ["+10#00000000", "100#+1000000", "100#0000+000"] {
+            assert!(decode(&db, bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

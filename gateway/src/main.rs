@@ -243,17 +243,20 @@ impl ZenohArgs {
 enum DbcCmd {
     /// Messages, signals, cycle times and bus load.
     Show,
-    /// Decode ID#HEX (e.g. 123#DEADBEEF, extended IDs with 8 digits) or a candump -L line; prints JSON.
+    /// Decode ID#HEX (e.g. 123#DEADBEEF, extended IDs with 8 digits) or candump -L lines; prints one JSON object per frame. With no FRAME, reads lines from standard input (`candump -L vcan0 | hil dbc decode`).
     Decode {
-        /// The frame.
-        frame: String,
+        /// The frames; none: read standard input.
+        frames: Vec<String>,
     },
-    /// Encode MESSAGE SIGNAL=VALUE ...; prints ID#HEX (unset signals 0; counter and CRC filled in unless given).
+    /// Encode MESSAGE SIGNAL=VALUE ...; prints ID#HEX (unset signals 0; counter and CRC filled in unless given). Values outside a signal's range are clamped and reported on stderr.
     Encode {
         /// Message name.
         message: String,
         /// SIGNAL=VALUE assignments (a value may be a value-table name).
         assignments: Vec<String>,
+        /// Refuse values outside a signal's range instead of clamping them.
+        #[arg(long)]
+        strict: bool,
     },
     /// Worst-case bus load from the cycle times, with bit stuffing.
     Busload {
@@ -463,14 +466,44 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             match cmd {
                 DbcCmd::Show => print!("{}", gateway::dbc_tool::show(&db)),
-                DbcCmd::Decode { frame } => println!("{}", gateway::dbc_tool::decode(&db, &frame)?),
+                DbcCmd::Decode { frames } if frames.is_empty() => {
+                    // Lines from standard input: a bad line is reported and
+                    // skipped, and the exit status says whether any was bad.
+                    let mut bad = 0usize;
+                    for (n, line) in std::io::stdin().lines().enumerate() {
+                        let line = line.context("reading standard input")?;
+                        if line.trim().is_empty() || line.trim_start().starts_with('#') {
+                            continue;
+                        }
+                        match gateway::dbc_tool::decode(&db, &line) {
+                            Ok(json) => println!("{json}"),
+                            Err(e) => {
+                                bad += 1;
+                                eprintln!("stdin:{}: {e}", n + 1);
+                            }
+                        }
+                    }
+                    if bad > 0 {
+                        bail!("{bad} line(s) could not be decoded");
+                    }
+                }
+                DbcCmd::Decode { frames } => {
+                    for f in &frames {
+                        println!("{}", gateway::dbc_tool::decode(&db, f)?);
+                    }
+                }
                 DbcCmd::Encode {
                     message,
                     assignments,
-                } => println!(
-                    "{}",
-                    gateway::dbc_tool::encode(&db, &message, &assignments)?
-                ),
+                    strict,
+                } => {
+                    let (frame, clamped) =
+                        gateway::dbc_tool::encode(&db, &message, &assignments, strict)?;
+                    for s in clamped {
+                        eprintln!("warning: {s} was clamped to its range");
+                    }
+                    println!("{frame}");
+                }
                 DbcCmd::Busload { bitrate } => {
                     print!("{}", gateway::dbc_tool::busload(&db, bitrate))
                 }
@@ -638,10 +671,13 @@ fn run(cli: Cli) -> Result<()> {
             loiter_seconds,
         } => {
             let db = gateway::dbc_tool::open(dbc.as_deref()).context("loading the DBC")?;
-            let text = std::fs::read_to_string(&log)
-                .with_context(|| format!("reading {}", log.display()))?;
-            let frames = gateway::candump_log::parse(&text, &log.display().to_string())?;
-            let m = gateway::candump_log::replay(&db, &frames, loiter_seconds)?;
+            let m = gateway::candump_log::replay_file(&db, &log, loiter_seconds)?;
+            if m.truncated_last_line {
+                eprintln!(
+                    "warning: the last line of {} is cut short; skipped",
+                    log.display()
+                );
+            }
             println!("{}", serde_json::to_string_pretty(&m)?);
             Ok(())
         }

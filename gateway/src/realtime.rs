@@ -144,25 +144,26 @@ impl PeriodicTimer {
     }
 }
 
-/// Buckets of 10 µs up to 10 ms, then one overflow bucket.
-const BUCKETS: usize = 1001;
-const BUCKET_NS: i64 = 10_000;
-
-/// A fixed-size latency histogram.
+/// A latency histogram (HdrHistogram, 3 significant digits from 1 ns to
+/// 100 s), allocated once up front: recording allocates nothing, and a p99
+/// beyond any fixed bucket range is still reported as measured.
 #[derive(Debug, Clone)]
 pub struct Histogram {
-    counts: [u64; BUCKETS],
-    n: u64,
+    h: hdrhistogram::Histogram<u64>,
     max_ns: i64,
 }
 
+/// Longest value the histogram resolves (ns); longer ones count as this.
+const HIST_MAX_NS: u64 = 100_000_000_000;
+
 impl Default for Histogram {
     fn default() -> Self {
-        Self {
-            counts: [0; BUCKETS],
-            n: 0,
-            max_ns: 0,
-        }
+        // Constant, valid bounds (1 ≤ low, high ≥ 2·low, 3 digits): this
+        // cannot fail.
+        #[allow(clippy::expect_used)]
+        let h = hdrhistogram::Histogram::new_with_bounds(1, HIST_MAX_NS, 3)
+            .expect("constant histogram bounds are valid");
+        Self { h, max_ns: 0 }
     }
 }
 
@@ -171,9 +172,9 @@ impl Default for Histogram {
 pub struct Percentiles {
     /// Samples.
     pub n: u64,
-    /// Median (µs, bucket upper edge).
+    /// Median (µs, within 0.1 %).
     pub p50_us: f64,
-    /// 99th percentile (µs).
+    /// 99th percentile (µs, within 0.1 %).
     pub p99_us: f64,
     /// Maximum (µs, exact).
     pub max_us: f64,
@@ -183,35 +184,22 @@ impl Histogram {
     /// Records one value (ns).
     #[inline]
     pub fn record(&mut self, ns: i64) {
-        let b = ((ns.max(0) / BUCKET_NS) as usize).min(BUCKETS - 1);
-        self.counts[b] += 1;
-        self.n += 1;
+        let v = u64::try_from(ns.max(1)).unwrap_or(1).min(HIST_MAX_NS);
+        self.h.saturating_record(v);
         self.max_ns = self.max_ns.max(ns);
     }
 
     fn quantile_us(&self, q: f64) -> f64 {
-        if self.n == 0 {
+        if self.h.is_empty() {
             return 0.0;
         }
-        let target = ((self.n as f64) * q).ceil() as u64;
-        let mut acc = 0;
-        for (i, c) in self.counts.iter().enumerate() {
-            acc += c;
-            if acc >= target {
-                return if i == BUCKETS - 1 {
-                    self.max_ns as f64 / 1e3
-                } else {
-                    ((i as i64 + 1) * BUCKET_NS) as f64 / 1e3
-                };
-            }
-        }
-        self.max_ns as f64 / 1e3
+        self.h.value_at_quantile(q) as f64 / 1e3
     }
 
     /// Summary.
     pub fn percentiles(&self) -> Percentiles {
         Percentiles {
-            n: self.n,
+            n: self.h.len(),
             p50_us: self.quantile_us(0.5),
             p99_us: self.quantile_us(0.99),
             max_us: self.max_ns as f64 / 1e3,
@@ -264,10 +252,27 @@ mod tests {
         }
         let p = h.percentiles();
         assert_eq!(p.n, 100);
-        assert_eq!(p.p50_us, 50.0);
-        assert_eq!(p.p99_us, 100.0);
+        assert!((p.p50_us - 49.0).abs() < 0.1, "{p:?}");
+        assert!((p.p99_us - 98.0).abs() < 0.1, "{p:?}");
         assert_eq!(p.max_us, 99.0);
         h.record(50_000_000);
         assert_eq!(h.percentiles().max_us, 50_000.0);
+    }
+
+    /// The old 10 µs-bucket histogram ended at 10 ms and reported any p99
+    /// beyond it as the maximum; the p99 of a slow loop is now measured.
+    #[test]
+    fn a_p99_beyond_ten_milliseconds_is_measured_not_the_maximum() {
+        let mut h = Histogram::default();
+        for _ in 0..980 {
+            h.record(1_000_000); // 1 ms
+        }
+        for _ in 0..19 {
+            h.record(25_000_000); // 25 ms
+        }
+        h.record(900_000_000); // one 0.9 s stall
+        let p = h.percentiles();
+        assert!((p.p99_us - 25_000.0).abs() < 30.0, "{p:?}");
+        assert_eq!(p.max_us, 900_000.0);
     }
 }

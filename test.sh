@@ -8,6 +8,34 @@
 #     (scripts/vcan-guest.sh; needs qemu-system-x86, cpio, busybox-static).
 set -euo pipefail
 cd "$(dirname "$0")"
+
+# What a fresh machine lacks: cargo-nextest, and (for the guest route of
+# the vcan suite) QEMU, cpio, busybox and iproute2. As root they are
+# installed; otherwise the exact command is printed and the run stops.
+if ! command -v cargo-nextest >/dev/null 2>&1; then
+  echo "test.sh: installing cargo-nextest (cargo install --locked cargo-nextest)"
+  cargo install --locked cargo-nextest
+fi
+if [ ! -e /sys/class/net/vcan0 ]; then
+  missing=()
+  command -v qemu-system-x86_64 >/dev/null 2>&1 || missing+=(qemu-system-x86)
+  command -v cpio >/dev/null 2>&1 || missing+=(cpio)
+  command -v busybox >/dev/null 2>&1 || missing+=(busybox-static)
+  command -v ip >/dev/null 2>&1 || missing+=(iproute2)
+  if [ ${#missing[@]} -gt 0 ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+      echo "test.sh: installing ${missing[*]} for the vcan guest"
+      DEBIAN_FRONTEND=noninteractive apt-get update -qq
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
+    else
+      echo "test.sh: the vcan suite needs ${missing[*]} on this host (no vcan0 here)." >&2
+      echo "  run: sudo apt-get update && sudo apt-get install -y ${missing[*]}" >&2
+      echo "  or create vcan0 with: sudo ./vcan-setup.sh" >&2
+      exit 2
+    fi
+  fi
+fi
+
 cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
 
 # The vcan suite's two binaries were built by the nextest run above (same

@@ -13,6 +13,7 @@ use plant_sim::{Fault, Plant, PlantConfig, WindConfig};
 use serde::Serialize;
 
 use crate::can_bus::CanPort;
+use crate::can_bus::RxFrame;
 use crate::control_path::{ControlPath, PlantReport};
 use crate::error::GatewayError;
 use crate::lockstep::{Sample, bench_bus};
@@ -26,8 +27,20 @@ use crate::supervisor::{SURFACE_NAMES, SupervisorState};
 /// Set by SIGINT/SIGTERM.
 pub static STOP: AtomicBool = AtomicBool::new(false);
 
-extern "C" fn on_signal(_: libc::c_int) {
+/// The signal that set [`STOP`] (0: none).
+static STOP_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    STOP_SIGNAL.store(sig, Ordering::SeqCst);
     STOP.store(true, Ordering::SeqCst);
+}
+
+/// The signal (SIGINT 2, SIGTERM 15) that stopped the run, if any.
+pub fn stop_signal() -> Option<i32> {
+    match STOP_SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
 }
 
 /// Installs the SIGINT/SIGTERM handler that sets [`STOP`].
@@ -36,13 +49,6 @@ pub fn install_stop_handler() {
     unsafe {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
-}
-
-fn io(what: &str, e: std::io::Error) -> GatewayError {
-    GatewayError::Output {
-        path: what.into(),
-        message: e.to_string(),
     }
 }
 
@@ -126,6 +132,8 @@ pub struct GatewayOutcome {
     pub supervisor: SupervisorState,
     /// Telemetry records dropped because the queue was full.
     pub telemetry_dropped: u64,
+    /// Frames not logged because the logger's queue was full.
+    pub log_frames_dropped: u64,
 }
 
 /// Runs `hil gateway` until the mission ends, [`STOP`] is set or a limit
@@ -146,9 +154,25 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         .map(|m| (m.id, m.extended))
         .collect();
     let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
-    let mut port = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
+    // Checked before flying: a bad --out must not cost a flight.
+    crate::flight_logs::prepare_out_dir(&o.out)?;
+    let mut logs = crate::flight_logs::FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
+    let inner = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
+    // Every frame received or sent is copied to the logger through a
+    // bounded lock-free queue (dropped and counted when full).
+    let (fprod, mut fcons) = rtrb::RingBuffer::<RxFrame>::new(1 << 16);
+    let mut port = TeePort {
+        inner,
+        tee: fprod,
+        dropped: 0,
+    };
     let (mut prod, mut cons) = rtrb::RingBuffer::<Record>::new(8192);
     let done = AtomicBool::new(false);
+    // Fault injection for the shutdown test: a panic of the real-time
+    // thread after this many seconds.
+    let inject_panic_after: Option<f64> = std::env::var("HIL_INJECT_RT_PANIC_AFTER")
+        .ok()
+        .and_then(|v| v.parse().ok());
     let opts = o.clone();
     let (rt_result, log_result) = std::thread::scope(|s| {
         let logger = s.spawn(|| {
@@ -164,11 +188,22 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             // the mission flown, built once for the path-error metric
             let path_mission = paper_mission_with_loiter(opts.loiter_seconds).ok();
             let mut acc = MetricAccumulator::new(MetricAccumulator::limits_of(&opts.params));
-            let mut samples: Vec<Sample> = Vec::new();
+            let mut last_t = 0.0;
+            let mut log_error: Option<GatewayError> = None;
+            let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
             let mut last_print = 0.0;
             let mut k = 0u64;
             loop {
                 let finished = done.load(Ordering::Acquire);
+                frame_buf.clear();
+                while let Ok(f) = fcons.pop() {
+                    frame_buf.push(f);
+                }
+                if log_error.is_none()
+                    && let Err(e) = logs.frames(&frame_buf)
+                {
+                    log_error = Some(e);
+                }
                 while let Ok(r) = cons.pop() {
                     let path_error = path_mission.as_ref().map(|m| m.path_error(r.tel.leg as usize, r.pos)).unwrap_or(f64::NAN);
                     acc.add(&r.tel, [r.tel.roll, r.tel.pitch], [r.tel.rates.p, r.tel.rates.q, r.tel.rates.r], path_error, r.sup.faulty);
@@ -181,8 +216,12 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                         };
                         tp.publish(&sample, &stats);
                     }
-                    if k.is_multiple_of(5) {
-                        samples.push(sample);
+                    last_t = r.t;
+                    if k.is_multiple_of(5)
+                        && log_error.is_none()
+                        && let Err(e) = logs.sample(&sample)
+                    {
+                        log_error = Some(e);
                     }
                     k += 1;
                     if opts.progress && r.t - last_print >= 1.0 {
@@ -193,14 +232,17 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                         );
                     }
                 }
-                if finished {
+                if finished && fcons.is_empty() && cons.is_empty() {
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(20));
             }
-            (acc, samples)
+            let finished = logs.finish();
+            (acc, last_t, log_error.map_or(finished, Err))
         });
         let rt = s.spawn(|| {
+            // Ends the logger however this thread ends, a panic included.
+            let _done = SetOnDrop(&done);
             let setup = setup_current_thread(opts.priority, opts.cpu);
             let period = 1.0 / opts.rate_hz;
             let mut timer = PeriodicTimer::new(period);
@@ -275,8 +317,10 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                     reason = "stopped by signal".to_string();
                     break;
                 }
+                if inject_panic_after.is_some_and(|t| now - t0 > t) {
+                    panic!("injected panic (HIL_INJECT_RT_PANIC_AFTER)");
+                }
             }
-            done.store(true, Ordering::Release);
             (
                 setup,
                 stats,
@@ -291,24 +335,39 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         });
         (rt.join(), logger.join())
     });
-    let (rt, stats, completed, reason, dropped, rx, sup, tx, bus_errors) =
-        rt_result.map_err(|_| GatewayError::Output {
-            path: "real-time thread".into(),
-            message: "panicked".into(),
-        })?;
-    let (acc, samples) = log_result.map_err(|_| GatewayError::Output {
+    let (acc, last_t, logged) = log_result.map_err(|_| GatewayError::Output {
         path: "logger thread".into(),
         message: "panicked".into(),
     })?;
-    let mut metrics = acc.finish(
-        &spec,
-        completed,
-        None,
-        samples.last().map(|s| s.t).unwrap_or(0.0),
-    );
+    // A panic of the real-time thread still ends in written, flushed logs
+    // and a run object that says why.
+    let (rt, stats, completed, reason, dropped, rx, sup, tx, bus_errors, panicked) = match rt_result
+    {
+        Ok((rt, stats, completed, reason, dropped, rx, sup, tx, bus_errors)) => (
+            rt, stats, completed, reason, dropped, rx, sup, tx, bus_errors, None,
+        ),
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            (
+                RtSetup::default(),
+                LoopStats::default(),
+                false,
+                format!("the real-time thread panicked: {msg}"),
+                0,
+                *ctl.rx_stats(),
+                *ctl.supervisor(),
+                port.stats(),
+                *port.inner.errors(),
+                Some(msg),
+            )
+        }
+    };
+    let mut metrics = acc.finish(&spec, completed, None, last_t);
     metrics.why_ended.clone_from(&reason);
-    std::fs::create_dir_all(&o.out).map_err(|e| io(&o.out.display().to_string(), e))?;
-    crate::report::write_timeseries(&o.out.join("timeseries.csv"), &samples)?;
     let outcome = GatewayOutcome {
         completed,
         reason,
@@ -320,10 +379,71 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         bus_errors,
         supervisor: sup,
         telemetry_dropped: dropped,
+        log_frames_dropped: port.dropped,
     };
     crate::report::write_json(&o.out.join("metrics.json"), &outcome.metrics)?;
     crate::report::write_json(&o.out.join("gateway.json"), &outcome)?;
+    logged?;
+    if let Some(msg) = panicked {
+        return Err(GatewayError::Output {
+            path: "real-time thread".into(),
+            message: format!(
+                "panicked ({msg}); logs flushed and the run object written to {}",
+                o.out.display()
+            ),
+        });
+    }
     Ok(outcome)
+}
+
+/// Sets a flag when dropped (also while unwinding from a panic).
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
+}
+
+/// A port that copies every received and sent frame into a bounded
+/// lock-free queue for the logger (never blocks; drops when full).
+struct TeePort {
+    inner: SocketCanPort,
+    tee: rtrb::Producer<RxFrame>,
+    dropped: u64,
+}
+
+impl TeePort {
+    fn copy(&mut self, f: RxFrame) {
+        if self.tee.push(f).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    fn bus_state(&self) -> crate::socketcan_port::BusState {
+        self.inner.bus_state()
+    }
+
+    fn errors(&self) -> &BusErrors {
+        self.inner.errors()
+    }
+}
+
+impl CanPort for TeePort {
+    fn send(&mut self, f: &dbc::Frame, time: f64) {
+        self.inner.send(f, time);
+        self.copy(RxFrame { frame: *f, time });
+    }
+
+    fn recv(&mut self) -> Option<RxFrame> {
+        let f = self.inner.recv()?;
+        self.copy(f);
+        Some(f)
+    }
+
+    fn stats(&self) -> crate::can_bus::TransportStats {
+        self.inner.stats()
+    }
 }
 
 /// `hil plant` options.

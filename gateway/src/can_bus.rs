@@ -104,6 +104,13 @@ impl MemBus {
         self.capture = if on { Some(Vec::new()) } else { None };
     }
 
+    /// Forgets the recorded frames (keeps the buffer).
+    pub fn clear_captured(&mut self) {
+        if let Some(c) = self.capture.as_mut() {
+            c.clear();
+        }
+    }
+
     /// The recorded frames, in send order.
     pub fn captured(&self) -> &[RxFrame] {
         self.capture.as_deref().unwrap_or(&[])

@@ -12,14 +12,19 @@ use crate::can_bus::RxFrame;
 use crate::error::GatewayError;
 use crate::scenario::paper_mission_with_loiter;
 
+/// Appends one `candump -L` line for `f` on interface `iface`.
+pub fn append_line(s: &mut String, f: &RxFrame, iface: &str) {
+    let t = f.time.max(0.0);
+    let sec = t.floor() as u64;
+    let usec = ((t - t.floor()) * 1e6).round().min(999_999.0) as u64;
+    let _ = writeln!(s, "({sec:010}.{usec:06}) {iface} {}", f.frame);
+}
+
 /// Writes frames as a candump log on interface `iface`.
 pub fn write(path: &Path, frames: &[RxFrame], iface: &str) -> Result<(), GatewayError> {
     let mut s = String::with_capacity(frames.len() * 40);
     for f in frames {
-        let t = f.time.max(0.0);
-        let sec = t.floor() as u64;
-        let usec = ((t - t.floor()) * 1e6).round().min(999_999.0) as u64;
-        let _ = writeln!(s, "({sec:010}.{usec:06}) {iface} {}", f.frame);
+        append_line(&mut s, f, iface);
     }
     std::fs::write(path, s).map_err(|e| GatewayError::Output {
         path: path.display().to_string(),

@@ -8,6 +8,7 @@
 
 pub mod error;
 pub mod estimator;
+pub mod flight_logs;
 pub mod lockstep;
 pub mod metrics;
 pub mod scenario;

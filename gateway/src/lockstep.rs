@@ -128,6 +128,22 @@ pub enum Exchange {
     Direct,
 }
 
+/// What a flight hands out while it flies: every control step's sample,
+/// and (with [`RunnerOptions::stream_frames`]) the bus frames as they pass.
+/// A closure `|s: &Sample| …` is a sink that takes the samples only.
+pub trait FlightSink {
+    /// One control step.
+    fn sample(&mut self, s: &Sample);
+    /// Frames that crossed the bus since the last call.
+    fn frames(&mut self, _frames: &[crate::can_bus::RxFrame]) {}
+}
+
+impl<F: FnMut(&Sample)> FlightSink for F {
+    fn sample(&mut self, s: &Sample) {
+        self(s)
+    }
+}
+
 /// Options of the runner.
 #[derive(Debug, Clone, Copy)]
 pub struct RunnerOptions {
@@ -139,6 +155,12 @@ pub struct RunnerOptions {
     pub capture_frames: bool,
     /// Pace the simulation at wall-clock speed (for live dashboards).
     pub realtime: bool,
+    /// Hand the bus frames to the sink as they pass instead of keeping
+    /// them for [`FlightResult::frames`] (implies capturing them).
+    pub stream_frames: bool,
+    /// Ends the flight early (not completed) when set, e.g. by a signal
+    /// handler of the binary.
+    pub stop: Option<&'static std::sync::atomic::AtomicBool>,
 }
 
 impl Default for RunnerOptions {
@@ -148,6 +170,8 @@ impl Default for RunnerOptions {
             exchange: Exchange::Frames,
             capture_frames: false,
             realtime: false,
+            stream_frames: false,
+            stop: None,
         }
     }
 }
@@ -166,15 +190,16 @@ pub fn fly(
     base: &AutopilotParams,
     opts: RunnerOptions,
 ) -> Result<FlightResult, GatewayError> {
-    fly_with(spec, base, opts, |_| {})
+    fly_with(spec, base, opts, |_: &Sample| {})
 }
 
-/// As [`fly`], calling `on_step` with every control step's sample.
+/// As [`fly`], handing every control step's sample (and, if asked, the
+/// bus frames) to `sink`.
 pub fn fly_with(
     spec: &RunSpec,
     base: &AutopilotParams,
     opts: RunnerOptions,
-    mut on_step: impl FnMut(&Sample),
+    mut sink: impl FlightSink,
 ) -> Result<FlightResult, GatewayError> {
     let wall0 = std::time::Instant::now();
     let mission = paper_mission()?;
@@ -187,7 +212,7 @@ pub fn fly_with(
     let mut ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map);
     let mut node = PlantNode::new(plant, db, &map);
     let mut bus = MemBus::new(256);
-    bus.capture(opts.capture_frames);
+    bus.capture(opts.capture_frames || opts.stream_frames);
     let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
         .round()
         .max(1.0) as u64;
@@ -234,7 +259,11 @@ pub fn fly_with(
             ctl.supervisor().faulty,
         );
         let sample = Sample::of(&truth, tel, path_error);
-        on_step(&sample);
+        sink.sample(&sample);
+        if opts.stream_frames {
+            sink.frames(bus.captured());
+            bus.clear_captured();
+        }
         if opts.realtime {
             let ahead = truth.time - wall0.elapsed().as_secs_f64();
             if ahead > 0.0 {
@@ -251,6 +280,11 @@ pub fn fly_with(
         let controller_time = k as f64 * dt_control;
         if ap.mission_complete() {
             ended = Some("mission completed".into());
+        } else if opts
+            .stop
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            ended = Some("interrupted by a signal".into());
         } else if let Some(c) = node.plant().status().crash {
             ended = Some(format!("crashed: it {c}"));
         } else if node.plant().time() >= spec.max_time {

@@ -289,6 +289,42 @@ fn parse_endpoint(s: &str) -> std::result::Result<String, String> {
     }
 }
 
+/// `hil fly`'s sink: streams the recorded samples and the bus frames to
+/// the flight logs and, with `--realtime`, publishes telemetry.
+struct FlySink {
+    logs: gateway::flight_logs::FlightLogs,
+    every: u64,
+    k: u64,
+    telemetry: Option<(
+        gateway::telemetry::TelemetryPublisher,
+        gateway::telemetry::StatsView,
+    )>,
+    error: Option<gateway::GatewayError>,
+}
+
+impl gateway::lockstep::FlightSink for &mut FlySink {
+    fn sample(&mut self, s: &gateway::lockstep::Sample) {
+        if let Some((tp, stats)) = self.telemetry.as_mut() {
+            tp.publish(s, stats);
+        }
+        if self.k.is_multiple_of(self.every)
+            && self.error.is_none()
+            && let Err(e) = self.logs.sample(s)
+        {
+            self.error = Some(e);
+        }
+        self.k += 1;
+    }
+
+    fn frames(&mut self, frames: &[gateway::can_bus::RxFrame]) {
+        if self.error.is_none()
+            && let Err(e) = self.logs.frames(frames)
+        {
+            self.error = Some(e);
+        }
+    }
+}
+
 /// `--alpha-d`: a degradation factor in [0, 1].
 fn parse_alpha(s: &str) -> std::result::Result<f64, String> {
     match s.parse::<f64>() {
@@ -321,11 +357,15 @@ fn main() -> std::process::ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    let r = run(Cli::parse());
+    // Stopped by SIGINT or SIGTERM: 128 + the signal, as shells expect.
+    let interrupted = gateway::bench::stop_signal()
+        .map(|sig| std::process::ExitCode::from(128u8.saturating_add(sig as u8)));
+    match r {
+        Ok(()) => interrupted.unwrap_or(std::process::ExitCode::SUCCESS),
         Err(e) => {
             eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
+            interrupted.unwrap_or(std::process::ExitCode::FAILURE)
         }
     }
 }
@@ -365,14 +405,25 @@ fn run(cli: Cli) -> Result<()> {
                 wind,
                 ..RunSpec::nominal(seed)
             };
+            // Checked before flying: a bad --out must not cost a flight.
+            gateway::flight_logs::prepare_out_dir(&out)?;
+            let frames = exchange == Exchange::Frames;
+            let logs = gateway::flight_logs::FlightLogs::create(
+                &out,
+                "hil-lockstep",
+                frames.then_some("vcan0"),
+            )?;
+            gateway::bench::install_stop_handler();
             let opts = RunnerOptions {
                 exchange,
-                capture_frames: exchange == Exchange::Frames,
                 realtime,
                 record_hz,
+                stream_frames: frames,
+                stop: Some(&gateway::bench::STOP),
+                ..RunnerOptions::default()
             };
-            let result = if realtime {
-                let mut tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())
+            let telemetry = if realtime {
+                let tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())
                     .context("zenoh telemetry")?;
                 eprintln!(
                     "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {}`",
@@ -383,14 +434,29 @@ fn run(cli: Cli) -> Result<()> {
                     faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
                     ..Default::default()
                 };
-                gateway::lockstep::fly_with(&spec, &base, opts, |s| tp.publish(s, &stats))
-                    .context("flight")?
+                Some((tp, stats))
             } else {
-                fly(&spec, &base, opts).context("flight")?
+                None
             };
+            let mut sink = FlySink {
+                logs,
+                every: every as u64,
+                k: 0,
+                telemetry,
+                error: None,
+            };
+            let result =
+                gateway::lockstep::fly_with(&spec, &base, opts, &mut sink).context("flight")?;
+            let FlySink { logs, error, .. } = sink;
+            logs.finish().context("flight logs")?;
+            if let Some(e) = error {
+                return Err(e).context("flight logs");
+            }
             let mut metrics = result.metrics.clone();
             // Normalise by the healthy nominal with the same seed and wind.
-            let reference = if !adaptive && alpha_d == 1.0 && fault.is_none() {
+            let reference = if (!adaptive && alpha_d == 1.0 && fault.is_none())
+                || gateway::bench::stop_signal().is_some()
+            {
                 metrics.clone()
             } else {
                 spec = RunSpec {
@@ -412,12 +478,13 @@ fn run(cli: Cli) -> Result<()> {
                 .metrics
             };
             metrics.normalise(&reference);
-            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             report::write_json(&out.join("metrics.json"), &metrics)?;
-            report::write_timeseries(&out.join("timeseries.csv"), &result.samples)?;
-            gateway::ulog::write(&out.join("flight.ulg"), &result.samples, "hil-lockstep")?;
-            if !result.frames.is_empty() {
-                gateway::candump_log::write(&out.join("flight.candump"), &result.frames, "vcan0")?;
+            if let Some(sig) = gateway::bench::stop_signal() {
+                println!("{}", report::metrics_line(&metrics));
+                println!("wrote {} (interrupted)", out.display());
+                bail!(
+                    "interrupted by signal {sig}: the flight was stopped, its logs and run object written (completed: false)"
+                );
             }
             if !no_plots {
                 gateway::plots::flight_plots(&out, &result, &base).context("plots")?;

@@ -19,10 +19,33 @@ fn out_err(path: &Path, e: impl std::fmt::Display) -> GatewayError {
     }
 }
 
-/// Writes `v` as pretty JSON (non-finite numbers become null).
+/// Writes `v` as pretty JSON (non-finite numbers become null), through a
+/// temporary file that is synced and renamed into place, so a reader (or
+/// a crash) never sees half a file.
 pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), GatewayError> {
     let s = serde_json::to_string_pretty(v).map_err(|e| out_err(path, e))?;
-    std::fs::write(path, s + "\n").map_err(|e| out_err(path, e))
+    write_atomic(path, (s + "\n").as_bytes())
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file beside it, synced,
+/// then renamed over it.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GatewayError> {
+    use std::io::Write as _;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        out_err(path, e)
+    })
 }
 
 /// Column names of `timeseries.csv`.
@@ -31,12 +54,9 @@ theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,c
 pos_la,pos_ra,pos_el,pos_ru,path_error,\
 theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch,p_true,q_true,r_true";
 
-/// Writes the time series (SI units, angles in rad).
-pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
-    let mut s = String::with_capacity(samples.len() * 300);
-    s.push_str(CSV_HEADER);
-    s.push('\n');
-    for x in samples {
+/// Appends one `timeseries.csv` row (SI units, angles in rad).
+pub fn csv_row(s: &mut String, x: &Sample) {
+    {
         let t = &x.telemetry;
         let a = &t.actuators;
         let phase = serde_json::to_string(&x.phase).unwrap_or_default();
@@ -92,6 +112,16 @@ pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayEr
             x.true_rates[1],
             x.true_rates[2],
         );
+    }
+}
+
+/// Writes the time series (SI units, angles in rad).
+pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
+    let mut s = String::with_capacity(samples.len() * 300);
+    s.push_str(CSV_HEADER);
+    s.push('\n');
+    for x in samples {
+        csv_row(&mut s, x);
     }
     std::fs::write(path, s).map_err(|e| out_err(path, e))
 }

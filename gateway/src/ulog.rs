@@ -144,10 +144,11 @@ fn info(out: &mut Vec<u8>, key: &str, value: &str) {
     msg(out, b'I', &p);
 }
 
-/// Encodes a flight as ULog bytes.
-pub fn encode(samples: &[Sample], sys_name: &str) -> Vec<u8> {
+/// The ULog header, info and format messages, and one `A` message per
+/// topic: everything before the first data message.
+pub fn header(sys_name: &str) -> Vec<u8> {
     let topics = flight_topics();
-    let mut out = Vec::with_capacity(64 + samples.len() * 200);
+    let mut out = Vec::with_capacity(1024);
     out.extend_from_slice(&MAGIC);
     out.push(1);
     out.extend_from_slice(&0u64.to_le_bytes());
@@ -169,17 +170,30 @@ pub fn encode(samples: &[Sample], sys_name: &str) -> Vec<u8> {
         p.extend_from_slice(t.name.as_bytes());
         msg(&mut out, b'A', &p);
     }
-    for s in samples {
-        let ts = (s.t * 1e6).round().max(0.0) as u64;
-        for (id, t) in topics.iter().enumerate() {
-            let mut p = Vec::with_capacity(2 + 8 + 4 * t.fields.len());
-            p.extend_from_slice(&(id as u16).to_le_bytes());
-            p.extend_from_slice(&ts.to_le_bytes());
-            for v in (t.values)(s) {
-                p.extend_from_slice(&(v as f32).to_le_bytes());
-            }
-            msg(&mut out, b'D', &p);
+    out
+}
+
+/// Appends the data messages of one sample (one per topic of `topics`).
+pub fn append_sample(out: &mut Vec<u8>, topics: &[Topic], s: &Sample) {
+    let ts = (s.t * 1e6).round().max(0.0) as u64;
+    for (id, t) in topics.iter().enumerate() {
+        let mut p = Vec::with_capacity(2 + 8 + 4 * t.fields.len());
+        p.extend_from_slice(&(id as u16).to_le_bytes());
+        p.extend_from_slice(&ts.to_le_bytes());
+        for v in (t.values)(s) {
+            p.extend_from_slice(&(v as f32).to_le_bytes());
         }
+        msg(out, b'D', &p);
+    }
+}
+
+/// Encodes a flight as ULog bytes.
+pub fn encode(samples: &[Sample], sys_name: &str) -> Vec<u8> {
+    let topics = flight_topics();
+    let mut out = header(sys_name);
+    out.reserve(samples.len() * 200);
+    for s in samples {
+        append_sample(&mut out, &topics, s);
     }
     out
 }

@@ -164,3 +164,95 @@ fn the_command_line_overrides_a_parameter_file_only_where_given() {
     assert_eq!(m["alpha_d"], 0.5);
     assert_eq!(m["adaptive"], true);
 }
+
+/// A free TCP port on loopback for the telemetry listener.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or(17447)
+}
+
+/// The last complete row's time in a growing timeseries.csv.
+fn last_logged_time(csv: &std::path::Path) -> f64 {
+    let text = std::fs::read_to_string(csv).unwrap_or_default();
+    let complete = match text.rfind('\n') {
+        Some(i) => &text[..i],
+        None => return f64::NAN,
+    };
+    complete
+        .lines()
+        .skip(1)
+        .last()
+        .and_then(|l| l.split(',').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
+/// Ctrl-C (SIGINT) or SIGTERM during `hil fly --realtime` used to leave no
+/// output directory at all. Now the logs stream while flying: interrupted
+/// after 3 s, the flight's ULog and candump logs open with their readers,
+/// the run object says `completed: false`, and the exit code is 128 + the
+/// signal.
+#[test]
+fn an_interrupted_realtime_flight_keeps_its_logs() {
+    for (sig, code) in [(libc::SIGINT, 130), (libc::SIGTERM, 143)] {
+        let out = tmp(&format!("int{sig}"));
+        let o = out.to_string_lossy().into_owned();
+        let listen = format!("tcp/127.0.0.1:{}", free_port());
+        let mut child = match hil()
+            .args([
+                "fly",
+                "--realtime",
+                "--no-plots",
+                "--zenoh-listen",
+                &listen,
+                "--out",
+                &o,
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+        {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        // Wait for the event: the streamed CSV has reached 3 s of flight.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while last_logged_time(&out.join("timeseries.csv")).is_nan()
+            || last_logged_time(&out.join("timeseries.csv")) < 3.0
+        {
+            assert!(std::time::Instant::now() < deadline, "no 3 s of log");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(child.id() as libc::pid_t, sig);
+        }
+        let status = child.wait().map(|s| s.code());
+        let mut err = String::new();
+        if let Some(mut e) = child.stderr.take() {
+            let _ = e.read_to_string(&mut err);
+        }
+        assert_eq!(status.ok().flatten(), Some(code), "{err}");
+        assert!(err.contains("interrupted"), "{err}");
+        let m: serde_json::Value = std::fs::read_to_string(out.join("metrics.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        assert_eq!(m["completed"], false, "{m}");
+        let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
+        let log = match gateway::ulog::parse(&ulg) {
+            Ok(l) => l,
+            Err(e) => panic!("ULog: {e}"),
+        };
+        let rows = log.data.get("hil_attitude").map(Vec::len).unwrap_or(0);
+        assert!(rows >= 3 * 50, "{rows} attitude rows in the ULog");
+        let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
+        let frames = match gateway::candump_log::parse(&text, "flight.candump") {
+            Ok(f) => f,
+            Err(e) => panic!("candump: {e}"),
+        };
+        assert!(frames.len() > 1000, "{} frames", frames.len());
+    }
+}

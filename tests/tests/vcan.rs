@@ -38,7 +38,12 @@ struct Proc {
 
 impl Proc {
     fn spawn(args: &[&str], stdin: bool) -> Proc {
+        Self::spawn_env(args, stdin, &[])
+    }
+
+    fn spawn_env(args: &[&str], stdin: bool, env: &[(&str, &str)]) -> Proc {
         let mut cmd = Command::new(hil());
+        cmd.envs(env.iter().copied());
         cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
         cmd.stdin(if stdin { Stdio::piped() } else { Stdio::null() });
         let mut child = cmd
@@ -233,6 +238,50 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     }
     let gw = json(&out.join("gateway.json"));
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
+    // The gateway logs a bench flight as `hil fly` does: ULog and candump.
+    let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
+    let log = gateway::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog: {e}"));
+    assert!(log.data.get("hil_attitude").map(Vec::len).unwrap_or(0) > 1000);
+    let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
+    let frames = gateway::candump_log::parse(&text, "flight.candump")
+        .unwrap_or_else(|e| panic!("candump: {e}"));
+    assert!(frames.len() > 10_000, "{} frames logged", frames.len());
+}
+
+/// A panic in the gateway's real-time thread used to leave the process
+/// hanging (the logger waited for a flag only the normal path set). Now
+/// the logger ends, the logs are flushed and the exit is non-zero with the
+/// reason.
+#[test]
+fn vcan_a_panic_in_the_real_time_thread_ends_cleanly_with_logs() {
+    let out = out_dir("panic");
+    let mut p = plant(&[], false);
+    let i = iface();
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut g = Proc::spawn_env(
+        &["gateway", "--can", &i, "--out", &o, "--max-time", "120"],
+        false,
+        &[("HIL_INJECT_RT_PANIC_AFTER", "4")],
+    );
+    let code = g.wait(Duration::from_secs(60));
+    p.terminate();
+    assert!(
+        matches!(code, Some(c) if c != 0),
+        "exit {code:?}\n{}",
+        g.output()
+    );
+    let text = g.output();
+    assert!(text.contains("panicked"), "{text}");
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], false);
+    assert!(
+        m["why_ended"].as_str().unwrap_or("").contains("panicked"),
+        "{m}"
+    );
+    let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
+    gateway::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog after a panic: {e}"));
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap_or_default();
+    assert!(csv.lines().count() > 50, "{} CSV rows", csv.lines().count());
 }
 
 #[test]

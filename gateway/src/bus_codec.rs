@@ -63,6 +63,19 @@ pub struct RxStats {
     pub ignored: u64,
     /// E2E verdicts, summed over messages.
     pub e2e: E2eCounts,
+    /// Receive cycles that stopped at their frame budget with frames still
+    /// waiting (a flood): those frames are left to the next cycle or to the
+    /// kernel's queue.
+    pub budget_exhausted: u64,
+}
+
+/// How many frames one receive cycle of `period` seconds drains at most:
+/// 32 × the frames the DBC's cycle times put into a period, and at least
+/// 256 (at 250 Hz: 64 000 frames/s, eight times what a 1 Mbit/s bus can
+/// carry). It bounds the cycle's compute time under a flood.
+pub fn rx_budget(expected_rate: f64, period: f64) -> usize {
+    let per_cycle = (expected_rate * period).max(0.0);
+    ((per_cycle * 32.0).ceil() as usize).max(256)
 }
 
 /// What happened to one received frame.
@@ -96,6 +109,7 @@ pub struct BusCodec {
     listen: Vec<bool>,
     stats: RxStats,
     variant: Crc8Variant,
+    expected_rate: f64,
 }
 
 impl BusCodec {
@@ -117,16 +131,24 @@ impl BusCodec {
                 m.routes.push((r.signal, ch, *r));
             }
         }
-        let listen = msgs
+        let listen: Vec<bool> = msgs
             .iter()
             .map(|m| m.routes.iter().any(|(_, c, _)| listens(*c)))
             .collect();
+        let expected_rate = db
+            .messages
+            .iter()
+            .zip(&listen)
+            .filter(|(_, l)| **l)
+            .map(|(m, _)| m.cycle_ms.filter(|c| *c > 0.0).map_or(10.0, |c| 1000.0 / c))
+            .sum();
         Self {
             db,
             msgs,
             listen,
             stats: RxStats::default(),
             variant: Crc8Variant::SaeJ1850,
+            expected_rate,
         }
     }
 
@@ -147,6 +169,18 @@ impl BusCodec {
             .collect()
     }
 
+    /// Frames per second this codec expects to receive: the sum of the
+    /// DBC cycle rates of the messages it listens to (a message without a
+    /// cycle time counts as 10 Hz).
+    pub fn expected_rx_rate(&self) -> f64 {
+        self.expected_rate
+    }
+
+    /// Counts a receive cycle that hit its frame budget.
+    pub fn note_budget_exhausted(&mut self) {
+        self.stats.budget_exhausted += 1;
+    }
+
     /// Decodes one frame into `out` (E2E-checked).
     pub fn receive(&mut self, rx: &RxFrame, out: &mut ChannelValues) -> RxOutcome {
         self.stats.frames += 1;
@@ -161,7 +195,9 @@ impl BusCodec {
         }
         let m = &self.db.messages[i];
         let mr = &mut self.msgs[i];
-        if m.decode(f.payload(), &mut mr.scratch).is_err() {
+        // Cheap rejections first (length, then counter and CRC): a flood of
+        // bad frames never pays for decoding their signals.
+        if f.payload().len() != m.dlc {
             self.stats.wrong_length += 1;
             return RxOutcome::WrongLength;
         }
@@ -179,6 +215,10 @@ impl BusCodec {
             if !status.accepted() {
                 return RxOutcome::E2eRejected;
             }
+        }
+        if m.decode(f.payload(), &mut mr.scratch).is_err() {
+            self.stats.wrong_length += 1;
+            return RxOutcome::WrongLength;
         }
         for (sig, ch, route) in &mr.routes {
             let v = mr.scratch[*sig];
@@ -251,4 +291,30 @@ pub fn is_command(c: Channel) -> bool {
             | Channel::CmdThrottle
             | Channel::CmdEscArm
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flood of frames with a listened ID and a bad CRC is rejected on
+    /// its CRC before any signal is decoded, and counted.
+    #[test]
+    fn bad_crc_frames_are_rejected_before_decoding() {
+        let db = dbc::bench_database().expect("db");
+        let map =
+            dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db).expect("map");
+        let mut c = BusCodec::new(db, &map, |_| true);
+        let mut out = ChannelValues::default();
+        let f = RxFrame {
+            frame: dbc::Frame::new(0x110, false, &[0x00, 0x01, 0x10, 0x27, 0, 0, 0, 0]),
+            time: 1.0,
+        };
+        assert_eq!(c.receive(&f, &mut out), RxOutcome::E2eRejected);
+        assert_eq!(out.get(Channel::GyroP), 0.0, "nothing decoded");
+        assert_eq!(c.stats().e2e.crc_error, 1);
+        assert!(c.expected_rx_rate() > 250.0);
+        assert!(rx_budget(c.expected_rx_rate(), 0.004) >= 256);
+        assert_eq!(rx_budget(250.0, 0.004), 256);
+    }
 }

@@ -196,7 +196,13 @@ impl ControlPath {
         now: f64,
         dt: f64,
     ) -> Option<ActuatorCommands> {
-        while let Some(f) = port.recv() {
+        let budget = crate::bus_codec::rx_budget(self.codec.expected_rx_rate(), dt);
+        for n in 0.. {
+            if n == budget {
+                self.codec.note_budget_exhausted();
+                break;
+            }
+            let Some(f) = port.recv() else { break };
             if let RxOutcome::Ignored(i) = self.codec.receive(&f, &mut self.rx)
                 && let Some((ps, idx)) = self.plant_status
                 && i == ps

@@ -155,7 +155,13 @@ impl PlantNode {
     pub fn tick(&mut self, port: &mut impl CanPort) {
         let now = self.plant.time();
         let mut got = false;
-        while let Some(f) = port.recv() {
+        let budget = crate::bus_codec::rx_budget(self.codec.expected_rx_rate(), self.plant.dt());
+        for n in 0.. {
+            if n == budget {
+                self.codec.note_budget_exhausted();
+                break;
+            }
+            let Some(f) = port.recv() else { break };
             if let RxOutcome::Accepted(_) = self.codec.receive(&f, &mut self.rx) {
                 got = true;
             }

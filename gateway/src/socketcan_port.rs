@@ -245,6 +245,9 @@ impl SocketCanPort {
     }
 }
 
+/// Error and remote frames one `recv` skips at most before it returns.
+const MAX_NON_DATA_PER_RECV: usize = 64;
+
 impl CanPort for SocketCanPort {
     /// Non-blocking send. When the kernel queue is full (`ENOBUFS`), the
     /// frame waits in a one-slot-per-ID table and a newer frame of the same
@@ -283,7 +286,9 @@ impl CanPort for SocketCanPort {
     fn recv(&mut self) -> Option<RxFrame> {
         let now = (self.clock)();
         self.maybe_reopen(now);
-        loop {
+        // At most this many error and remote frames per call: an error
+        // flood cannot hold the caller inside one recv().
+        for _ in 0..MAX_NON_DATA_PER_RECV {
             let s = self.sock.as_ref()?;
             match s.read_frame_with_timestamps() {
                 Ok((frame, ts)) => {
@@ -319,6 +324,7 @@ impl CanPort for SocketCanPort {
                 }
             }
         }
+        None
     }
 
     fn stats(&self) -> TransportStats {

@@ -519,3 +519,83 @@ fn vcan_interface_down_and_up_is_survived() {
         "the socket noticed: {errs}"
     );
 }
+
+/// A whole mission while a flood of frames with a listened ID (IMU_RATES)
+/// and a bad CRC hits the bus at `rate` frames/s. Such frames pass the
+/// kernel's ID filter; they used to cost a full decode each, and the
+/// receive loops had no per-cycle bound. Returns the frames sent and the
+/// gateway's compute p99 (µs).
+fn flood_mission(name: &str, rate: f64) -> (u64, f64) {
+    let out = out_dir(name);
+    let db = bench_database().expect("bench db");
+    let imu = db.by_name("IMU_RATES").expect("IMU_RATES");
+    let (mut junk, _) = imu
+        .encode(&[0.0, 0.0, 0.0, 0.0, 0.0], 1, Crc8Variant::SaeJ1850)
+        .expect("encode");
+    junk.data[0] ^= 0xFF; // the CRC byte: every junk frame fails E2E
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &[]);
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flooder = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let s = CanSocket::open(&iface()).expect("socket");
+            let _ = s.set_nonblocking(true);
+            let t0 = Instant::now();
+            let mut n = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let due = (t0.elapsed().as_secs_f64() * rate) as u64;
+                while n < due && send_raw(&s, junk.id as u16, junk.payload()) {
+                    n += 1;
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            (n, t0.elapsed().as_secs_f64())
+        })
+    };
+    let code = g.wait(Duration::from_secs(260));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (sent, secs) = flooder.join().unwrap_or((0, 1.0));
+    p.terminate();
+    assert_eq!(code, Some(0), "{}\n{}", g.output(), p.output());
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true, "{m}");
+    let gw = json(&out.join("gateway.json"));
+    let crc = gw["rx"]["e2e"]["crc_error"].as_u64().unwrap_or(0);
+    assert!(crc > 1000, "bad-CRC frames counted: {crc}");
+    let p99 = gw["timing"]["compute"]["p99_us"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    eprintln!(
+        "flood {name}: {sent} frames in {secs:.1} s ({:.0}/s), crc errors {crc}, compute p99 {p99} µs, budget hits {}",
+        sent as f64 / secs,
+        gw["rx"]["budget_exhausted"]
+    );
+    (sent, p99 / 1.0)
+}
+
+/// Compute p99 bounds (µs) under a flood: 2 ms natively; the QEMU/TCG guest
+/// emulates the CPU, so 15 ms there.
+fn flood_p99_bound() -> f64 {
+    if std::env::var("VCAN_GUEST").is_ok() {
+        15_000.0
+    } else {
+        2_000.0
+    }
+}
+
+/// A flood at the physical limit of a 1 Mbit/s bus (≈ 8 000 frames/s).
+#[test]
+fn vcan_mission_completes_under_a_flood_at_the_bus_limit() {
+    let (sent, p99) = flood_mission("flood8k", 8_000.0);
+    assert!(sent > 100_000, "flood sent only {sent} frames");
+    assert!(p99 < flood_p99_bound(), "compute p99 {p99} µs");
+}
+
+/// Five times that, which only a virtual bus can carry.
+#[test]
+fn vcan_mission_completes_under_a_flood_of_five_times_the_bus_limit() {
+    let (sent, p99) = flood_mission("flood40k", 40_000.0);
+    assert!(sent > 200_000, "flood sent only {sent} frames");
+    assert!(p99 < flood_p99_bound(), "compute p99 {p99} µs");
+}

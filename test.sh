@@ -51,7 +51,7 @@ for name, suite in json.load(sys.stdin)["rust-suites"].items():
 [ -n "$test_bin" ] || { echo "could not build the vcan suite" >&2; exit 1; }
 if [ -e /sys/class/net/vcan0 ]; then
   echo "vcan0 exists: running the vcan suite natively"
-  HIL_BIN="$hil_bin" VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 | tee target/vcan-native.log
+  HIL_BIN="$hil_bin" VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 --show-output | tee target/vcan-native.log
   n=$(grep -c '^test vcan_.* \.\.\. ' target/vcan-native.log || true)
   echo "vcan suite: $n tests ran natively on vcan0"
 else

@@ -61,7 +61,7 @@ ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up
 echo "VCAN-GUEST: kernel $(cat /proc/version | cut -d' ' -f3), vcan0 $(cat /sys/class/net/vcan0/operstate 2>/dev/null)"
-HIL_BIN=/bin/hil VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1
+HIL_BIN=/bin/hil VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output
 echo "VCAN-GUEST-EXIT: $?"
 echo o > /proc/sysrq-trigger
 sleep 5

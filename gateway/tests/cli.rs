@@ -256,3 +256,53 @@ fn an_interrupted_realtime_flight_keeps_its_logs() {
         assert!(frames.len() > 1000, "{} frames", frames.len());
     }
 }
+
+/// `hil dbc decode` with no frame reads candump lines from standard input,
+/// as the README's `candump -L vcan0 | hil dbc decode` needs.
+#[test]
+fn dbc_decode_reads_standard_input() {
+    use std::io::Write as _;
+    let mut child = match hil()
+        .args(["dbc", "decode"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+    {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    if let Some(mut i) = child.stdin.take() {
+        let _ = writeln!(i, "(1436509052.249713) vcan0 100#3500B80B");
+        let _ = writeln!(i, "100#00");
+        let _ = writeln!(i, "101#1C00E803");
+    }
+    let o = match child.wait_with_output() {
+        Ok(o) => o,
+        Err(e) => panic!("{e}"),
+    };
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    no_panic(&err);
+    assert_eq!(out.lines().count(), 2, "{out}");
+    assert!(
+        out.contains("SERVO_CMD_LA") && out.contains("SERVO_CMD_RA"),
+        "{out}"
+    );
+    assert!(err.contains("stdin:2"), "{err}");
+    assert_ne!(
+        o.status.code(),
+        Some(0),
+        "a bad line makes the exit non-zero"
+    );
+}
+
+/// A crash is told in words, not as a Debug dump.
+#[test]
+fn a_crash_is_reported_in_words() {
+    let o = tmp("crash").to_string_lossy().into_owned();
+    let (code, err) = run(&["fly", "--alpha-d", "0", "--no-plots", "--out", &o]);
+    assert_eq!(code, Some(1), "{err}");
+    no_panic(&err);
+    assert!(err.contains("the aircraft crashed: it "), "{err}");
+}

@@ -154,3 +154,21 @@ fn sessions_listen_only_where_asked_and_never_scout() {
         "false"
     );
 }
+
+/// A second publisher on a taken endpoint names it and suggests
+/// `--zenoh-listen` instead of zenoh's bare "Address already in use".
+#[test]
+fn a_taken_listen_endpoint_is_named_with_the_way_out() {
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = TelemetryConfig {
+        vehicle: "t2".into(),
+        listen: vec![ep.clone()],
+        ..Default::default()
+    };
+    let _first = TelemetryPublisher::open(cfg.clone()).expect("first publisher");
+    let e = match TelemetryPublisher::open(cfg) {
+        Ok(_) => panic!("two publishers listened on {ep}"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains(&ep) && e.contains("--zenoh-listen"), "{e}");
+}

@@ -312,6 +312,18 @@ mod tests {
         );
     }
 
+    /// A value a float32 signal cannot hold is an error, not +inf.
+    #[test]
+    fn a_float32_overflow_is_an_error() {
+        let text = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A B\n\nBO_ 291 F: 4 A\n SG_ F32 : 0|32@1- (1,0) [0|0] \"\" B\n\nSIG_VALTYPE_ 291 F32 : 1;\n";
+        let db = Database::from_str_named(text, "float.dbc").expect("float dbc");
+        let e = encode(&db, "F", &["F32=1e39".into()], false)
+            .expect_err("overflow")
+            .to_string();
+        assert!(e.contains("float32"), "{e}");
+        assert!(encode(&db, "F", &["F32=3.5".into()], false).is_ok());
+    }
+
     /// `u32::from_str_radix` accepts a leading `+`; frame syntax must not.
     #[test]
     fn a_plus_sign_is_not_hexadecimal() {

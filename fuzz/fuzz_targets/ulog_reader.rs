@@ -3,5 +3,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = gateway::ulog::parse(data);
+    gateway::fuzz_harness::ulog_reader(data);
 });

@@ -9,6 +9,7 @@
 pub mod error;
 pub mod estimator;
 pub mod flight_logs;
+pub mod fuzz_harness;
 pub mod lockstep;
 pub mod metrics;
 pub mod scenario;

@@ -84,7 +84,7 @@ pub enum DbcError {
     },
     /// A value is out of its signal's range (with `--strict`), or beyond
     /// what the signal's type can hold at all (a float32 overflow).
-    #[error("signal {signal}: value {value} {reason}")]
+    #[error("signal {signal}: {reason}")]
     OutOfRange {
         /// Signal.
         signal: String,

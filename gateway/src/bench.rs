@@ -43,12 +43,13 @@ pub fn stop_signal() -> Option<i32> {
     }
 }
 
-/// Installs the SIGINT/SIGTERM handler that sets [`STOP`].
+/// Installs the SIGINT/SIGTERM/SIGHUP handler that sets [`STOP`].
 pub fn install_stop_handler() {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGHUP, on_signal as *const () as libc::sighandler_t);
     }
 }
 
@@ -155,7 +156,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         .collect();
     let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
     // Checked before flying: a bad --out must not cost a flight.
-    crate::flight_logs::prepare_out_dir(&o.out)?;
+    let _out_lock = crate::flight_logs::prepare_out_dir(&o.out)?;
     let mut logs = crate::flight_logs::FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
     let inner = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
     // Every frame received or sent is copied to the logger through a

@@ -354,16 +354,29 @@ pub fn replay_file(
     let mut n = 0usize;
     loop {
         line.clear();
-        if reader.read_line(&mut line).map_err(ioerr)? == 0 {
+        let mut bytes = Vec::new();
+        if reader.read_until(b'\n', &mut bytes).map_err(ioerr)? == 0 {
             break;
         }
         n += 1;
-        let complete = line.ends_with('\n');
-        match parse_line(&line, &name, n) {
-            Ok(l) => r.skip(&l),
-            Err(_) if !complete => r.m.truncated_last_line = true,
-            Err(e) => return Err(e),
+        match String::from_utf8(bytes) {
+            Ok(s) => line = s,
+            Err(_) => {
+                return Err(GatewayError::Output {
+                    path: format!("{name}:{n}"),
+                    message: "not text (invalid UTF-8): not a candump -L log".into(),
+                });
+            }
         }
+        // A last line without its newline was cut short (a log still being
+        // written, or a crash): even when it parses, its data may be cut.
+        if !line.ends_with('\n') {
+            if !line.trim().is_empty() {
+                r.m.truncated_last_line = true;
+            }
+            break;
+        }
+        r.skip(&parse_line(&line, &name, n)?);
     }
     r.finish()
 }
@@ -434,7 +447,7 @@ mod tests {
             Err(e) => panic!("{e}"),
         };
         let cut = dir.join("cut.candump");
-        let _ = std::fs::write(&cut, "(1.0) vcan0 110#00\n(1.1) vcan0 1");
+        let _ = std::fs::write(&cut, "(1.0) vcan0 110#00\n(1.1) vcan0 110#6C00FC");
         // no mission window in it, but the cut line is not the error
         let e = replay_file(&db, &cut, 60.0)
             .expect_err("no window")

@@ -116,6 +116,7 @@ pub fn encode(
     let mut values = vec![0.0; m.signals.len()];
     let mut counter = 0u8;
     let mut crc: Option<u64> = None;
+    let mut e2e_clamped: Vec<String> = Vec::new();
     for a in assignments {
         let (name, val) = a.split_once('=').ok_or_else(|| DbcError::UnknownSignal {
             message: m.name.clone(),
@@ -133,11 +134,10 @@ pub fn encode(
             Err(_) => match s.values.iter().find(|(_, d)| d == val) {
                 Some((raw, _)) => *raw as f64 * s.factor + s.offset,
                 None => {
-                    return Err(DbcError::NotFinite {
-                        signal: format!(
-                            "{name} (`{val}` is neither a number nor a value-table name)"
-                        ),
+                    return Err(DbcError::OutOfRange {
+                        signal: name.to_string(),
                         value: f64::NAN,
+                        reason: format!("`{val}` is neither a number nor a value-table name"),
                     });
                 }
             },
@@ -149,7 +149,7 @@ pub fn encode(
             return Err(DbcError::OutOfRange {
                 signal: name.to_string(),
                 value: v,
-                reason: "overflows the float32 signal".into(),
+                reason: format!("value {v} overflows the float32 signal"),
             });
         }
         if strict {
@@ -159,13 +159,35 @@ pub fn encode(
                 return Err(DbcError::OutOfRange {
                     signal: name.to_string(),
                     value: v,
-                    reason: format!("is outside the signal's range [{lo}, {hi}]"),
+                    reason: format!("value {v} is outside the signal's range [{lo}, {hi}]"),
                 });
             }
         }
         match m.e2e {
-            Some(e) if e.counter_signal == i => counter = v as u8,
-            Some(e) if e.crc_signal == i => crc = Some(v as u64),
+            Some(e) if e.counter_signal == i || e.crc_signal == i => {
+                let (hi, what) = if e.counter_signal == i {
+                    (14.0, "the E2E alive counter runs 0..14")
+                } else {
+                    (255.0, "the CRC is one byte, 0..255")
+                };
+                let r = v.round();
+                if !(0.0..=hi).contains(&r) || r != v {
+                    if strict {
+                        return Err(DbcError::OutOfRange {
+                            signal: name.to_string(),
+                            value: v,
+                            reason: format!("value {v} is not an integer in 0..{hi} ({what})"),
+                        });
+                    }
+                    e2e_clamped.push(name.to_string());
+                }
+                let c = r.clamp(0.0, hi);
+                if e.counter_signal == i {
+                    counter = c as u8;
+                } else {
+                    crc = Some(c as u64);
+                }
+            }
             _ => {}
         }
         values[i] = v;
@@ -174,18 +196,19 @@ pub fn encode(
     if let (Some(c), Some(e)) = (crc, m.e2e) {
         m.signals[e.crc_signal].put_raw(&mut f.data, c);
     }
-    let clamped: Vec<String> = m
+    let mut clamped: Vec<String> = m
         .signals
         .iter()
         .enumerate()
         .filter(|(i, _)| *i < 64 && report.clamped & (1 << i) != 0)
         .map(|(_, s)| s.name.clone())
         .collect();
+    clamped.extend(e2e_clamped);
     if strict && !clamped.is_empty() {
         return Err(DbcError::OutOfRange {
             signal: clamped.join(", "),
             value: f64::NAN,
-            reason: "does not fit the signal (clamped)".into(),
+            reason: "the value does not fit the signal (it would be clamped)".into(),
         });
     }
     Ok((f.to_string(), clamped))
@@ -310,6 +333,21 @@ mod tests {
                 .1
                 .is_empty()
         );
+    }
+
+    /// Counter and CRC values out of their ranges are clamped and reported
+    /// (they used to wrap silently), and refused with `strict`.
+    #[test]
+    fn e2e_fields_out_of_range_are_clamped_and_reported() {
+        let db = open(None).expect("bench db");
+        let (f, clamped) =
+            encode(&db, "SERVO_CMD_LA", &["LA_Counter=99".into()], false).expect("encode");
+        assert_eq!(clamped, vec!["LA_Counter".to_string()]);
+        let json: serde_json::Value =
+            serde_json::from_str(&decode(&db, &f).expect("decode")).expect("json");
+        assert_eq!(json["e2e"]["counter"], 14);
+        assert!(encode(&db, "SERVO_CMD_LA", &["LA_CRC=300".into()], true).is_err());
+        assert!(encode(&db, "SERVO_CMD_LA", &["LA_Counter=-1".into()], true).is_err());
     }
 
     /// A value a float32 signal cannot hold is an error, not +inf.

@@ -40,10 +40,34 @@ fn err(path: &Path, e: impl std::fmt::Display) -> GatewayError {
     }
 }
 
-/// Creates `dir`, checks that it is writable and removes stale outputs of
-/// an earlier run, before any flying.
-pub fn prepare_out_dir(dir: &Path) -> Result<(), GatewayError> {
+/// An exclusive lock on an output directory (`DIR/.hil.lock`, flock):
+/// a second run with the same `--out` is refused instead of deleting the
+/// logs of the flight still writing there. Released when dropped.
+#[derive(Debug)]
+pub struct OutDirLock {
+    _file: File,
+}
+
+/// Creates `dir`, takes its lock, checks that it is writable and removes
+/// stale outputs of an earlier run, before any flying. Keep the returned
+/// lock for as long as the run writes into `dir`.
+pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
+    use std::os::fd::AsRawFd;
     std::fs::create_dir_all(dir).map_err(|e| err(dir, format!("cannot create it: {e}")))?;
+    let lock_path = dir.join(".hil.lock");
+    let file = OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&lock_path)
+        .map_err(|e| err(dir, format!("not writable: {e}")))?;
+    // SAFETY: flock on a file descriptor we own; LOCK_NB never blocks.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        return Err(err(
+            dir,
+            "another hil run is writing to this directory; choose another --out",
+        ));
+    }
     let probe = dir.join(format!(".hil-write-test-{}", std::process::id()));
     match OpenOptions::new().write(true).create_new(true).open(&probe) {
         Ok(_) => {
@@ -62,7 +86,7 @@ pub fn prepare_out_dir(dir: &Path) -> Result<(), GatewayError> {
             std::fs::remove_file(&p).map_err(|e| err(&p, format!("stale output: {e}")))?;
         }
     }
-    Ok(())
+    Ok(OutDirLock { _file: file })
 }
 
 /// Creates a new file; fails if anything (a file or a symlink) is there.
@@ -216,7 +240,9 @@ mod tests {
         let target = d.join("victim");
         let _ = std::fs::write(&target, "precious");
         let _ = std::os::unix::fs::symlink(&target, d.join("timeseries.csv"));
-        prepare_out_dir(&d).expect("prepare");
+        let lock = prepare_out_dir(&d).expect("prepare");
+        let e = prepare_out_dir(&d).expect_err("locked by the first run");
+        assert!(e.to_string().contains("another hil run"), "{e}");
         assert!(!d.join("metrics.json").exists(), "stale file left");
         assert!(std::fs::symlink_metadata(d.join("timeseries.csv")).is_err());
         let logs = FlightLogs::create(&d, "t", Some("vcan0")).expect("create");
@@ -225,6 +251,8 @@ mod tests {
             std::fs::read_to_string(&target).unwrap_or_default(),
             "precious"
         );
+        drop(lock);
+        assert!(prepare_out_dir(&d).is_ok(), "released with its guard");
     }
 
     #[test]

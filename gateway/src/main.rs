@@ -29,8 +29,11 @@ enum Cmd {
         #[arg(long, value_parser = parse_alpha)]
         alpha_d: Option<f64>,
         /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω) [default: the parameter file's `adaptive.enabled`, else off].
-        #[arg(long)]
+        #[arg(long, conflicts_with = "no_adaptive")]
         adaptive: bool,
+        /// Fly the nominal autopilot even if the parameter file enables RCAC.
+        #[arg(long)]
+        no_adaptive: bool,
         /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (grammar in the README; a bad spec prints it).
         #[arg(long)]
         fault: Option<String>,
@@ -91,8 +94,11 @@ enum Cmd {
         #[arg(long, value_parser = parse_alpha)]
         alpha_d: Option<f64>,
         /// Enable RCAC [default: the parameter file's `adaptive.enabled`, else off].
-        #[arg(long)]
+        #[arg(long, conflicts_with = "no_adaptive")]
         adaptive: bool,
+        /// Fly the nominal autopilot even if the parameter file enables RCAC.
+        #[arg(long)]
+        no_adaptive: bool,
         /// Loiter time in seconds (the paper's 60; shorter for bench tests).
         #[arg(long, default_value_t = 60.0)]
         loiter_seconds: f64,
@@ -100,7 +106,7 @@ enum Cmd {
         #[arg(long, default_value_t = 250.0)]
         rate: f64,
         /// SCHED_FIFO priority of the control thread (1..99).
-        #[arg(long, default_value_t = 80)]
+        #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
         priority: i32,
         /// Pin the control thread to this CPU.
         #[arg(long)]
@@ -157,7 +163,7 @@ enum Cmd {
         #[arg(long, default_value_t = 250.0)]
         rate: f64,
         /// SCHED_FIFO priority.
-        #[arg(long, default_value_t = 80)]
+        #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
         priority: i32,
         /// Pin to this CPU.
         #[arg(long)]
@@ -281,11 +287,19 @@ fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
 /// A zenoh endpoint such as `tcp/127.0.0.1:7447` (an empty one would make
 /// zenoh listen on every interface).
 fn parse_endpoint(s: &str) -> std::result::Result<String, String> {
+    let bad = || {
+        format!("`{s}` is not a zenoh endpoint (PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447)")
+    };
     match s.split_once('/') {
-        Some((proto, addr)) if !proto.is_empty() && !addr.is_empty() => Ok(s.to_string()),
-        _ => Err(format!(
-            "`{s}` is not a zenoh endpoint (PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447)"
-        )),
+        Some((proto, addr)) if !proto.is_empty() && !addr.is_empty() => {
+            if let Some((host, port)) = addr.rsplit_once(':')
+                && (host.is_empty() || port.parse::<u16>().is_err())
+            {
+                return Err(format!("{}: the port must be 0..65535", bad()));
+            }
+            Ok(s.to_string())
+        }
+        _ => Err(bad()),
     }
 }
 
@@ -375,6 +389,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Fly {
             alpha_d,
             adaptive,
+            no_adaptive,
             fault,
             wind,
             seed,
@@ -397,7 +412,7 @@ fn run(cli: Cli) -> Result<()> {
             let base = load_params(params.as_deref())?;
             // The command line overrides the parameter file only where given.
             let alpha_d = alpha_d.unwrap_or(base.alpha_d);
-            let adaptive = adaptive || base.adaptive.enabled;
+            let adaptive = !no_adaptive && (adaptive || base.adaptive.enabled);
             let mut spec = RunSpec {
                 alpha_d,
                 adaptive,
@@ -405,8 +420,25 @@ fn run(cli: Cli) -> Result<()> {
                 wind,
                 ..RunSpec::nominal(seed)
             };
-            // Checked before flying: a bad --out must not cost a flight.
-            gateway::flight_logs::prepare_out_dir(&out)?;
+            // The telemetry endpoint and then --out are checked before
+            // anything is touched or flown.
+            let telemetry = if realtime {
+                let tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())
+                    .context("zenoh telemetry")?;
+                eprintln!(
+                    "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {} --zenoh-connect {}`",
+                    zenoh.vehicle, zenoh.zenoh_listen, zenoh.vehicle, zenoh.zenoh_listen
+                );
+                let stats = gateway::telemetry::StatsView {
+                    status: serde_json::json!({"armed": true, "failsafe": "none", "source": "lockstep"}),
+                    faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
+                    ..Default::default()
+                };
+                Some((tp, stats))
+            } else {
+                None
+            };
+            let _out_lock = gateway::flight_logs::prepare_out_dir(&out)?;
             let frames = exchange == Exchange::Frames;
             let logs = gateway::flight_logs::FlightLogs::create(
                 &out,
@@ -421,22 +453,6 @@ fn run(cli: Cli) -> Result<()> {
                 stream_frames: frames,
                 stop: Some(&gateway::bench::STOP),
                 ..RunnerOptions::default()
-            };
-            let telemetry = if realtime {
-                let tp = gateway::telemetry::TelemetryPublisher::open(zenoh.telemetry())
-                    .context("zenoh telemetry")?;
-                eprintln!(
-                    "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {}`",
-                    zenoh.vehicle, zenoh.zenoh_listen, zenoh.vehicle
-                );
-                let stats = gateway::telemetry::StatsView {
-                    status: serde_json::json!({"armed": true, "failsafe": "none", "source": "lockstep"}),
-                    faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
-                    ..Default::default()
-                };
-                Some((tp, stats))
-            } else {
-                None
             };
             let mut sink = FlySink {
                 logs,
@@ -542,6 +558,17 @@ fn run(cli: Cli) -> Result<()> {
                         if line.trim().is_empty() || line.trim_start().starts_with('#') {
                             continue;
                         }
+                        use gateway::candump_log::LogLine;
+                        match gateway::candump_log::parse_line(&line, "stdin", n + 1) {
+                            Ok(LogLine::ErrorFrame | LogLine::FdFrame | LogLine::RemoteFrame) => {
+                                eprintln!(
+                                    "stdin:{}: not a classic data frame (error, CAN FD or remote frame); skipped",
+                                    n + 1
+                                );
+                                continue;
+                            }
+                            _ => {}
+                        }
                         match gateway::dbc_tool::decode(&db, &line) {
                             Ok(json) => println!("{json}"),
                             Err(e) => {
@@ -582,6 +609,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
             alpha_d,
             adaptive,
+            no_adaptive,
             loiter_seconds,
             rate,
             priority,
@@ -598,7 +626,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             let mut params = load_params(config.as_deref())?;
             params.alpha_d = alpha_d.unwrap_or(params.alpha_d);
-            params.adaptive.enabled = params.adaptive.enabled || adaptive;
+            params.adaptive.enabled = !no_adaptive && (params.adaptive.enabled || adaptive);
             gateway::bench::install_stop_handler();
             let o = gateway::bench::GatewayOptions {
                 can,
@@ -701,8 +729,11 @@ fn run(cli: Cli) -> Result<()> {
             telemetry,
             zenoh,
         } => {
-            if !(seconds > 0.0 && (10.0..=10_000.0).contains(&rate)) {
-                bail!("--seconds must be > 0 and --rate within 10..10000 Hz");
+            if !(seconds.is_finite() && (0.1..=86_400.0).contains(&seconds)) {
+                bail!("--seconds must be within 0.1..86400 s, got {seconds}");
+            }
+            if !(10.0..=10_000.0).contains(&rate) {
+                bail!("--rate must be within 10..10000 Hz, got {rate}");
             }
             gateway::bench::install_stop_handler();
             let (setup, r) = gateway::bench::run_latency(

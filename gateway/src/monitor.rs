@@ -372,6 +372,17 @@ pub fn run(
             message: e.to_string(),
         })?;
     let mut state = MonitorState::new(vehicle);
+    {
+        use std::io::IsTerminal as _;
+        if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
+            return Err(GatewayError::Output {
+                path: "hil monitor".into(),
+                message: "needs an interactive terminal (stdin and stdout a TTY); \
+                          subscribe with a zenoh client instead to record telemetry"
+                    .into(),
+            });
+        }
+    }
     let mut term = ratatui::init();
     let result = (|| -> Result<(), GatewayError> {
         loop {

@@ -65,9 +65,16 @@ impl Default for TelemetryConfig {
 }
 
 fn zerr(what: &str, e: impl std::fmt::Display) -> GatewayError {
+    // zenoh appends the source location of its own code (" at /…/lib.rs:62.");
+    // that says nothing to a user.
+    let text = e.to_string();
+    let message = match text.find(" at /") {
+        Some(i) => text[..i].to_string(),
+        None => text,
+    };
     GatewayError::Output {
         path: format!("zenoh {what}"),
-        message: e.to_string(),
+        message,
     }
 }
 

@@ -559,15 +559,14 @@ fn run(cli: Cli) -> Result<()> {
                             continue;
                         }
                         use gateway::candump_log::LogLine;
-                        match gateway::candump_log::parse_line(&line, "stdin", n + 1) {
-                            Ok(LogLine::ErrorFrame | LogLine::FdFrame | LogLine::RemoteFrame) => {
-                                eprintln!(
-                                    "stdin:{}: not a classic data frame (error, CAN FD or remote frame); skipped",
-                                    n + 1
-                                );
-                                continue;
-                            }
-                            _ => {}
+                        if let Ok(LogLine::ErrorFrame | LogLine::FdFrame | LogLine::RemoteFrame) =
+                            gateway::candump_log::parse_line(&line, "stdin", n + 1)
+                        {
+                            eprintln!(
+                                "stdin:{}: not a classic data frame (error, CAN FD or remote frame); skipped",
+                                n + 1
+                            );
+                            continue;
                         }
                         match gateway::dbc_tool::decode(&db, &line) {
                             Ok(json) => println!("{json}"),

@@ -148,7 +148,10 @@ impl FromStr for Fault {
                     .trim()
                     .parse()
                     .map_err(|_| bad(&format!("onset time `{t}` is not a number")))?;
-                if !(t.is_finite() && t >= 0.0) {
+                if !t.is_finite() {
+                    return Err(bad("onset time must be a finite number of seconds"));
+                }
+                if t < 0.0 {
                     return Err(bad("onset time must be ≥ 0"));
                 }
                 (b, t)
@@ -334,6 +337,20 @@ mod tests {
             let e = s.parse::<Fault>().expect_err(s).to_string();
             assert!(e.contains("CHANNEL:KIND[:VALUE][@T]"), "{s}: {e}");
         }
+    }
+
+    #[test]
+    fn onset_times_must_be_finite_and_not_negative() {
+        let inf = "rudder:dropout@inf"
+            .parse::<Fault>()
+            .expect_err("inf")
+            .to_string();
+        assert!(inf.contains("finite"), "{inf}");
+        let neg = "rudder:dropout@-1"
+            .parse::<Fault>()
+            .expect_err("neg")
+            .to_string();
+        assert!(neg.contains("≥ 0"), "{neg}");
     }
 
     #[test]

@@ -22,7 +22,7 @@ use crate::plant_node::PlantNode;
 use crate::realtime::{LoopReport, LoopStats, PeriodicTimer, RtSetup, setup_current_thread};
 use crate::scenario::{RunSpec, paper_mission_with_loiter};
 use crate::socketcan_port::{BusErrors, BusState, SocketCanPort, monotonic};
-use crate::supervisor::{SURFACE_NAMES, SupervisorState};
+use crate::supervisor::SupervisorState;
 
 /// Set by SIGINT/SIGTERM.
 pub static STOP: AtomicBool = AtomicBool::new(false);
@@ -155,10 +155,11 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
         .map(|m| (m.id, m.extended))
         .collect();
     let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
-    // Checked before flying: a bad --out must not cost a flight.
+    // The interface first, so a missing one leaves --out untouched; then
+    // --out, checked before flying: a bad one must not cost a flight.
+    let inner = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
     let _out_lock = crate::flight_logs::prepare_out_dir(&o.out)?;
     let mut logs = crate::flight_logs::FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
-    let inner = SocketCanPort::open(&o.can, &ids).map_err(|e| can_open_error(&o.can, e))?;
     // Every frame received or sent is copied to the logger through a
     // bounded lock-free queue (dropped and counted when full).
     let (fprod, mut fcons) = rtrb::RingBuffer::<RxFrame>::new(1 << 16);
@@ -299,15 +300,8 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                     break;
                 }
                 if !sup.armed && now - t0 > opts.arm_timeout {
-                    let missing: Vec<&str> = (0..4)
-                        .filter(|i| sup.missing_feedback & (1 << i) != 0)
-                        .map(|i| SURFACE_NAMES[i])
-                        .collect();
-                    reason = format!(
-                        "not armed after {:.0} s: no servo feedback from {}",
-                        opts.arm_timeout,
-                        missing.join(", ")
-                    );
+                    reason =
+                        crate::supervisor::not_armed_reason(sup.missing_feedback, opts.arm_timeout);
                     break;
                 }
                 if now - t0 > opts.max_time {

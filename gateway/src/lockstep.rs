@@ -296,7 +296,10 @@ pub fn fly_with(
             && !node.armed()
             && controller_time >= ARM_TIMEOUT
         {
-            ended = Some(not_armed_reason(ctl.supervisor().missing_feedback));
+            ended = Some(crate::supervisor::not_armed_reason(
+                ctl.supervisor().missing_feedback,
+                ARM_TIMEOUT,
+            ));
         } else if controller_time >= spec.max_time + ARM_TIMEOUT {
             ended = Some(format!(
                 "time limit: {:.0} s of controller time",
@@ -339,24 +342,6 @@ pub fn fly_with(
         },
         frames: bus.captured().to_vec(),
     })
-}
-
-/// Why an unarmed flight gave up, naming the surfaces without feedback.
-fn not_armed_reason(missing: u8) -> String {
-    let names: Vec<&str> = crate::supervisor::SURFACE_NAMES
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| missing & (1 << i) != 0)
-        .map(|(_, n)| *n)
-        .collect();
-    if names.is_empty() {
-        format!("not armed after {ARM_TIMEOUT:.0} s")
-    } else {
-        format!(
-            "not armed after {ARM_TIMEOUT:.0} s: no servo feedback from {}",
-            names.join(", ")
-        )
-    }
 }
 
 /// Bus counters of a flight (all zero for the direct exchange).

@@ -74,6 +74,25 @@ const SURFACES: [(Channel, Channel); 4] = [
 /// Surface names, in bit order of the faulty/missing masks.
 pub const SURFACE_NAMES: [&str; 4] = ["left_aileron", "right_aileron", "elevator", "rudder"];
 
+/// Why a run gave up waiting to arm after `timeout` seconds, naming the
+/// surfaces in `missing` (bit per surface) whose feedback never came.
+pub fn not_armed_reason(missing: u8, timeout: f64) -> String {
+    let names: Vec<&str> = SURFACE_NAMES
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| missing & (1 << i) != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if names.is_empty() {
+        format!("not armed after {timeout:.0} s")
+    } else {
+        format!(
+            "not armed after {timeout:.0} s: no servo feedback from {}",
+            names.join(", ")
+        )
+    }
+}
+
 /// What the supervisor decided this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub struct SupervisorState {

@@ -120,6 +120,9 @@ impl MetricAccumulator {
     }
 }
 
+/// Control surfaces (the per-surface figures' length).
+const SURFACE_COUNT: usize = 4;
+
 /// What the guards of one RCAC law did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct LawGuards {
@@ -250,12 +253,7 @@ impl RunMetrics {
     /// from the fault spec's channel).
     pub fn faulty_surface(&self) -> Option<usize> {
         let f: plant_sim::Fault = self.fault.as_deref()?.parse().ok()?;
-        match f.channel {
-            plant_sim::Channel::LeftAileron => Some(0),
-            plant_sim::Channel::RightAileron => Some(1),
-            plant_sim::Channel::Elevator => Some(2),
-            plant_sim::Channel::Rudder => Some(3),
-            plant_sim::Channel::Throttle => None,
-        }
+        // The plant's channel order is the bus order, throttle last.
+        Some(f.channel.index()).filter(|i| *i < SURFACE_COUNT)
     }
 }

@@ -151,8 +151,13 @@ pub fn metrics_line(m: &RunMetrics) -> String {
     )
 }
 
+/// A fraction as a percentage; "—" for an empty window (NaN).
 fn pct(v: f64) -> String {
-    format!("{:.1}", 100.0 * v)
+    if v.is_nan() {
+        "—".into()
+    } else {
+        format!("{:.1}", 100.0 * v)
+    }
 }
 
 fn ratio(v: Option<f64>) -> String {
@@ -189,18 +194,18 @@ pub fn table(runs: &[RunMetrics]) -> String {
             .enumerate()
             .filter(|(i, _)| Some(*i) != exclude)
             .map(|(_, a)| a.rate_rms_dps)
-            .fold(0.0, f64::max);
+            .fold(f64::NAN, f64::max);
         let flagged: Vec<&str> = m
             .surface_flagged_at
             .to_array()
             .iter()
-            .zip(crate::smoothness::SURFACE_NAMES)
+            .zip(crate::supervisor::SURFACE_NAMES)
             .filter(|(f, _)| f.is_some())
             .map(|(_, n)| n)
             .collect();
         let _ = writeln!(
             s,
-            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {:.1} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
             m.alpha_d,
             if m.adaptive { "on" } else { "off" },
             m.fault.as_deref().unwrap_or("—"),
@@ -212,7 +217,11 @@ pub fn table(runs: &[RunMetrics]) -> String {
             num(m.j_theta_norm),
             num(m.j_traj_norm),
             pct(m.smoothness_summary.at_limit_max),
-            worst_rate,
+            if worst_rate.is_nan() {
+                "—".to_string()
+            } else {
+                format!("{worst_rate:.1}")
+            },
             ratio(m.smoothness_summary.rate_ratio_max),
             ratio(m.smoothness_summary.roughness_ratio_max),
             if flagged.is_empty() {

@@ -36,7 +36,7 @@ pub struct PerSurface<T> {
 }
 
 /// Surface names in bus order (the field names of [`PerSurface`]).
-pub const SURFACE_NAMES: [&str; 4] = ["left_aileron", "right_aileron", "elevator", "rudder"];
+pub use crate::supervisor::SURFACE_NAMES;
 
 impl<T: Copy> PerSurface<T> {
     /// From an array in bus order.
@@ -146,6 +146,16 @@ impl Smoothness {
     }
 }
 
+/// Whether a command sits at its deflection limit.
+fn at_limit(command: f64, limit: f64) -> bool {
+    command.abs() >= limit * (1.0 - 1e-6)
+}
+
+/// Whether one step's time, commands and rates are all finite.
+fn finite_step(t: f64, commands: &[f64; 4], rates: &[f64; 3]) -> bool {
+    t.is_finite() && commands.iter().all(|v| v.is_finite()) && rates.iter().all(|v| v.is_finite())
+}
+
 /// Running sums of the window; one [`SmoothnessAccumulator::add`] per
 /// control step. Plain data, no allocation.
 #[derive(Debug, Clone, Copy, Default)]
@@ -173,16 +183,13 @@ impl SmoothnessAccumulator {
         limits: [f64; 4],
         rates: [f64; 3],
     ) {
-        let finite = t.is_finite()
-            && commands.iter().all(|v| v.is_finite())
-            && rates.iter().all(|v| v.is_finite());
-        if !in_window || !finite {
+        if !in_window || !finite_step(t, &commands, &rates) {
             self.prev = None;
             return;
         }
         self.n += 1;
         for i in 0..4 {
-            if commands[i].abs() >= limits[i] * (1.0 - 1e-6) {
+            if at_limit(commands[i], limits[i]) {
                 self.at_limit[i] += 1;
             }
         }
@@ -223,13 +230,10 @@ impl SmoothnessAccumulator {
                 sample_dt: f64::NAN,
             };
         }
-        let nd = self.n_diff.max(1) as f64;
-        let n = self.n.max(1) as f64;
-        let dur = if self.duration > 0.0 {
-            self.duration
-        } else {
-            1.0
-        };
+        // n ≥ n_diff ≥ 1 and duration > 0 from here on.
+        let nd = self.n_diff as f64;
+        let n = self.n as f64;
+        let dur = self.duration;
         let act = |i: usize| SurfaceActivity {
             rate_rms_dps: (self.s_rate2[i] / nd).sqrt(),
             at_limit_frac: self.at_limit[i] as f64 / n,
@@ -242,11 +246,7 @@ impl SmoothnessAccumulator {
                 q: (self.s_drate2[1] / nd).sqrt(),
                 r: (self.s_drate2[2] / nd).sqrt(),
             },
-            sample_dt: if self.n_diff > 0 {
-                self.duration / self.n_diff as f64
-            } else {
-                0.0
-            },
+            sample_dt: self.duration / nd,
         }
     }
 }
@@ -281,10 +281,7 @@ impl RunningSmoothness {
 
     /// Adds one step (same arguments as [`SmoothnessAccumulator::add`]).
     pub fn update(&mut self, t: f64, commands: [f64; 4], limits: [f64; 4], rates: [f64; 3]) {
-        let finite = t.is_finite()
-            && commands.iter().all(|v| v.is_finite())
-            && rates.iter().all(|v| v.is_finite());
-        if !finite {
+        if !finite_step(t, &commands, &rates) {
             self.prev = None;
             return;
         }
@@ -297,7 +294,7 @@ impl RunningSmoothness {
                     let r = (commands[i] - c0[i]).to_degrees() / dt;
                     mix(&mut self.rate2[i], r * r);
                     mix(&mut self.abs_rate[i], r.abs());
-                    let lim = f64::from(u8::from(commands[i].abs() >= limits[i] * (1.0 - 1e-6)));
+                    let lim = f64::from(u8::from(at_limit(commands[i], limits[i])));
                     mix(&mut self.at_limit[i], lim);
                 }
                 for i in 0..3 {

@@ -140,6 +140,8 @@ pub struct Autopilot {
     telemetry: Telemetry,
     time: f64,
     rejected_measurements: u64,
+    /// Whether the adaptive laws ran in the previous step.
+    adapting: bool,
 }
 
 impl Autopilot {
@@ -178,6 +180,7 @@ impl Autopilot {
             telemetry: Telemetry::default(),
             time: 0.0,
             rejected_measurements: 0,
+            adapting: false,
             params,
         })
     }
@@ -319,9 +322,10 @@ impl Autopilot {
         let e_pitch = pitch_sp - m.pitch;
         let k_roll = alpha / p.attitude.roll_tc;
         let k_pitch = alpha / p.attitude.pitch_tc;
-        if !adapt {
+        if self.adapting && !adapt {
             // Paused laws keep θ and P but forget their histories, so the
-            // first update after resuming pairs z with fresh φ and u.
+            // first update after resuming pairs z with fresh φ and u. (A new
+            // law starts paused, so only the edge needs it.)
             self.rcac_roll.pause();
             self.rcac_pitch.pause();
             for r in &mut self.rcac_rate {
@@ -331,6 +335,7 @@ impl Autopilot {
                 f.reset();
             }
         }
+        self.adapting = adapt;
         let u_roll = if adapt {
             let phi = self.regressor_lpf[0].update(e_roll, dt);
             self.rcac_roll.step(e_roll, [phi])

@@ -3,6 +3,8 @@
 //! rate loops (+ u_ω) → allocation.
 
 use crate::limit::Limit;
+use crate::low_pass::LowPass;
+use crate::setpoints::{AttitudeSetpoint, GuidanceStatus};
 use serde::{Deserialize, Serialize};
 
 use crate::allocation::{ActuatorCommands, AxisCommands, allocate};
@@ -84,41 +86,6 @@ pub enum Mode {
 }
 
 const RATE_AXES: usize = 3;
-
-/// A first-order low-pass y ← y + a(x − y), a = dt/(dt + 1/(2π f_c));
-/// f_c = 0 passes the input through. It starts from its first input.
-#[derive(Debug, Clone, Copy)]
-struct LowPass {
-    tau: f64,
-    y: Option<f64>,
-}
-
-impl LowPass {
-    fn new(corner_hz: f64) -> Self {
-        let tau = if corner_hz > 0.0 {
-            1.0 / (2.0 * std::f64::consts::PI * corner_hz)
-        } else {
-            0.0
-        };
-        Self { tau, y: None }
-    }
-
-    fn update(&mut self, x: f64, dt: f64) -> f64 {
-        if self.tau == 0.0 || !x.is_finite() {
-            return x;
-        }
-        let y = match self.y {
-            Some(y) => y + dt / (dt + self.tau) * (x - y),
-            None => x,
-        };
-        self.y = Some(y);
-        y
-    }
-
-    fn reset(&mut self) {
-        self.y = None;
-    }
-}
 
 /// The autopilot: every loop's state. Build once, then call [`Autopilot::step`].
 #[derive(Debug, Clone)]
@@ -234,6 +201,10 @@ impl Autopilot {
     }
 
     /// One control step. `dt` is clamped to [0.002, 0.04] s as in PX4.
+    /// The stages follow PX4's modules: the outer loop (navigator, L1,
+    /// TECS) gives the attitude setpoint, the attitude loops (with u_Φ,
+    /// u_Θ) the body-rate setpoint, the rate loops (with u_ω) the axis
+    /// commands, and the allocation the surfaces.
     pub fn step(&mut self, m: &Measurements, dt: f64) -> ActuatorCommands {
         let dt = if dt.is_finite() {
             dt.limit(0.002, 0.04)
@@ -245,11 +216,28 @@ impl Autopilot {
             self.rejected_measurements += 1;
             return self.telemetry.actuators;
         }
-        let p = self.params;
-        let alpha = p.alpha_d;
+        let (att_sp, guidance) = self.outer_loop(m, dt);
+        let gate = self.adaptation_gate(guidance.phase, m, dt);
+        let att = self.attitude_loops(&att_sp, m, gate.adapt, dt);
+        let rates = self.rate_loops(&att.rate_sp, m, gate, dt);
+        let axis = AxisCommands {
+            roll: rates.cmd[0],
+            pitch: rates.cmd[1],
+            yaw: rates.cmd[2],
+            throttle: att_sp.throttle,
+        };
+        let act = allocate(&axis, &self.params.allocation);
+        self.record(m, &att_sp, &guidance, &att, &rates);
+        self.telemetry.axis = axis;
+        self.telemetry.actuators = act;
+        act
+    }
 
-        // Outer loop.
-        let (roll_sp, pitch_sp, throttle, phase, crosstrack, leg) = match self.mode {
+    /// The outer loop: the navigator with L1 and TECS in mission mode, the
+    /// external setpoints when stabilized, wings level in failsafe.
+    fn outer_loop(&mut self, m: &Measurements, dt: f64) -> (AttitudeSetpoint, GuidanceStatus) {
+        let p = self.params;
+        match self.mode {
             Mode::Mission => {
                 let nin = NavInput {
                     pos: m.position,
@@ -278,34 +266,56 @@ impl Autopilot {
                 let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, t.throttle));
                 self.telemetry.altitude_sp = d.altitude;
                 self.telemetry.airspeed_sp = d.airspeed;
-                (roll_sp, pitch_sp, thr, d.phase, d.l1.crosstrack, d.leg)
+                (
+                    AttitudeSetpoint {
+                        roll: roll_sp,
+                        pitch: pitch_sp,
+                        throttle: thr,
+                    },
+                    GuidanceStatus {
+                        phase: d.phase,
+                        crosstrack: d.l1.crosstrack,
+                        leg: d.leg,
+                    },
+                )
             }
             Mode::Stabilized => {
                 self.l1.reset(self.stabilized.0);
                 self.tecs.reset();
-                (
-                    self.stabilized.0,
-                    self.stabilized.1,
-                    self.stabilized.2,
-                    self.nav.phase(),
-                    0.0,
-                    self.nav.leg_index(),
-                )
+                let sp = AttitudeSetpoint {
+                    roll: self.stabilized.0,
+                    pitch: self.stabilized.1,
+                    throttle: self.stabilized.2,
+                };
+                (sp, self.idle_guidance())
             }
             Mode::Failsafe => {
                 self.l1.reset(0.0);
                 self.tecs.reset();
-                (
-                    0.0,
-                    p.failsafe.pitch,
-                    p.failsafe.throttle,
-                    self.nav.phase(),
-                    0.0,
-                    self.nav.leg_index(),
-                )
+                let sp = AttitudeSetpoint {
+                    roll: 0.0,
+                    pitch: p.failsafe.pitch,
+                    throttle: p.failsafe.throttle,
+                };
+                (sp, self.idle_guidance())
             }
-        };
+        }
+    }
 
+    /// Guidance status when the navigator is not flying the mission.
+    fn idle_guidance(&self) -> GuidanceStatus {
+        GuidanceStatus {
+            phase: self.nav.phase(),
+            crosstrack: 0.0,
+            leg: self.nav.leg_index(),
+        }
+    }
+
+    /// Whether the adaptive laws run and the integrators are locked this
+    /// step. On the ground the rate integrators and γ reset; on the edge
+    /// where adaptation stops, the laws pause.
+    fn adaptation_gate(&mut self, phase: FlightPhase, m: &Measurements, dt: f64) -> Gate {
+        let p = &self.params;
         let landed = phase == FlightPhase::Landed;
         let flying = !landed && m.ias > 0.7 * p.rate.airspeed_min;
         let adapt = flying && (self.mode == Mode::Mission || p.adaptive.adapt_in_stabilized);
@@ -316,12 +326,6 @@ impl Autopilot {
             }
             self.gamma = [0.0; RATE_AXES];
         }
-
-        // Attitude P loops plus u_Φ, u_Θ.
-        let e_roll = roll_sp - m.roll;
-        let e_pitch = pitch_sp - m.pitch;
-        let k_roll = alpha / p.attitude.roll_tc;
-        let k_pitch = alpha / p.attitude.pitch_tc;
         if self.adapting && !adapt {
             // Paused laws keep θ and P but forget their histories, so the
             // first update after resuming pairs z with fresh φ and u. (A new
@@ -336,6 +340,26 @@ impl Autopilot {
             }
         }
         self.adapting = adapt;
+        Gate {
+            adapt,
+            lock_integrators,
+        }
+    }
+
+    /// The attitude P loops plus u_Φ, u_Θ, the coordinated-turn yaw rate,
+    /// Euler → body rates and the rate clamps.
+    fn attitude_loops(
+        &mut self,
+        sp: &AttitudeSetpoint,
+        m: &Measurements,
+        adapt: bool,
+        dt: f64,
+    ) -> AttitudeOutput {
+        let p = &self.params;
+        let e_roll = sp.roll - m.roll;
+        let e_pitch = sp.pitch - m.pitch;
+        let k_roll = p.alpha_d / p.attitude.roll_tc;
+        let k_pitch = p.alpha_d / p.attitude.pitch_tc;
         let u_roll = if adapt {
             let phi = self.regressor_lpf[0].update(e_roll, dt);
             self.rcac_roll.step(e_roll, [phi])
@@ -348,11 +372,12 @@ impl Autopilot {
         } else {
             0.0
         };
+        let p = &self.params;
         let euler = EulerRates {
             roll: k_roll * e_roll + u_roll,
             pitch: k_pitch * e_pitch + u_pitch,
             yaw: coordinated_turn_rate(
-                roll_sp,
+                sp.roll,
                 m.roll,
                 m.pitch,
                 match p.attitude.turn_airspeed {
@@ -362,16 +387,31 @@ impl Autopilot {
                 p.rate.airspeed_min,
             ),
         };
-        let rate_sp = clamp_body_rates(euler_to_body(euler, m.roll, m.pitch), &p.attitude);
+        AttitudeOutput {
+            rate_sp: clamp_body_rates(euler_to_body(euler, m.roll, m.pitch), &p.attitude),
+            u_roll,
+            u_pitch,
+            k_roll,
+            k_pitch,
+        }
+    }
 
-        // Rate loops plus u_ω.
+    /// The body-rate loops (FF + PI per axis) plus u_ω, whose regressor
+    /// holds the low-passed rate error and the integrator-like γ.
+    fn rate_loops(
+        &mut self,
+        rate_sp: &BodyRates,
+        m: &Measurements,
+        gate: Gate,
+        dt: f64,
+    ) -> RateOutput {
+        let p = self.params;
         let s = airspeed_scaler(m.ias, &p.rate);
         let sp = [rate_sp.p, rate_sp.q, rate_sp.r];
         let meas = [m.rates.p, m.rates.q, m.rates.r];
         let gains: [AxisGains; RATE_AXES] = [p.rate.roll, p.rate.pitch, p.rate.yaw];
         let trims = [p.rate.trim_roll, p.rate.trim_pitch, p.rate.trim_yaw];
-        let mut cmd = [0.0; RATE_AXES];
-        let mut u_rate = [0.0; RATE_AXES];
+        let mut out = RateOutput::default();
         #[allow(clippy::needless_range_loop)] // six per-axis arrays in lock step
         for i in 0..RATE_AXES {
             let x = RateInput {
@@ -379,55 +419,72 @@ impl Autopilot {
                 measured: meas[i],
                 scaler: s,
                 dt,
-                lock_integrator: lock_integrators,
+                lock_integrator: gate.lock_integrators,
             };
-            let fixed = self.rate_axes[i].update(&gains[i], alpha, p.degradation_form, &x);
+            let fixed = self.rate_axes[i].update(&gains[i], p.alpha_d, p.degradation_form, &x);
             let e = sp[i] - meas[i];
-            if !lock_integrators {
-                let scale = if p.adaptive.gamma_scaled { s * s } else { 1.0 };
-                let mut dg = e * dt * scale;
-                let last = self.rate_axes[i].last_output();
-                if last < -1.0 {
-                    dg = dg.max(0.0);
-                } else if last > 1.0 {
-                    dg = dg.min(0.0);
-                }
-                let gmax = gains[i].imax.max(1e-3);
-                self.gamma[i] = (self.gamma[i] + dg).limit(-gmax, gmax);
+            if !gate.lock_integrators {
+                self.update_gamma(i, e, s, &gains[i], dt);
             }
-            u_rate[i] = if adapt {
+            out.u_rate[i] = if gate.adapt {
                 let phi_e = self.regressor_lpf[2 + i].update(e, dt);
                 self.rcac_rate[i].step(e, [phi_e, self.gamma[i]])
             } else {
                 0.0
             };
-            let total = fixed + u_rate[i];
+            let total = fixed + out.u_rate[i];
             self.rate_axes[i].set_last_output(total);
-            cmd[i] = total.limit(-1.0, 1.0) + trims[i];
+            out.cmd[i] = total.limit(-1.0, 1.0) + trims[i];
         }
-        let axis = AxisCommands {
-            roll: cmd[0],
-            pitch: cmd[1],
-            yaw: cmd[2],
-            throttle,
-        };
-        let act = allocate(&axis, &p.allocation);
+        out
+    }
 
-        // Telemetry (plain data, no allocation).
+    /// γ of axis `i`: the integral of the rate error (scaled by the
+    /// airspeed scaler² if so configured), frozen while the last output
+    /// saturates in the same direction, bounded by the axis's imax.
+    fn update_gamma(&mut self, i: usize, e: f64, s: f64, gains: &AxisGains, dt: f64) {
+        let scale = if self.params.adaptive.gamma_scaled {
+            s * s
+        } else {
+            1.0
+        };
+        let mut dg = e * dt * scale;
+        let last = self.rate_axes[i].last_output();
+        if last < -1.0 {
+            dg = dg.max(0.0);
+        } else if last > 1.0 {
+            dg = dg.min(0.0);
+        }
+        let gmax = gains.imax.max(1e-3);
+        self.gamma[i] = (self.gamma[i] + dg).limit(-gmax, gmax);
+    }
+
+    /// The telemetry snapshot of this step (plain data, no allocation).
+    fn record(
+        &mut self,
+        m: &Measurements,
+        sp: &AttitudeSetpoint,
+        g: &GuidanceStatus,
+        att: &AttitudeOutput,
+        rates: &RateOutput,
+    ) {
+        let p = &self.params;
+        let alpha = p.alpha_d;
+        let gains: [AxisGains; RATE_AXES] = [p.rate.roll, p.rate.pitch, p.rate.yaw];
         let t = &mut self.telemetry;
         t.time = self.time;
         t.mode = self.mode;
-        t.phase = phase;
-        t.leg = leg as u8;
-        t.roll_sp = roll_sp;
-        t.pitch_sp = pitch_sp;
+        t.phase = g.phase;
+        t.leg = g.leg as u8;
+        t.roll_sp = sp.roll;
+        t.pitch_sp = sp.pitch;
         t.roll = m.roll;
         t.pitch = m.pitch;
-        t.rate_sp = rate_sp;
+        t.rate_sp = att.rate_sp;
         t.rates = m.rates;
-        t.crosstrack = crosstrack;
-        t.k_roll = k_roll;
-        t.k_pitch = k_pitch;
+        t.crosstrack = g.crosstrack;
+        t.k_roll = att.k_roll;
+        t.k_pitch = att.k_pitch;
         t.fixed_gains = match p.degradation_form {
             DegradationForm::Gains | DegradationForm::Output => [
                 alpha * gains[0].ff,
@@ -441,14 +498,42 @@ impl Autopilot {
                 alpha * gains[2].i,
             ],
         };
-        t.rcac_pitch = RcacSnapshot::of(&self.rcac_pitch, u_pitch);
-        t.rcac_roll = RcacSnapshot::of(&self.rcac_roll, u_roll);
-        for ((snap, r), u) in t.rcac_rate.iter_mut().zip(&self.rcac_rate).zip(u_rate) {
+        t.rcac_pitch = RcacSnapshot::of(&self.rcac_pitch, att.u_pitch);
+        t.rcac_roll = RcacSnapshot::of(&self.rcac_roll, att.u_roll);
+        for ((snap, r), u) in t
+            .rcac_rate
+            .iter_mut()
+            .zip(&self.rcac_rate)
+            .zip(rates.u_rate)
+        {
             *snap = RcacSnapshot::of(r, u);
         }
-        t.axis = axis;
-        t.actuators = act;
         t.mission_complete = self.nav.complete();
-        act
     }
+}
+
+/// Whether the adaptive laws run and the rate integrators are locked.
+#[derive(Debug, Clone, Copy)]
+struct Gate {
+    adapt: bool,
+    lock_integrators: bool,
+}
+
+/// What the attitude loops hand on: the body-rate setpoint, and the
+/// adaptive terms and gains for the telemetry.
+#[derive(Debug, Clone, Copy)]
+struct AttitudeOutput {
+    rate_sp: BodyRates,
+    u_roll: f64,
+    u_pitch: f64,
+    k_roll: f64,
+    k_pitch: f64,
+}
+
+/// What the rate loops hand on: the normalised axis commands (trim
+/// included) and the adaptive terms u_ω.
+#[derive(Debug, Clone, Copy, Default)]
+struct RateOutput {
+    cmd: [f64; RATE_AXES],
+    u_rate: [f64; RATE_AXES],
 }

@@ -14,7 +14,9 @@
 //! | [`rate_loop`] | body-rate FF + PI per axis |
 //! | [`allocation`] | axis commands → surfaces |
 //! | [`rcac`] | the RCAC update (RLS) |
-//! | [`autopilot`] | the whole step, with the adaptive terms |
+//! | [`setpoints`] | the setpoint structs between the stages |
+//! | [`low_pass`] | the regressor low-pass filters |
+//! | [`autopilot`] | the whole step, stage by stage, with the adaptive terms |
 #![deny(missing_docs)]
 
 pub mod allocation;
@@ -23,10 +25,12 @@ pub mod autopilot;
 pub mod error;
 pub mod l1_guidance;
 pub mod limit;
+pub mod low_pass;
 pub mod mission;
 pub mod params;
 pub mod rate_loop;
 pub mod rcac;
+pub mod setpoints;
 pub mod tecs;
 pub mod telemetry;
 

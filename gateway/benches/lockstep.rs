@@ -5,8 +5,8 @@
 
 use controller::AutopilotParams;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use gateway::lockstep::{RunnerOptions, fly};
-use gateway::scenario::RunSpec;
+use gateway::sim::lockstep::{RunnerOptions, fly};
+use gateway::sim::scenario::RunSpec;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {

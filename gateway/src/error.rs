@@ -1,25 +1,172 @@
-//! The gateway library's error type.
+//! The gateway library's one error type. Each variant keeps its cause as
+//! a `source`, so `anyhow`'s `{:#}` in the binary prints the whole chain.
+
+use std::path::PathBuf;
 
 use thiserror::Error;
 
 /// Errors of the gateway library.
 #[derive(Debug, Error)]
 pub enum GatewayError {
-    /// Controller configuration.
+    /// The autopilot's parameters or mission were refused.
     #[error(transparent)]
     Controller(#[from] controller::ControllerError),
-    /// Plant configuration.
+    /// The plant's configuration was refused.
     #[error(transparent)]
     Plant(#[from] plant_sim::PlantError),
-    /// CAN database or bus map.
+    /// The CAN database or bus map could not be loaded or used.
     #[error(transparent)]
     Dbc(#[from] dbc::DbcError),
-    /// Writing outputs.
-    #[error("{path}: {message}")]
-    Output {
-        /// The file.
-        path: String,
-        /// What failed.
+    /// A ULog file could not be read.
+    #[error(transparent)]
+    Ulog(#[from] crate::out::ulog::UlogError),
+    /// Reading or writing a file or directory failed.
+    #[error("{}: {what}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// What was being done, e.g. "cannot create it".
+        what: &'static str,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A report could not be serialised.
+    #[error("{}: {source}", path.display())]
+    Json {
+        /// The file being written.
+        path: PathBuf,
+        /// serde_json's error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A plot could not be drawn.
+    #[error("{}: plot: {source}", path.display())]
+    Plot {
+        /// The PNG being drawn.
+        path: PathBuf,
+        /// The drawing backend's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Another `hil` process writes into the same output directory.
+    #[error(
+        "{}: another hil process is writing here (its lock .hil.lock is held); wait for it or choose another --out",
+        path.display()
+    )]
+    OutDirBusy {
+        /// The output directory.
+        path: PathBuf,
+    },
+    /// A CAN interface could not be opened.
+    #[error("CAN interface {iface}: {source}{hint}")]
+    CanOpen {
+        /// The interface name, e.g. `vcan0`.
+        iface: String,
+        /// What a user can do about it (may be empty).
+        hint: &'static str,
+        /// The socket error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// zenoh refused to open a session, a publisher or a subscriber.
+    #[error("zenoh {what}: {message}")]
+    Zenoh {
+        /// What was being opened, e.g. "open" or "publisher hil/sim/state".
+        what: String,
+        /// zenoh's message without the source location it appends, plus a
+        /// hint where one helps.
+        message: String,
+        /// zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// The terminal could not be drawn on.
+    #[error("terminal: {source}")]
+    Terminal {
+        /// The terminal's I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// `hil monitor` was started without an interactive terminal.
+    #[error(
+        "hil monitor needs an interactive terminal (stdin and stdout a TTY); subscribe with a zenoh client instead to record telemetry"
+    )]
+    NotATerminal,
+    /// A thread of the process panicked.
+    #[error("the {thread} thread panicked: {message}")]
+    ThreadPanicked {
+        /// Which thread: "logger", "real-time", "telemetry", "sweep worker" …
+        thread: &'static str,
+        /// The panic's message.
         message: String,
     },
+    /// The real-time thread panicked; its logs and run object were still
+    /// written.
+    #[error(
+        "the real-time thread panicked ({message}); logs flushed and the run object written to {}",
+        out.display()
+    )]
+    RealTimePanic {
+        /// The panic's message.
+        message: String,
+        /// Where the logs are.
+        out: PathBuf,
+    },
+    /// A line of a log could not be parsed.
+    #[error("{file}:{line}: {message}")]
+    LogSyntax {
+        /// The log's name (a path, or "stdin").
+        file: String,
+        /// The 1-based line number.
+        line: usize,
+        /// What is wrong with the line.
+        message: String,
+    },
+    /// The run was stopped (by the stop flag) before it had a result.
+    #[error("stopped before the end")]
+    Stopped,
+    /// A candump log holds no flight to compute metrics from.
+    #[error("replay: {0}")]
+    NotAFlight(String),
+}
+
+impl GatewayError {
+    /// An I/O error on `path` while doing `what`.
+    pub fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            what,
+            source,
+        }
+    }
+
+    /// A zenoh error while opening `what`, with zenoh's appended source
+    /// location (" at /…/lib.rs:62.") cut off: it says nothing to a user.
+    pub fn zenoh(what: impl Into<String>, source: zenoh::Error, hint: &str) -> Self {
+        let text = source.to_string();
+        let text = text.find(" at /").map_or(text.as_str(), |i| &text[..i]);
+        Self::Zenoh {
+            what: what.into(),
+            message: format!("{text}{hint}"),
+            source,
+        }
+    }
+
+    /// A thread that panicked, with the message of its panic payload.
+    pub fn panicked(thread: &'static str, payload: &(dyn std::any::Any + Send)) -> Self {
+        Self::ThreadPanicked {
+            thread,
+            message: panic_message(payload),
+        }
+    }
+}
+
+/// The message of a panic payload (`&str` or `String`), or "unknown panic".
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
 }

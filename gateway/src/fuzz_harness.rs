@@ -7,9 +7,9 @@ use std::sync::OnceLock;
 
 use controller::{Autopilot, AutopilotParams, BodyRates, Measurements, Ne};
 
-use crate::bus_codec::{BusCodec, ChannelValues};
-use crate::can_bus::RxFrame;
-use crate::candump_log::{Replayer, parse_line};
+use crate::bus::candump::{Replayer, parse_line};
+use crate::bus::codec::{BusCodec, ChannelValues};
+use crate::bus::port::RxFrame;
 
 /// The bench database, parsed once per process.
 fn bench_db() -> Option<&'static dbc::Database> {
@@ -34,7 +34,7 @@ pub fn candump_replay(data: &[u8]) {
 
 /// Bytes into the ULog reader.
 pub fn ulog_reader(data: &[u8]) {
-    let _ = crate::ulog::parse(data);
+    let _ = crate::out::ulog::parse(data);
 }
 
 /// A parameter file (up to the first NUL byte), then one second of
@@ -50,7 +50,7 @@ pub fn params_autopilot(data: &[u8]) -> bool {
     let Ok(params) = AutopilotParams::from_toml_str(text) else {
         return false;
     };
-    let Ok(mission) = crate::scenario::paper_mission() else {
+    let Ok(mission) = crate::sim::scenario::paper_mission() else {
         return false;
     };
     let Ok(mut ap) = Autopilot::new(params, mission) else {

@@ -1,34 +1,28 @@
-//! The gateway: everything that touches the world. The shared control
-//! path and plant node, their transports (in-memory bus, SocketCAN), the
-//! lockstep runner and the paper's sweep, the real-time `hil gateway` and
-//! `hil plant`, the supervisor, zenoh telemetry and the `hil monitor`
-//! dashboard, ULog and candump logs, reports and plots, and the `hil`
-//! command line.
+//! The gateway: everything that touches the world, in layers.
+//!
+//! | layer | what it holds |
+//! |---|---|
+//! | [`bus`] | the `CanPort` transport trait, the in-memory bus, the SocketCAN port, the DBC codec with E2E, candump logs, `hil dbc` |
+//! | [`node`] | the two CAN nodes' logic: the control path (frames → estimate → autopilot → frames) with its estimator and supervisor, and the plant node |
+//! | [`rt`] | real-time scheduling, the periodic timer and clock, latency histograms, the one periodic loop |
+//! | [`process`] | the real-time processes built on `rt`: `hil gateway`, `hil plant`, `hil latency` |
+//! | [`sim`] | the lockstep runner, scenarios, the paper's sweep, the metrics |
+//! | [`out`] | what is written: JSON and Markdown reports, plots, ULog, streaming flight logs |
+//! | [`telemetry`] | zenoh publishing and the `hil monitor` dashboard |
+//!
+//! The `hil` binary (`src/main.rs`, `src/cli/`) parses the command line,
+//! installs the signal handler and draws progress bars; the library takes
+//! a stop flag and a progress callback instead.
 #![deny(missing_docs)]
 
+pub mod bus;
 pub mod error;
-pub mod estimator;
-pub mod flight_logs;
 pub mod fuzz_harness;
-pub mod lockstep;
-pub mod metrics;
-pub mod scenario;
-pub mod smoothness;
+pub mod node;
+pub mod out;
+pub mod process;
+pub mod rt;
+pub mod sim;
+pub mod telemetry;
 
 pub use error::GatewayError;
-pub mod bench;
-pub mod bus_codec;
-pub mod can_bus;
-pub mod candump_log;
-pub mod control_path;
-pub mod dbc_tool;
-pub mod monitor;
-pub mod plant_node;
-pub mod plots;
-pub mod realtime;
-pub mod report;
-pub mod socketcan_port;
-pub mod supervisor;
-pub mod sweep;
-pub mod telemetry;
-pub mod ulog;

@@ -242,14 +242,14 @@ fn an_interrupted_realtime_flight_keeps_its_logs() {
             .unwrap_or_default();
         assert_eq!(m["completed"], false, "{m}");
         let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
-        let log = match gateway::ulog::parse(&ulg) {
+        let log = match gateway::out::ulog::parse(&ulg) {
             Ok(l) => l,
             Err(e) => panic!("ULog: {e}"),
         };
         let rows = log.data.get("hil_attitude").map(Vec::len).unwrap_or(0);
         assert!(rows >= 3 * 50, "{rows} attitude rows in the ULog");
         let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
-        let frames = match gateway::candump_log::parse(&text, "flight.candump") {
+        let frames = match gateway::bus::candump::parse(&text, "flight.candump") {
             Ok(f) => f,
             Err(e) => panic!("candump: {e}"),
         };

@@ -7,11 +7,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use controller::{Autopilot, AutopilotParams};
-use gateway::can_bus::{End, MemBus};
-use gateway::control_path::ControlPath;
-use gateway::lockstep::bench_bus;
-use gateway::plant_node::PlantNode;
-use gateway::scenario::paper_mission;
+use gateway::bus::mem_bus::{End, MemBus};
+use gateway::node::control_path::ControlPath;
+use gateway::node::plant_node::PlantNode;
+use gateway::sim::lockstep::bench_bus;
+use gateway::sim::scenario::paper_mission;
 use plant_sim::{Plant, PlantConfig};
 
 struct Counting;

@@ -6,8 +6,8 @@
 use std::sync::OnceLock;
 
 use controller::AutopilotParams;
-use gateway::metrics::RunMetrics;
-use gateway::sweep;
+use gateway::sim::metrics::RunMetrics;
+use gateway::sim::sweep;
 
 fn runs() -> &'static [RunMetrics] {
     static RUNS: OnceLock<Vec<RunMetrics>> = OnceLock::new();
@@ -15,9 +15,10 @@ fn runs() -> &'static [RunMetrics] {
         match sweep::run_specs(
             &AutopilotParams::default(),
             sweep::matrix(1),
-            2,
-            false,
-            gateway::lockstep::Exchange::Frames,
+            sweep::SweepOptions {
+                jobs: 2,
+                ..sweep::SweepOptions::default()
+            },
         ) {
             Ok(r) => r.runs,
             Err(e) => panic!("sweep failed: {e}"),
@@ -121,18 +122,18 @@ fn adaptive_restores_tracking_with_a_stuck_aileron() {
 
 #[test]
 fn flights_are_deterministic_for_a_seed() {
-    let spec = gateway::scenario::RunSpec {
+    let spec = gateway::sim::scenario::RunSpec {
         adaptive: true,
         alpha_d: 0.5,
-        ..gateway::scenario::RunSpec::nominal(7)
+        ..gateway::sim::scenario::RunSpec::nominal(7)
     };
     let base = AutopilotParams::default();
-    let opts = gateway::lockstep::RunnerOptions {
+    let opts = gateway::sim::lockstep::RunnerOptions {
         record_hz: 0.0,
         ..Default::default()
     };
-    let a = gateway::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
-    let b = gateway::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
+    let a = gateway::sim::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
+    let b = gateway::sim::lockstep::fly(&spec, &base, opts).map(|r| r.metrics);
     match (a, b) {
         (Ok(a), Ok(b)) => assert_eq!(a, b),
         (a, b) => panic!("{a:?} {b:?}"),
@@ -145,7 +146,7 @@ fn flights_are_deterministic_for_a_seed() {
 /// most 3× the healthy nominal's, body-rate roughness at most 2×.
 #[test]
 fn adaptive_control_is_smooth_in_every_case() {
-    let bounds = gateway::smoothness::SmoothnessBounds::default();
+    let bounds = gateway::sim::smoothness::SmoothnessBounds::default();
     for m in runs().iter().filter(|m| m.adaptive) {
         let v = m.smoothness_summary.violations(&bounds);
         assert!(v.is_empty(), "{}: {}", m.label, v.join("; "));
@@ -198,15 +199,15 @@ fn smoothness_metrics_catch_the_old_chattering_defaults() {
     for law in [&mut p.adaptive.roll_angle, &mut p.adaptive.pitch_angle] {
         law.regressor_lpf_hz = 0.0;
     }
-    let spec = gateway::scenario::RunSpec {
+    let spec = gateway::sim::scenario::RunSpec {
         adaptive: true,
-        ..gateway::scenario::RunSpec::nominal(1)
+        ..gateway::sim::scenario::RunSpec::nominal(1)
     };
-    let opts = gateway::lockstep::RunnerOptions {
+    let opts = gateway::sim::lockstep::RunnerOptions {
         record_hz: 0.0,
         ..Default::default()
     };
-    let mut m = match gateway::lockstep::fly(&spec, &p, opts) {
+    let mut m = match gateway::sim::lockstep::fly(&spec, &p, opts) {
         Ok(r) => r.metrics,
         Err(e) => panic!("{e}"),
     };
@@ -216,7 +217,7 @@ fn smoothness_metrics_catch_the_old_chattering_defaults() {
     assert!(s.at_limit_max > 0.2, "at limit {}", s.at_limit_max);
     assert!(s.rate_ratio_max.unwrap_or(0.0) > 10.0, "{s:?}");
     assert!(
-        !s.violations(&gateway::smoothness::SmoothnessBounds::default())
+        !s.violations(&gateway::sim::smoothness::SmoothnessBounds::default())
             .is_empty()
     );
 }

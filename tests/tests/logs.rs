@@ -3,11 +3,12 @@
 //! through the DBC to recompute the metrics.
 
 use controller::AutopilotParams;
-use gateway::lockstep::{RunnerOptions, fly};
-use gateway::scenario::RunSpec;
-use gateway::{candump_log, ulog};
+use gateway::bus::candump as candump_log;
+use gateway::out::ulog;
+use gateway::sim::lockstep::{RunnerOptions, fly};
+use gateway::sim::scenario::RunSpec;
 
-fn flight() -> gateway::lockstep::FlightResult {
+fn flight() -> gateway::sim::lockstep::FlightResult {
     let spec = RunSpec {
         adaptive: true,
         ..RunSpec::nominal(2)

@@ -7,9 +7,10 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use controller::AutopilotParams;
-use gateway::lockstep::{RunnerOptions, fly_with};
-use gateway::scenario::RunSpec;
-use gateway::telemetry::{StatsView, TOPICS, TelemetryConfig, TelemetryPublisher, zenoh_config};
+use gateway::sim::lockstep::{RunnerOptions, fly_with};
+use gateway::sim::scenario::RunSpec;
+use gateway::telemetry::publisher::{StatsView, TOPICS, TelemetryConfig, TelemetryPublisher};
+use gateway::telemetry::session::zenoh_config;
 use zenoh::Wait;
 
 fn free_port() -> u16 {
@@ -57,7 +58,7 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
             record_hz: 0.0,
             ..RunnerOptions::default()
         },
-        |s: &gateway::lockstep::Sample| {
+        |s: &gateway::sim::lockstep::Sample| {
             publisher.publish(s, &stats);
             // pace a little so the loopback link keeps up (drop is allowed, gaps are counted)
             if s.t < 3.0 {

@@ -240,10 +240,10 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
     // The gateway logs a bench flight as `hil fly` does: ULog and candump.
     let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
-    let log = gateway::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog: {e}"));
+    let log = gateway::out::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog: {e}"));
     assert!(log.data.get("hil_attitude").map(Vec::len).unwrap_or(0) > 1000);
     let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
-    let frames = gateway::candump_log::parse(&text, "flight.candump")
+    let frames = gateway::bus::candump::parse(&text, "flight.candump")
         .unwrap_or_else(|e| panic!("candump: {e}"));
     assert!(frames.len() > 10_000, "{} frames logged", frames.len());
 }
@@ -279,7 +279,7 @@ fn vcan_a_panic_in_the_real_time_thread_ends_cleanly_with_logs() {
         "{m}"
     );
     let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
-    gateway::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog after a panic: {e}"));
+    gateway::out::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog after a panic: {e}"));
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap_or_default();
     assert!(csv.lines().count() > 50, "{} CSV rows", csv.lines().count());
 }

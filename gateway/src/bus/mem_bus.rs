@@ -1,0 +1,153 @@
+//! The in-memory bus of the lockstep runner: two ends, bounded queues,
+//! no local loopback. Frames still go through the DBC codec, so
+//! quantisation and rates are those of the bench.
+
+use std::collections::VecDeque;
+
+use dbc::Frame;
+
+use super::port::{CanPort, RxFrame, TransportStats};
+
+/// A bounded, allocation-free-after-construction queue of frames.
+#[derive(Debug, Clone)]
+struct Queue {
+    q: VecDeque<RxFrame>,
+    cap: usize,
+}
+
+impl Queue {
+    fn new(cap: usize) -> Self {
+        Self {
+            q: VecDeque::with_capacity(cap),
+            cap,
+        }
+    }
+    /// Pushes; drops the oldest when full. Returns whether it dropped.
+    fn push(&mut self, f: RxFrame) -> bool {
+        let dropped = if self.q.len() >= self.cap {
+            self.q.pop_front();
+            true
+        } else {
+            false
+        };
+        self.q.push_back(f);
+        dropped
+    }
+}
+
+/// An in-memory bus between two nodes, A and B (each receives what the
+/// other sends, as on a real bus without local loopback).
+#[derive(Debug, Clone)]
+pub struct MemBus {
+    to_a: Queue,
+    to_b: Queue,
+    stats: [TransportStats; 2],
+    capture: Option<Vec<RxFrame>>,
+}
+
+/// Which end of a [`MemBus`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum End {
+    /// Node A (the gateway).
+    A,
+    /// Node B (the plant).
+    B,
+}
+
+impl MemBus {
+    /// A bus whose receive queues hold `cap` frames each.
+    pub fn new(cap: usize) -> Self {
+        Self {
+            to_a: Queue::new(cap),
+            to_b: Queue::new(cap),
+            stats: [TransportStats::default(); 2],
+            capture: None,
+        }
+    }
+
+    /// Records every frame sent on the bus (for a candump log). Not for
+    /// the real-time path: the record grows.
+    pub fn capture(&mut self, on: bool) {
+        self.capture = if on { Some(Vec::new()) } else { None };
+    }
+
+    /// Forgets the recorded frames (keeps the buffer).
+    pub fn clear_captured(&mut self) {
+        if let Some(c) = self.capture.as_mut() {
+            c.clear();
+        }
+    }
+
+    /// The recorded frames, in send order.
+    pub fn captured(&self) -> &[RxFrame] {
+        self.capture.as_deref().unwrap_or(&[])
+    }
+
+    /// The port of one end.
+    pub fn port(&mut self, end: End) -> MemPort<'_> {
+        MemPort { bus: self, end }
+    }
+
+    /// Counters of one end.
+    pub fn stats(&self, end: End) -> TransportStats {
+        self.stats[end as usize]
+    }
+}
+
+/// A borrowed port of a [`MemBus`].
+pub struct MemPort<'a> {
+    bus: &'a mut MemBus,
+    end: End,
+}
+
+impl CanPort for MemPort<'_> {
+    fn send(&mut self, f: &Frame, time: f64) {
+        let rx = RxFrame { frame: *f, time };
+        if let Some(c) = self.bus.capture.as_mut() {
+            c.push(rx);
+        }
+        let (q, other) = match self.end {
+            End::A => (&mut self.bus.to_b, End::B),
+            End::B => (&mut self.bus.to_a, End::A),
+        };
+        if q.push(rx) {
+            self.bus.stats[other as usize].dropped += 1;
+        }
+        self.bus.stats[self.end as usize].sent += 1;
+    }
+
+    fn recv(&mut self) -> Option<RxFrame> {
+        let q = match self.end {
+            End::A => &mut self.bus.to_a,
+            End::B => &mut self.bus.to_b,
+        };
+        let f = q.q.pop_front();
+        if f.is_some() {
+            self.bus.stats[self.end as usize].received += 1;
+        }
+        f
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.bus.stats[self.end as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_cross_and_a_full_queue_drops_the_oldest() {
+        let mut bus = MemBus::new(2);
+        for i in 0..3u8 {
+            bus.port(End::A).send(&Frame::new(0x100, false, &[i]), 0.0);
+        }
+        let mut b = bus.port(End::B);
+        assert_eq!(b.recv().map(|r| r.frame.data[0]), Some(1));
+        assert_eq!(b.recv().map(|r| r.frame.data[0]), Some(2));
+        assert!(b.recv().is_none());
+        assert_eq!(bus.stats(End::B).dropped, 1);
+        assert!(bus.port(End::A).recv().is_none(), "no local loopback");
+    }
+}

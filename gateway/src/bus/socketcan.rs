@@ -1,0 +1,365 @@
+//! The SocketCAN transport: a non-blocking raw CAN socket with receive
+//! filters on the DBC's IDs, error frames enabled and decoded into a bus
+//! state, kernel receive timestamps, latest-value-wins retransmission on
+//! `ENOBUFS`, and automatic reopening after bus-off or interface down/up.
+
+use std::io::ErrorKind;
+
+use socketcan::{CanFilter, CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
+
+use crate::bus::port::{CanPort, RxFrame, TransportStats};
+
+/// CAN error classes (`linux/can/error.h`).
+pub mod err_class {
+    /// TX timeout.
+    pub const TX_TIMEOUT: u32 = 0x1;
+    /// Lost arbitration.
+    pub const LOSTARB: u32 = 0x2;
+    /// Controller problem (data\[1\]).
+    pub const CRTL: u32 = 0x4;
+    /// Protocol violation.
+    pub const PROT: u32 = 0x8;
+    /// Transceiver.
+    pub const TRX: u32 = 0x10;
+    /// No ACK.
+    pub const ACK: u32 = 0x20;
+    /// Bus off.
+    pub const BUSOFF: u32 = 0x40;
+    /// Bus error.
+    pub const BUSERROR: u32 = 0x80;
+    /// Controller restarted.
+    pub const RESTARTED: u32 = 0x100;
+}
+
+/// The controller's state as seen through error frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub enum BusState {
+    /// No problem reported.
+    #[default]
+    Active,
+    /// Error counters above 96.
+    Warning,
+    /// Error counters above 127.
+    Passive,
+    /// Bus off (the socket is reopened).
+    Off,
+    /// The socket could not be opened or the interface is down.
+    Down,
+}
+
+/// Error-frame and socket counters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct BusErrors {
+    /// Error frames received.
+    pub error_frames: u64,
+    /// Bus-off events.
+    pub bus_off: u64,
+    /// Error-passive events.
+    pub passive: u64,
+    /// Socket reopen attempts that succeeded.
+    pub reopened: u64,
+    /// Read or write errors other than "would block".
+    pub io_errors: u64,
+    /// Remote frames received (ignored).
+    pub remote_frames: u64,
+}
+
+/// Decodes an error frame's class bits and controller byte into a state.
+pub fn decode_error(class: u32, data: &[u8]) -> BusState {
+    if class & err_class::BUSOFF != 0 {
+        return BusState::Off;
+    }
+    if class & err_class::CRTL != 0 {
+        let c = data.get(1).copied().unwrap_or(0);
+        if c & 0x30 != 0 {
+            return BusState::Passive;
+        }
+        if c & 0x0C != 0 {
+            return BusState::Warning;
+        }
+        if c & 0x40 != 0 {
+            return BusState::Active;
+        }
+    }
+    if class & err_class::RESTARTED != 0 {
+        return BusState::Active;
+    }
+    BusState::Warning
+}
+
+const PENDING: usize = 16;
+
+/// A SocketCAN port.
+pub struct SocketCanPort {
+    iface: String,
+    ids: Vec<(u32, bool)>,
+    sock: Option<CanSocket>,
+    stats: TransportStats,
+    errors: BusErrors,
+    state: BusState,
+    pending: [Option<dbc::Frame>; PENDING],
+    retry_at: f64,
+    clock: fn() -> f64,
+    last_kernel_stamp: f64,
+    stamped: u64,
+}
+
+use crate::rt::clock::monotonic;
+
+impl SocketCanPort {
+    /// Opens `iface`, accepting only the given IDs (empty: everything).
+    pub fn open(iface: &str, ids: &[(u32, bool)]) -> std::io::Result<Self> {
+        let mut p = Self {
+            iface: iface.to_string(),
+            ids: ids.to_vec(),
+            sock: None,
+            stats: TransportStats::default(),
+            errors: BusErrors::default(),
+            state: BusState::Down,
+            pending: [None; PENDING],
+            retry_at: 0.0,
+            clock: monotonic,
+            last_kernel_stamp: f64::NAN,
+            stamped: 0,
+        };
+        p.sock = Some(p.open_socket()?);
+        p.state = BusState::Active;
+        Ok(p)
+    }
+
+    fn open_socket(&self) -> std::io::Result<CanSocket> {
+        let s = CanSocket::open(&self.iface)?;
+        s.set_nonblocking(true)?;
+        if !self.ids.is_empty() {
+            let filters: Vec<CanFilter> = self
+                .ids
+                .iter()
+                .map(|&(id, ext)| {
+                    if ext {
+                        CanFilter::new(
+                            id | libc::CAN_EFF_FLAG,
+                            libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+                        )
+                    } else {
+                        CanFilter::new(
+                            id,
+                            libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+                        )
+                    }
+                })
+                .collect();
+            s.set_filters(&filters)?;
+        }
+        s.set_error_filter(libc::CAN_ERR_MASK)?;
+        // kernel receive timestamps (SO_TIMESTAMPNS); not fatal if refused
+        let _ = s.set_recv_timestamp(true);
+        Ok(s)
+    }
+
+    /// The interface name.
+    pub fn iface(&self) -> &str {
+        &self.iface
+    }
+
+    /// The bus state.
+    pub fn bus_state(&self) -> BusState {
+        self.state
+    }
+
+    /// Error counters.
+    pub fn errors(&self) -> &BusErrors {
+        &self.errors
+    }
+
+    /// Kernel receive timestamp (SO_TIMESTAMPNS, Unix time in s) of the
+    /// last frame read; NaN if the kernel gave none.
+    pub fn last_kernel_stamp(&self) -> crate::bus::port::KernelStamp {
+        self.last_kernel_stamp
+    }
+
+    /// Frames that carried a kernel timestamp.
+    pub fn stamped_frames(&self) -> u64 {
+        self.stamped
+    }
+
+    fn broken(&mut self, now: f64) {
+        self.sock = None;
+        self.state = BusState::Down;
+        self.retry_at = now + 0.1;
+    }
+
+    fn maybe_reopen(&mut self, now: f64) {
+        if self.sock.is_none() && now >= self.retry_at {
+            match self.open_socket() {
+                Ok(s) => {
+                    self.sock = Some(s);
+                    self.state = BusState::Active;
+                    self.errors.reopened += 1;
+                }
+                Err(_) => self.retry_at = now + 0.1,
+            }
+        }
+    }
+
+    fn write(&mut self, f: &dbc::Frame, now: f64) -> bool {
+        let Some(s) = &self.sock else { return false };
+        let id: socketcan::Id = if f.extended {
+            match socketcan::ExtendedId::new(f.id) {
+                Some(e) => e.into(),
+                None => return true, // unsendable: drop silently counted below
+            }
+        } else {
+            match socketcan::StandardId::new(f.id as u16) {
+                Some(e) => e.into(),
+                None => return true,
+            }
+        };
+        let Some(frame) = CanFrame::new(id, f.payload()) else {
+            return true;
+        };
+        match s.write_frame(&frame) {
+            Ok(()) => {
+                self.stats.sent += 1;
+                true
+            }
+            Err(e)
+                if e.kind() == ErrorKind::WouldBlock || e.raw_os_error() == Some(libc::ENOBUFS) =>
+            {
+                false
+            }
+            Err(_) => {
+                self.errors.io_errors += 1;
+                self.broken(now);
+                false
+            }
+        }
+    }
+}
+
+/// Error and remote frames one `recv` skips at most before it returns.
+const MAX_NON_DATA_PER_RECV: usize = 64;
+
+impl CanPort for SocketCanPort {
+    /// Non-blocking send. When the kernel queue is full (`ENOBUFS`), the
+    /// frame waits in a one-slot-per-ID table and a newer frame of the same
+    /// ID replaces it (latest value wins; the replaced one is counted as
+    /// dropped). Waiting frames go first on the next send.
+    fn send(&mut self, f: &dbc::Frame, _time: f64) {
+        let now = (self.clock)();
+        self.maybe_reopen(now);
+        for k in 0..PENDING {
+            if let Some(p) = self.pending[k] {
+                if self.write(&p, now) {
+                    self.pending[k] = None;
+                } else {
+                    break;
+                }
+            }
+        }
+        if self.write(f, now) {
+            return;
+        }
+        let slot = self.pending.iter().position(|p| {
+            p.map(|p| p.id == f.id && p.extended == f.extended)
+                .unwrap_or(false)
+        });
+        match slot.or_else(|| self.pending.iter().position(|p| p.is_none())) {
+            Some(k) => {
+                if self.pending[k].is_some() {
+                    self.stats.dropped += 1;
+                }
+                self.pending[k] = Some(*f);
+            }
+            None => self.stats.dropped += 1,
+        }
+    }
+
+    fn recv(&mut self) -> Option<RxFrame> {
+        let now = (self.clock)();
+        self.maybe_reopen(now);
+        // At most this many error and remote frames per call: an error
+        // flood cannot hold the caller inside one recv().
+        for _ in 0..MAX_NON_DATA_PER_RECV {
+            let s = self.sock.as_ref()?;
+            match s.read_frame_with_timestamps() {
+                Ok((frame, ts)) => {
+                    if let Some(t) = ts
+                        .socket
+                        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    {
+                        self.last_kernel_stamp = t.as_secs_f64();
+                        self.stamped += 1;
+                    }
+                    match frame {
+                        CanFrame::Data(d) => {
+                            self.stats.received += 1;
+                            let f = dbc::Frame::new(d.raw_id(), d.is_extended(), d.data());
+                            return Some(RxFrame {
+                                frame: f,
+                                time: now,
+                            });
+                        }
+                        CanFrame::Remote(_) => self.errors.remote_frames += 1,
+                        CanFrame::Error(e) => {
+                            if self.on_error_frame(e.error_bits(), e.data(), now) {
+                                return None;
+                            }
+                        }
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => return None,
+                Err(_) => {
+                    self.errors.io_errors += 1;
+                    self.broken(now);
+                    return None;
+                }
+            }
+        }
+        None
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.stats
+    }
+}
+
+impl SocketCanPort {
+    /// Handles one error frame; true when the socket was closed (bus off).
+    fn on_error_frame(&mut self, class: u32, data: &[u8], now: f64) -> bool {
+        self.errors.error_frames += 1;
+        let st = decode_error(class, data);
+        match st {
+            BusState::Off => {
+                self.errors.bus_off += 1;
+                self.broken(now);
+                return true;
+            }
+            BusState::Passive if self.state != BusState::Passive => self.errors.passive += 1,
+            _ => {}
+        }
+        self.state = st;
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_frames_decode_to_bus_state() {
+        assert_eq!(decode_error(err_class::BUSOFF, &[]), BusState::Off);
+        assert_eq!(decode_error(err_class::CRTL, &[0, 0x20]), BusState::Passive);
+        assert_eq!(decode_error(err_class::CRTL, &[0, 0x08]), BusState::Warning);
+        assert_eq!(
+            decode_error(err_class::CRTL | err_class::PROT, &[0, 0x40]),
+            BusState::Active
+        );
+        assert_eq!(
+            decode_error(err_class::PROT | err_class::BUSERROR, &[]),
+            BusState::Warning,
+            "0x88 decodes as flags, not 'unknown'"
+        );
+        assert_eq!(decode_error(err_class::RESTARTED, &[]), BusState::Active);
+    }
+}

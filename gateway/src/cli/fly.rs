@@ -1,0 +1,181 @@
+//! `hil fly`: one lockstep mission, its logs, metrics and plots.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use gateway::bus::port::RxFrame;
+use gateway::out::flight_logs::{FlightLogs, prepare_out_dir};
+use gateway::out::report;
+use gateway::sim::lockstep::{
+    CONTROL_HZ, Exchange, FlightSink, RunnerOptions, Sample, fly_with, normalise_by_reference,
+};
+use gateway::sim::scenario::RunSpec;
+use gateway::telemetry::publisher::{StatsView, TelemetryPublisher};
+use plant_sim::{Fault, WindConfig};
+
+use super::{AdaptArgs, ExchangeArg, ParamsArg, ZenohArgs};
+
+/// `hil fly` options.
+#[derive(clap::Args, Debug)]
+pub struct FlyArgs {
+    #[command(flatten)]
+    adapt: AdaptArgs,
+    /// Actuator fault, CHANNEL:KIND[:VALUE][@T], e.g. left_aileron:stuck:5 (grammar in the README; a bad spec prints it).
+    #[arg(long)]
+    fault: Option<String>,
+    /// Wind: none | SPEED@FROM | SPEED@FROM,light|moderate | light | moderate.
+    #[arg(long, default_value = "none")]
+    wind: String,
+    /// Seed of every random process of the plant.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[command(flatten)]
+    params: ParamsArg,
+    /// Output directory (metrics.json, timeseries.csv, plots).
+    #[arg(long, default_value = "out/fly")]
+    out: PathBuf,
+    /// Skip the PNG plots.
+    #[arg(long)]
+    no_plots: bool,
+    /// Rate of timeseries.csv and the flight log's topics (Hz, 1..250; 250 = every control step).
+    #[arg(long, default_value_t = 50.0)]
+    record_hz: f64,
+    /// How controller and plant exchange values: CAN frames through the bench DBC, or direct calls.
+    #[arg(long, value_enum, default_value_t = ExchangeArg::Frames)]
+    exchange: ExchangeArg,
+    /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).
+    #[arg(long)]
+    realtime: bool,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// `hil fly`'s sink: streams the recorded samples and the bus frames to
+/// the flight logs and, with `--realtime`, publishes telemetry.
+struct FlySink {
+    logs: FlightLogs,
+    every: u64,
+    k: u64,
+    telemetry: Option<(TelemetryPublisher, StatsView)>,
+    error: Option<gateway::GatewayError>,
+}
+
+impl FlightSink for &mut FlySink {
+    fn sample(&mut self, s: &Sample) {
+        if let Some((tp, stats)) = self.telemetry.as_mut() {
+            tp.publish(s, stats);
+        }
+        if self.k.is_multiple_of(self.every)
+            && self.error.is_none()
+            && let Err(e) = self.logs.sample(s)
+        {
+            self.error = Some(e);
+        }
+        self.k += 1;
+    }
+
+    fn frames(&mut self, frames: &[RxFrame]) {
+        if self.error.is_none()
+            && let Err(e) = self.logs.frames(frames)
+        {
+            self.error = Some(e);
+        }
+    }
+}
+
+/// Opens the zenoh publisher of `--realtime` (before anything is flown).
+fn open_telemetry(a: &FlyArgs, spec: &RunSpec) -> Result<Option<(TelemetryPublisher, StatsView)>> {
+    if !a.realtime {
+        return Ok(None);
+    }
+    let tp = TelemetryPublisher::open(a.zenoh.telemetry()).context("zenoh telemetry")?;
+    let z = &a.zenoh;
+    eprintln!(
+        "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {} --zenoh-connect {}`",
+        z.vehicle, z.zenoh_listen, z.vehicle, z.zenoh_listen
+    );
+    let stats = StatsView {
+        status: serde_json::json!({"armed": true, "failsafe": "none", "source": "lockstep"}),
+        faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
+        ..Default::default()
+    };
+    Ok(Some((tp, stats)))
+}
+
+/// Runs `hil fly`.
+pub fn run(a: FlyArgs) -> Result<()> {
+    if !(1.0..=250.0).contains(&a.record_hz) {
+        bail!("--record-hz must be within 1..250 Hz, got {}", a.record_hz);
+    }
+    // One sample every n control steps (250 Hz / n).
+    let every = (CONTROL_HZ / a.record_hz).round().max(1.0);
+    let fault: Option<Fault> = a
+        .fault
+        .as_deref()
+        .map(str::parse)
+        .transpose()
+        .context("--fault")?;
+    let wind: WindConfig = a.wind.parse().context("--wind")?;
+    let base = a.adapt.apply(a.params.load()?);
+    let exchange = Exchange::from(a.exchange);
+    let spec = RunSpec {
+        alpha_d: base.alpha_d,
+        adaptive: base.adaptive.enabled,
+        fault,
+        wind,
+        ..RunSpec::nominal(a.seed)
+    };
+    // The telemetry endpoint and then --out are checked before anything
+    // is touched or flown.
+    let telemetry = open_telemetry(&a, &spec)?;
+    let _out_lock = prepare_out_dir(&a.out)?;
+    let frames = exchange == Exchange::Frames;
+    let logs = FlightLogs::create(&a.out, "hil-lockstep", frames.then_some("vcan0"))?;
+    let stop = super::signals::stop_flag();
+    let opts = RunnerOptions {
+        exchange,
+        realtime: a.realtime,
+        record_hz: CONTROL_HZ / every,
+        stream_frames: frames,
+        stop: Some(&stop),
+        ..RunnerOptions::default()
+    };
+    let mut sink = FlySink {
+        logs,
+        every: every as u64,
+        k: 0,
+        telemetry,
+        error: None,
+    };
+    let result = fly_with(&spec, &base, opts, &mut sink).context("flight")?;
+    let FlySink { logs, error, .. } = sink;
+    logs.finish().context("flight logs")?;
+    if let Some(e) = error {
+        return Err(e).context("flight logs");
+    }
+    let mut metrics = result.metrics.clone();
+    if let Some(sig) = super::signals::stop_signal() {
+        metrics.normalise(&result.metrics);
+        report::write_json(&a.out.join("metrics.json"), &metrics)?;
+        println!("{}", report::metrics_line(&metrics));
+        println!("wrote {} (interrupted)", a.out.display());
+        bail!(
+            "interrupted by signal {sig}: the flight was stopped, its logs and run object written (completed: false)"
+        );
+    }
+    // Normalised by the healthy nominal with the same seed and wind.
+    normalise_by_reference(&mut metrics, &spec, &base, exchange).context("reference flight")?;
+    report::write_json(&a.out.join("metrics.json"), &metrics)?;
+    if !a.no_plots {
+        gateway::out::plots::flight_plots(&a.out, &result, &base).context("plots")?;
+    }
+    println!("{}", report::metrics_line(&metrics));
+    println!("wrote {}", a.out.display());
+    if let Some(c) = metrics.crash {
+        bail!("the aircraft crashed: it {c}");
+    }
+    if !metrics.completed {
+        bail!("the mission was not completed: {}", metrics.why_ended);
+    }
+    Ok(())
+}

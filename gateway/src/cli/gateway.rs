@@ -1,0 +1,104 @@
+//! `hil gateway`: the autopilot as the real-time CAN node.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use gateway::process::gateway::{GatewayOptions, GatewayOutcome, run_gateway};
+
+use super::{AdaptArgs, ParamsArg, ZenohArgs};
+
+/// `hil gateway` options.
+#[derive(clap::Args, Debug)]
+pub struct GatewayArgs {
+    /// CAN interface (e.g. vcan0, can0).
+    #[arg(long)]
+    can: String,
+    #[command(flatten)]
+    params: ParamsArg,
+    #[command(flatten)]
+    adapt: AdaptArgs,
+    /// Loiter time in seconds (the paper's 60; shorter for bench tests).
+    #[arg(long, default_value_t = 60.0)]
+    loiter_seconds: f64,
+    /// Control rate (Hz, 10..2000).
+    #[arg(long, default_value_t = 250.0)]
+    rate: f64,
+    /// SCHED_FIFO priority of the control thread (1..99).
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
+    priority: i32,
+    /// Pin the control thread to this CPU.
+    #[arg(long, value_parser = super::parse_cpu)]
+    cpu: Option<usize>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 600.0)]
+    max_time: f64,
+    /// Give up if the actuator path is not live after this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    arm_timeout: f64,
+    /// Output directory (metrics.json, gateway.json, timeseries.csv).
+    #[arg(long, default_value = "out/gateway")]
+    out: PathBuf,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+    /// Do not publish zenoh telemetry.
+    #[arg(long)]
+    no_telemetry: bool,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// Runs `hil gateway` and prints its summary.
+pub fn run(a: GatewayArgs) -> Result<()> {
+    if !(a.rate.is_finite() && (10.0..=2000.0).contains(&a.rate)) {
+        bail!("--rate must be within 10..2000 Hz, got {}", a.rate);
+    }
+    let o = GatewayOptions {
+        can: a.can,
+        params: a.adapt.apply(a.params.load()?),
+        loiter_seconds: a.loiter_seconds,
+        rate_hz: a.rate,
+        priority: a.priority,
+        cpu: a.cpu,
+        max_time: a.max_time,
+        arm_timeout: a.arm_timeout,
+        out: a.out.clone(),
+        progress: !a.quiet,
+        telemetry: (!a.no_telemetry).then(|| a.zenoh.telemetry()),
+        stop: super::signals::stop_flag(),
+    };
+    let r = run_gateway(&o).context("gateway")?;
+    print_summary(&r);
+    println!("{} — wrote {}", r.reason, a.out.display());
+    if !r.completed {
+        bail!("mission not completed: {}", r.reason);
+    }
+    Ok(())
+}
+
+fn print_summary(r: &GatewayOutcome) {
+    for w in &r.rt.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!("{}", gateway::out::report::metrics_line(&r.metrics));
+    let (w, c) = (&r.timing.wake, &r.timing.compute);
+    println!(
+        "loop: wake p50 {:.0} µs p99 {:.0} µs max {:.0} µs; compute p50 {:.0} µs p99 {:.0} µs; overruns {}; telemetry dropped {}",
+        w.p50_us, w.p99_us, w.max_us, c.p50_us, c.p99_us, r.timing.overruns, r.telemetry_dropped
+    );
+    let (rx, e2e, sup) = (&r.rx, &r.rx.e2e, &r.supervisor);
+    println!(
+        "bus: rx {} accepted {} unknown-id {} wrong-length {} e2e crc {} repeated {} wrong-sequence {} lost {}; failsafe entries {} recoveries {}; faulty surfaces {:04b}",
+        rx.frames,
+        rx.accepted,
+        rx.unknown_id,
+        rx.wrong_length,
+        e2e.crc_error,
+        e2e.repeated,
+        e2e.wrong_sequence,
+        e2e.lost_frames,
+        sup.failsafe_entries,
+        sup.recoveries,
+        sup.faulty
+    );
+}

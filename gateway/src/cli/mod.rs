@@ -1,0 +1,164 @@
+//! The `hil` commands, one file each, and what they share: the parameter
+//! file, the α_d/RCAC switches, the zenoh options and the value parsers.
+
+pub mod dbc;
+pub mod fly;
+pub mod gateway;
+pub mod latency;
+pub mod monitor;
+pub mod params;
+pub mod plant;
+pub mod replay;
+pub mod signals;
+pub mod sweep;
+
+use std::path::{Path, PathBuf};
+
+use ::gateway::telemetry::DEFAULT_ENDPOINT;
+use ::gateway::telemetry::publisher::TelemetryConfig;
+use anyhow::{Context, Result};
+use controller::AutopilotParams;
+
+/// The autopilot parameter file, shared by every command that flies.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ParamsArg {
+    /// Autopilot parameter file (TOML; missing fields take the defaults; `hil params` prints them).
+    #[arg(long, visible_alias = "config")]
+    pub params: Option<PathBuf>,
+}
+
+impl ParamsArg {
+    /// The parameters: the defaults, overlaid by the file if given.
+    pub fn load(&self) -> Result<AutopilotParams> {
+        load_params(self.params.as_deref())
+    }
+}
+
+/// The degradation and adaptation switches of `fly` and `gateway`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct AdaptArgs {
+    /// Degradation factor α_d ∈ [0, 1] applied to all 11 fixed gains (0 = cold start) [default: the parameter file's, else 1].
+    #[arg(long, value_parser = parse_alpha)]
+    pub alpha_d: Option<f64>,
+    /// Enable the RCAC augmentation (u_Θ, u_Φ, u_ω) [default: the parameter file's `adaptive.enabled`, else off].
+    #[arg(long, conflicts_with = "no_adaptive")]
+    pub adaptive: bool,
+    /// Fly the nominal autopilot even if the parameter file enables RCAC.
+    #[arg(long)]
+    pub no_adaptive: bool,
+}
+
+impl AdaptArgs {
+    /// `base` with the command line's α_d and RCAC switch applied where
+    /// given.
+    pub fn apply(&self, mut base: AutopilotParams) -> AutopilotParams {
+        base.alpha_d = self.alpha_d.unwrap_or(base.alpha_d);
+        base.adaptive.enabled = !self.no_adaptive && (self.adaptive || base.adaptive.enabled);
+        base
+    }
+}
+
+/// How controller and plant exchange values (`--exchange`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ExchangeArg {
+    /// CAN frames on an in-memory bus, coded with the bench DBC and bus map.
+    #[default]
+    Frames,
+    /// Direct function calls (no quantisation; every sensor sample).
+    Direct,
+}
+
+impl From<ExchangeArg> for ::gateway::sim::lockstep::Exchange {
+    fn from(e: ExchangeArg) -> Self {
+        match e {
+            ExchangeArg::Frames => Self::Frames,
+            ExchangeArg::Direct => Self::Direct,
+        }
+    }
+}
+
+/// zenoh options shared by the publishing commands.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ZenohArgs {
+    /// Vehicle id in the key expressions hil/<vehicle>/<topic>.
+    #[arg(long, default_value = "sim")]
+    pub vehicle: String,
+    /// Endpoint to connect to (a router or a remote peer), e.g. tcp/192.0.2.1:7447; repeatable.
+    #[arg(long)]
+    pub zenoh_connect: Vec<String>,
+    /// Endpoint to listen on for dashboards (publishers only; loopback by default).
+    #[arg(long, default_value = DEFAULT_ENDPOINT, value_parser = parse_endpoint)]
+    pub zenoh_listen: String,
+    /// zenoh configuration file (JSON5), e.g. for TLS and access control; multicast scouting stays off.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl ZenohArgs {
+    /// The publisher's configuration.
+    pub fn telemetry(&self) -> TelemetryConfig {
+        TelemetryConfig {
+            vehicle: self.vehicle.clone(),
+            connect: self.zenoh_connect.clone(),
+            listen: vec![self.zenoh_listen.clone()],
+            config_file: self.zenoh_config.clone(),
+            ..Default::default()
+        }
+    }
+}
+
+/// Reads a parameter file (None: the defaults).
+pub fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
+    match path {
+        None => Ok(AutopilotParams::default()),
+        Some(p) => {
+            let s = std::fs::read_to_string(p)
+                .with_context(|| format!("reading parameter file {}", p.display()))?;
+            AutopilotParams::from_toml_str(&s)
+                .with_context(|| format!("parameter file {}", p.display()))
+        }
+    }
+}
+
+/// A zenoh endpoint such as `tcp/127.0.0.1:7447` (an empty one would make
+/// zenoh listen on every interface).
+pub fn parse_endpoint(s: &str) -> std::result::Result<String, String> {
+    let bad = || {
+        format!("`{s}` is not a zenoh endpoint (PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447)")
+    };
+    match s.split_once('/') {
+        Some((proto, addr)) if !proto.is_empty() && !addr.is_empty() => {
+            if let Some((host, port)) = addr.rsplit_once(':')
+                && (host.is_empty() || port.parse::<u16>().is_err())
+            {
+                return Err(format!("{}: the port must be 0..65535", bad()));
+            }
+            Ok(s.to_string())
+        }
+        _ => Err(bad()),
+    }
+}
+
+/// `--alpha-d`: a degradation factor in [0, 1].
+pub fn parse_alpha(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(a) if (0.0..=1.0).contains(&a) => Ok(a),
+        Ok(a) => Err(format!("α_d must be within 0..1, got {a}")),
+        Err(_) => Err(format!("`{s}` is not a number")),
+    }
+}
+
+/// `--cpu`: a CPU of this machine.
+pub fn parse_cpu(s: &str) -> std::result::Result<usize, String> {
+    let c: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a CPU number"))?;
+    if ::gateway::rt::sched::cpu_is_valid(c) {
+        Ok(c)
+    } else {
+        Err(format!(
+            "CPU {c} does not exist: this machine has CPUs 0..{}",
+            ::gateway::rt::sched::online_cpus() - 1
+        ))
+    }
+}

@@ -1,0 +1,305 @@
+//! The plant as CAN nodes: receives servo and ESC commands, emits sensor
+//! frames and servo/ESC feedback at the DBC's cycle times. One call of
+//! [`PlantNode::tick`] is one physics step.
+
+use dbc::{BusMap, Channel, Database};
+use plant_sim::{Plant, SurfaceCommands};
+
+use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, is_command};
+use crate::bus::port::CanPort;
+
+/// A periodic transmission.
+#[derive(Debug, Clone, Copy)]
+struct TxSlot {
+    message: usize,
+    period_ticks: u64,
+    /// Servo index (0..4) if this is a servo-feedback message.
+    servo: Option<usize>,
+    phase: u64,
+}
+
+/// The plant behind its CAN interface.
+pub struct PlantNode {
+    plant: Plant,
+    codec: BusCodec,
+    rx: ChannelValues,
+    out: ChannelValues,
+    tx: Vec<TxSlot>,
+    tick: u64,
+    cmd: SurfaceCommands,
+    armed: bool,
+    require_arm: bool,
+    status: Option<(usize, [usize; 5])>,
+    scratch: Vec<f64>,
+}
+
+fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
+    plant_sim::Channel::ALL
+        .iter()
+        .enumerate()
+        .fold(0u8, |m, (i, c)| m | (u8::from(a.on_channel(*c)) << i))
+}
+
+fn servo_of(c: Channel) -> Option<usize> {
+    use Channel::*;
+    match c {
+        FbLeftAileronPos | FbLeftAileronCurrent | FbLeftAileronTemp | FbLeftAileronStatus => {
+            Some(0)
+        }
+        FbRightAileronPos | FbRightAileronCurrent | FbRightAileronTemp | FbRightAileronStatus => {
+            Some(1)
+        }
+        FbElevatorPos | FbElevatorCurrent | FbElevatorTemp | FbElevatorStatus => Some(2),
+        FbRudderPos | FbRudderCurrent | FbRudderTemp | FbRudderStatus => Some(3),
+        _ => None,
+    }
+}
+
+impl PlantNode {
+    /// Wraps `plant`; frames are coded with `db` and `map`.
+    pub fn new(plant: Plant, db: Database, map: &BusMap) -> Self {
+        let codec = BusCodec::new(db, map, is_command);
+        let dt_ms = plant.dt() * 1000.0;
+        let mut tx = Vec::new();
+        for i in codec.messages_with(|c| !is_command(c)) {
+            let m = &codec.database().messages[i];
+            let Some(cyc) = m.cycle_ms else { continue };
+            let period_ticks = ((cyc / dt_ms).round() as u64).max(1);
+            let servo = m
+                .signals
+                .iter()
+                .filter_map(|s| {
+                    map.routes()
+                        .find(|(_, r)| r.message == i && m.signals[r.signal].name == s.name)
+                        .map(|(c, _)| c)
+                })
+                .find_map(servo_of);
+            // spread the slow messages over the ticks of their period
+            let phase = (tx.len() as u64) % period_ticks;
+            tx.push(TxSlot {
+                message: i,
+                period_ticks,
+                servo,
+                phase,
+            });
+        }
+        let status = codec
+            .database()
+            .index_of_name("PLANT_STATUS")
+            .and_then(|m| {
+                let msg = &codec.database().messages[m];
+                let mut idx = [0usize; 5];
+                for (k, n) in [
+                    "PS_SimTime",
+                    "PS_ActiveFaults",
+                    "PS_Crashed",
+                    "PS_OnGround",
+                    "PS_Standby",
+                ]
+                .iter()
+                .enumerate()
+                {
+                    idx[k] = msg.signal_index(n)?;
+                }
+                Some((m, idx))
+            });
+        let longest = codec
+            .database()
+            .messages
+            .iter()
+            .map(|m| m.signals.len())
+            .max()
+            .unwrap_or(0);
+        Self {
+            plant,
+            codec,
+            rx: ChannelValues::default(),
+            out: ChannelValues::default(),
+            tx,
+            tick: 0,
+            cmd: SurfaceCommands::default(),
+            armed: false,
+            require_arm: true,
+            status,
+            scratch: vec![0.0; longest],
+        }
+    }
+
+    /// Whether the plant waits for an armed ESC command before it starts
+    /// (the catapult fires on arming). Default true.
+    pub fn set_require_arm(&mut self, on: bool) {
+        self.require_arm = on;
+    }
+
+    /// Whether the gateway has armed the plant.
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The plant, mutable (fault injection while running).
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        &mut self.plant
+    }
+
+    /// Receive counters.
+    pub fn rx_stats(&self) -> &crate::bus::codec::RxStats {
+        self.codec.stats()
+    }
+
+    /// One physics step: take commands, step, send what is due.
+    pub fn tick(&mut self, port: &mut impl CanPort) {
+        let now = self.plant.time();
+        let mut got = false;
+        let budget = crate::bus::codec::rx_budget(self.codec.expected_rx_rate(), self.plant.dt());
+        for n in 0.. {
+            if n == budget {
+                self.codec.note_budget_exhausted();
+                break;
+            }
+            let Some(f) = port.recv() else { break };
+            if let RxOutcome::Accepted(_) = self.codec.receive(&f, &mut self.rx) {
+                got = true;
+            }
+        }
+        if got {
+            let r = &self.rx;
+            self.cmd = SurfaceCommands {
+                left_aileron: r.get(Channel::CmdLeftAileron),
+                right_aileron: r.get(Channel::CmdRightAileron),
+                elevator: r.get(Channel::CmdElevator),
+                rudder: r.get(Channel::CmdRudder),
+                throttle: r.get(Channel::CmdThrottle),
+            };
+            if r.get(Channel::CmdEscArm) > 0.5 {
+                self.armed = true;
+            }
+            if self.armed || !self.require_arm {
+                self.plant.set_commands(&self.cmd);
+            }
+        }
+        if self.armed || !self.require_arm {
+            self.plant.step();
+        }
+        self.publish(port, now);
+        if let Some((m, idx)) = self.status
+            && self.tick.is_multiple_of(100)
+        {
+            let st = *self.plant.status();
+            let v = &mut self.scratch;
+            v.iter_mut().for_each(|x| *x = 0.0);
+            v[idx[0]] = self.plant.time();
+            v[idx[1]] = f64::from(
+                (st.active_faults.bits.count_ones() > 0) as u8 * faults_mask(&st.active_faults),
+            );
+            v[idx[2]] = f64::from(u8::from(st.crash.is_some()));
+            v[idx[3]] = f64::from(u8::from(st.on_ground));
+            v[idx[4]] = f64::from(st.standby);
+            if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+                port.send(&f, now);
+            }
+        }
+        self.tick += 1;
+    }
+
+    fn publish(&mut self, port: &mut impl CanPort, now: f64) {
+        let due_any = self
+            .tx
+            .iter()
+            .any(|s| self.tick % s.period_ticks == s.phase);
+        if !due_any {
+            return;
+        }
+        self.fill_sensors(now);
+        // servo feedback draws noise: sample it only when a feedback frame is due
+        let fb_due = self
+            .tx
+            .iter()
+            .any(|s| s.servo.is_some() && self.tick % s.period_ticks == s.phase);
+        let fb = if fb_due {
+            self.plant.servo_feedback()
+        } else {
+            [plant_sim::servo::ServoFeedback::default(); 4]
+        };
+        for k in 0..self.tx.len() {
+            let s = self.tx[k];
+            if self.tick % s.period_ticks != s.phase {
+                continue;
+            }
+            if let Some(i) = s.servo {
+                let f = fb[i];
+                if !f.valid {
+                    continue; // dropout: the servo is silent
+                }
+                let (pos, cur, temp, st) = [
+                    (
+                        Channel::FbLeftAileronPos,
+                        Channel::FbLeftAileronCurrent,
+                        Channel::FbLeftAileronTemp,
+                        Channel::FbLeftAileronStatus,
+                    ),
+                    (
+                        Channel::FbRightAileronPos,
+                        Channel::FbRightAileronCurrent,
+                        Channel::FbRightAileronTemp,
+                        Channel::FbRightAileronStatus,
+                    ),
+                    (
+                        Channel::FbElevatorPos,
+                        Channel::FbElevatorCurrent,
+                        Channel::FbElevatorTemp,
+                        Channel::FbElevatorStatus,
+                    ),
+                    (
+                        Channel::FbRudderPos,
+                        Channel::FbRudderCurrent,
+                        Channel::FbRudderTemp,
+                        Channel::FbRudderStatus,
+                    ),
+                ][i];
+                self.out.set(pos, f.position, now);
+                self.out.set(cur, f.current, now);
+                self.out.set(temp, f.temperature, now);
+                self.out.set(st, f64::from(f.status), now);
+            }
+            if let Some(frame) = self.codec.encode(s.message, &self.out) {
+                port.send(&frame, now);
+            }
+        }
+    }
+
+    fn fill_sensors(&mut self, now: f64) {
+        let s = self.plant.sensors();
+        let t = self.plant.truth();
+        let o = &mut self.out;
+        use Channel::*;
+        for (c, v) in [
+            (GyroP, s.ahrs.rates[0]),
+            (GyroQ, s.ahrs.rates[1]),
+            (GyroR, s.ahrs.rates[2]),
+            (AttRoll, s.ahrs.euler[0]),
+            (AttPitch, s.ahrs.euler[1]),
+            (AttYaw, s.ahrs.euler[2]),
+            (AccelX, s.imu.accel[0]),
+            (AccelY, s.imu.accel[1]),
+            (AccelZ, s.imu.accel[2]),
+            (AirIas, s.air.ias),
+            (AirTas, s.air.tas),
+            (BaroAlt, s.baro_altitude),
+            (GnssNorth, s.gnss.pos[0]),
+            (GnssEast, s.gnss.pos[1]),
+            (GnssDown, s.gnss.pos[2]),
+            (GnssVelN, s.gnss.vel[0]),
+            (GnssVelE, s.gnss.vel[1]),
+            (GnssVelD, s.gnss.vel[2]),
+            (EscRpm, t.motor_omega * 60.0 / std::f64::consts::TAU),
+            (EscCurrent, t.motor_current),
+        ] {
+            o.set(c, v, now);
+        }
+    }
+}

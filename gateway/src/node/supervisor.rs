@@ -1,0 +1,319 @@
+//! Safety supervision of the control path, on the node's own clock:
+//! per-message receive timeouts (sensor loss → failsafe, and recovery),
+//! arming only when every servo's feedback is live, and actuator fault
+//! detection (commanded against measured position). Fixed-size state, no
+//! allocation after construction.
+
+use serde::{Deserialize, Serialize};
+
+use crate::bus::codec::ChannelValues;
+use dbc::Channel;
+
+/// Supervisor settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// A sensor channel older than `timeout_cycles` × its message's cycle
+    /// time (and at least `min_timeout`) counts as lost.
+    pub timeout_cycles: f64,
+    /// Lower bound of every timeout (s): absorbs scheduling jitter.
+    pub min_timeout: f64,
+    /// Time every sensor must be back before leaving failsafe (s).
+    pub recovery_time: f64,
+    /// Servo feedback older than this is "not live" (s).
+    pub feedback_timeout: f64,
+    /// Commanded − measured position beyond this (rad, low-passed) …
+    pub fault_threshold: f64,
+    /// … for this long flags the surface as faulty (s).
+    pub fault_time: f64,
+    /// Time constant of the error low-pass (s).
+    pub fault_filter_tau: f64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            timeout_cycles: 2.0,
+            min_timeout: 0.020,
+            recovery_time: 0.2,
+            feedback_timeout: 0.2,
+            fault_threshold: 4f64.to_radians(),
+            fault_time: 0.4,
+            fault_filter_tau: 0.1,
+        }
+    }
+}
+
+/// Why the failsafe is active (the `GW_FailsafeCause` values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FailsafeCause {
+    /// Not in failsafe.
+    #[default]
+    None = 0,
+    /// A sensor message timed out.
+    SensorTimeout = 1,
+}
+
+/// The sensor channels watched, with the cycle time of their message (s).
+pub const WATCHED: [(Channel, f64); 5] = [
+    (Channel::GyroP, 0.004),
+    (Channel::AttRoll, 0.004),
+    (Channel::AccelX, 0.004),
+    (Channel::AirIas, 0.020),
+    (Channel::GnssNorth, 0.100),
+];
+
+const SURFACES: [(Channel, Channel); 4] = [
+    (Channel::CmdLeftAileron, Channel::FbLeftAileronPos),
+    (Channel::CmdRightAileron, Channel::FbRightAileronPos),
+    (Channel::CmdElevator, Channel::FbElevatorPos),
+    (Channel::CmdRudder, Channel::FbRudderPos),
+];
+
+/// Surface names, in bit order of the faulty/missing masks.
+pub const SURFACE_NAMES: [&str; 4] = ["left_aileron", "right_aileron", "elevator", "rudder"];
+
+/// Why a run gave up waiting to arm after `timeout` seconds, naming the
+/// surfaces in `missing` (bit per surface) whose feedback never came.
+pub fn not_armed_reason(missing: u8, timeout: f64) -> String {
+    let names: Vec<&str> = SURFACE_NAMES
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| missing & (1 << i) != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if names.is_empty() {
+        format!("not armed after {timeout:.0} s")
+    } else {
+        format!(
+            "not armed after {timeout:.0} s: no servo feedback from {}",
+            names.join(", ")
+        )
+    }
+}
+
+/// What the supervisor decided this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct SupervisorState {
+    /// Actuator path live and arming allowed (latched once armed).
+    pub armed: bool,
+    /// Surfaces whose feedback is not live (bit per surface).
+    pub missing_feedback: u8,
+    /// Failsafe cause.
+    pub failsafe: FailsafeCause,
+    /// The first lost channel (index into [`WATCHED`]) while in failsafe.
+    pub lost_channel: Option<u8>,
+    /// Surfaces flagged faulty (bit per surface).
+    pub faulty: u8,
+    /// Number of failsafe entries.
+    pub failsafe_entries: u32,
+    /// Number of recoveries.
+    pub recoveries: u32,
+}
+
+/// The supervisor.
+#[derive(Debug, Clone, Copy)]
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    state: SupervisorState,
+    healthy_since: f64,
+    err_f: [f64; 4],
+    over_since: [f64; 4],
+}
+
+impl Supervisor {
+    /// A new supervisor (disarmed, no failsafe).
+    pub fn new(cfg: SupervisorConfig) -> Self {
+        Self {
+            cfg,
+            state: SupervisorState::default(),
+            healthy_since: f64::NEG_INFINITY,
+            err_f: [0.0; 4],
+            over_since: [f64::INFINITY; 4],
+        }
+    }
+
+    /// The latest decision.
+    pub fn state(&self) -> &SupervisorState {
+        &self.state
+    }
+
+    /// One cycle at time `now` with the received channels `rx` and the
+    /// commands sent last cycle `cmd` (channel values of the commands).
+    pub fn update(
+        &mut self,
+        now: f64,
+        dt: f64,
+        rx: &ChannelValues,
+        cmd: &ChannelValues,
+    ) -> &SupervisorState {
+        let c = self.cfg;
+        // Arming: feedback of every surface live.
+        let mut missing = 0u8;
+        for (i, (_, fb)) in SURFACES.iter().enumerate() {
+            if now - rx.time(*fb) > c.feedback_timeout {
+                missing |= 1 << i;
+            }
+        }
+        self.state.missing_feedback = missing;
+        if missing == 0 {
+            self.state.armed = true;
+        }
+        // Sensor timeouts → failsafe; recovery after `recovery_time`.
+        let lost = WATCHED
+            .iter()
+            .position(|(ch, cyc)| now - rx.time(*ch) > (c.timeout_cycles * cyc).max(c.min_timeout));
+        match (lost, self.state.failsafe) {
+            (Some(i), FailsafeCause::None) => {
+                self.state.failsafe = FailsafeCause::SensorTimeout;
+                self.state.lost_channel = Some(i as u8);
+                self.state.failsafe_entries += 1;
+                self.healthy_since = f64::INFINITY;
+            }
+            (Some(_), _) => self.healthy_since = f64::INFINITY,
+            (None, FailsafeCause::SensorTimeout) => {
+                if self.healthy_since == f64::INFINITY {
+                    self.healthy_since = now;
+                }
+                if now - self.healthy_since >= c.recovery_time {
+                    self.state.failsafe = FailsafeCause::None;
+                    self.state.lost_channel = None;
+                    self.state.recoveries += 1;
+                }
+            }
+            (None, FailsafeCause::None) => {}
+        }
+        // Actuator monitor (only with live feedback and while armed).
+        let a = (dt / (dt + c.fault_filter_tau)).clamp(0.0, 1.0);
+        for (i, (cc, fb)) in SURFACES.iter().enumerate() {
+            if missing & (1 << i) != 0 || !self.state.armed {
+                continue;
+            }
+            let e = (cmd.get(*cc) - rx.get(*fb)).abs();
+            if !e.is_finite() {
+                continue;
+            }
+            self.err_f[i] += a * (e - self.err_f[i]);
+            if self.err_f[i] > c.fault_threshold {
+                if self.over_since[i] == f64::INFINITY {
+                    self.over_since[i] = now;
+                }
+                if now - self.over_since[i] >= c.fault_time {
+                    self.state.faulty |= 1 << i;
+                }
+            } else {
+                self.over_since[i] = f64::INFINITY;
+            }
+        }
+        &self.state
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn all_fresh(t: f64) -> ChannelValues {
+        let mut v = ChannelValues::default();
+        for ch in Channel::ALL {
+            v.set(*ch, 0.0, t);
+        }
+        v
+    }
+
+    #[test]
+    fn arms_only_with_every_surface_live_and_names_the_missing_one() {
+        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut rx = all_fresh(0.0);
+        rx.t[Channel::FbElevatorPos as usize] = f64::NEG_INFINITY;
+        let st = *s.update(0.01, 0.004, &rx, &ChannelValues::default());
+        assert!(!st.armed);
+        assert_eq!(st.missing_feedback, 0b0100);
+        assert_eq!(
+            SURFACE_NAMES[st.missing_feedback.trailing_zeros() as usize],
+            "elevator"
+        );
+        rx.set(Channel::FbElevatorPos, 0.0, 0.01);
+        assert!(s.update(0.012, 0.004, &rx, &ChannelValues::default()).armed);
+    }
+
+    #[test]
+    fn sensor_loss_enters_failsafe_within_two_periods_and_recovers() {
+        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut t = 0.0;
+        // healthy for a while
+        for _ in 0..50 {
+            t += 0.004;
+            let rx = all_fresh(t);
+            assert_eq!(
+                s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe,
+                FailsafeCause::None
+            );
+        }
+        // IMU_RATES stops at t_stop
+        let t_stop = t;
+        let mut entered = None;
+        for _ in 0..50 {
+            t += 0.004;
+            let mut rx = all_fresh(t);
+            rx.t[Channel::GyroP as usize] = t_stop;
+            if s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe
+                == FailsafeCause::SensorTimeout
+                && entered.is_none()
+            {
+                entered = Some(t - t_stop);
+            }
+        }
+        let latency = entered.expect("failsafe entered");
+        let timeout = SupervisorConfig::default().min_timeout;
+        assert!(
+            latency <= timeout + 2.0 * 0.004 + 1e-9,
+            "entered after {latency} s"
+        );
+        assert_eq!(s.state().lost_channel, Some(0));
+        // back: recovery after recovery_time
+        let back = t;
+        let mut recovered = None;
+        for _ in 0..100 {
+            t += 0.004;
+            let rx = all_fresh(t);
+            if s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe == FailsafeCause::None
+                && recovered.is_none()
+            {
+                recovered = Some(t - back);
+            }
+        }
+        let r = recovered.expect("recovered");
+        assert!((0.2 - 1e-9..0.25).contains(&r), "recovered after {r}");
+        assert_eq!((s.state().failsafe_entries, s.state().recoveries), (1, 1));
+    }
+
+    #[test]
+    fn a_stuck_surface_is_flagged_and_a_tracking_one_is_not() {
+        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut t = 0.0;
+        let mut flagged_at = None;
+        for k in 0..500 {
+            t += 0.004;
+            let mut rx = all_fresh(t);
+            let mut cmd = ChannelValues::default();
+            let c = 0.1 * ((k as f64) * 0.05).sin();
+            for (cc, fb) in SURFACES {
+                cmd.set(cc, c, t);
+                rx.set(fb, c - 0.01, t); // tracking within 0.6°
+            }
+            // left aileron stuck at +10° from t = 0.4 s
+            if t >= 0.4 {
+                cmd.set(Channel::CmdLeftAileron, -0.15, t);
+                rx.set(Channel::FbLeftAileronPos, 10f64.to_radians(), t);
+            }
+            if s.update(t, 0.004, &rx, &cmd).faulty & 1 != 0 && flagged_at.is_none() {
+                flagged_at = Some(t - 0.4);
+            }
+        }
+        let f = flagged_at.expect("stuck aileron flagged");
+        assert!(f < 1.0, "flagged after {f} s");
+        assert_eq!(s.state().faulty, 0b0001, "only the stuck surface");
+    }
+}

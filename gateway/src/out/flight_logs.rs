@@ -1,0 +1,268 @@
+//! Flight logs streamed while flying, so an interrupted or failed flight
+//! leaves everything up to its last second on disk: `timeseries.csv`,
+//! `flight.ulg` and `flight.candump`, written through buffers that are
+//! flushed every second and synced at the end.
+//!
+//! [`prepare_out_dir`] runs before a flight: it creates the directory,
+//! checks that it is writable, and removes the outputs of an earlier run
+//! (a symlink planted in their place is removed, never followed). Files
+//! are then created with `O_EXCL`, so nothing pre-planted is written
+//! through.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write as _};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crate::bus::port::RxFrame;
+use crate::error::GatewayError;
+use crate::sim::lockstep::Sample;
+
+/// The files a flight may write into its output directory.
+pub const OUTPUTS: [&str; 11] = [
+    "metrics.json",
+    "gateway.json",
+    "timeseries.csv",
+    "flight.ulg",
+    "flight.candump",
+    "ground_trace.png",
+    "attitude.png",
+    "rcac_gains.png",
+    "surfaces.png",
+    "results.json",
+    "report.md",
+];
+
+fn err(path: &Path, what: &'static str, e: std::io::Error) -> GatewayError {
+    GatewayError::io(path, what, e)
+}
+
+/// An exclusive lock on an output directory (`DIR/.hil.lock`, flock):
+/// a second run with the same `--out` is refused instead of deleting the
+/// logs of the flight still writing there. Released when dropped.
+#[derive(Debug)]
+pub struct OutDirLock {
+    _file: File,
+}
+
+/// Creates `dir`, takes its lock, checks that it is writable and removes
+/// stale outputs of an earlier run, before any flying. Keep the returned
+/// lock for as long as the run writes into `dir`.
+pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
+    use std::os::fd::AsRawFd;
+    std::fs::create_dir_all(dir).map_err(|e| err(dir, "cannot create it", e))?;
+    let lock_path = dir.join(".hil.lock");
+    let file = OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&lock_path)
+        .map_err(|e| err(dir, "not writable", e))?;
+    // SAFETY: flock on a file descriptor we own; LOCK_NB never blocks.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        return Err(GatewayError::OutDirBusy {
+            path: dir.to_path_buf(),
+        });
+    }
+    let probe = dir.join(format!(".hil-write-test-{}", std::process::id()));
+    match OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+        }
+        Err(e) => return Err(err(dir, "not writable", e)),
+    }
+    for name in OUTPUTS {
+        let p = dir.join(name);
+        // symlink_metadata does not follow a link: a planted symlink is
+        // removed itself, its target untouched.
+        if let Ok(m) = std::fs::symlink_metadata(&p) {
+            if m.is_dir() {
+                return Err(err(
+                    &p,
+                    "is a directory where an output file belongs",
+                    std::io::ErrorKind::IsADirectory.into(),
+                ));
+            }
+            std::fs::remove_file(&p).map_err(|e| err(&p, "cannot remove this stale output", e))?;
+        }
+    }
+    Ok(OutDirLock { _file: file })
+}
+
+/// Creates a new file; fails if anything (a file or a symlink) is there.
+pub fn create_new(path: &Path) -> Result<BufWriter<File>, GatewayError> {
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .map(|f| BufWriter::with_capacity(1 << 16, f))
+        .map_err(|e| err(path, "cannot create it", e))
+}
+
+/// The streaming writers of one flight.
+pub struct FlightLogs {
+    dir: PathBuf,
+    csv: BufWriter<File>,
+    ulog: BufWriter<File>,
+    candump: Option<BufWriter<File>>,
+    topics: Vec<crate::out::ulog::Topic>,
+    iface: String,
+    text: String,
+    bytes: Vec<u8>,
+    last_flush: Instant,
+    /// Samples written.
+    pub samples: u64,
+    /// Frames written.
+    pub frames: u64,
+}
+
+impl FlightLogs {
+    /// Creates the logs in `dir` (prepared with [`prepare_out_dir`]); the
+    /// candump log only when `candump_iface` names the interface to log.
+    pub fn create(
+        dir: &Path,
+        sys_name: &str,
+        candump_iface: Option<&str>,
+    ) -> Result<Self, GatewayError> {
+        let mut csv = create_new(&dir.join("timeseries.csv"))?;
+        writeln!(csv, "{}", crate::out::report::CSV_HEADER)
+            .map_err(|e| err(&dir.join("timeseries.csv"), "write", e))?;
+        let mut ulog = create_new(&dir.join("flight.ulg"))?;
+        ulog.write_all(&crate::out::ulog::header(sys_name))
+            .map_err(|e| err(&dir.join("flight.ulg"), "write", e))?;
+        let candump = match candump_iface {
+            Some(_) => Some(create_new(&dir.join("flight.candump"))?),
+            None => None,
+        };
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            csv,
+            ulog,
+            candump,
+            topics: crate::out::ulog::flight_topics(),
+            iface: candump_iface.unwrap_or("vcan0").to_string(),
+            text: String::with_capacity(4096),
+            bytes: Vec::with_capacity(4096),
+            last_flush: Instant::now(),
+            samples: 0,
+            frames: 0,
+        })
+    }
+
+    /// Appends one sample to the CSV and the ULog.
+    pub fn sample(&mut self, s: &Sample) -> Result<(), GatewayError> {
+        self.text.clear();
+        crate::out::report::csv_row(&mut self.text, s);
+        self.csv
+            .write_all(self.text.as_bytes())
+            .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
+        self.bytes.clear();
+        crate::out::ulog::append_sample(&mut self.bytes, &self.topics, s);
+        self.ulog
+            .write_all(&self.bytes)
+            .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;
+        self.samples += 1;
+        self.flush_if_due()
+    }
+
+    /// Appends frames to the candump log (if there is one).
+    pub fn frames(&mut self, frames: &[RxFrame]) -> Result<(), GatewayError> {
+        let Some(c) = self.candump.as_mut() else {
+            return Ok(());
+        };
+        self.text.clear();
+        for f in frames {
+            crate::bus::candump::append_line(&mut self.text, f, &self.iface);
+        }
+        c.write_all(self.text.as_bytes())
+            .map_err(|e| err(&self.dir.join("flight.candump"), "write", e))?;
+        self.frames += frames.len() as u64;
+        Ok(())
+    }
+
+    /// Flushes the buffers if a second has passed since the last flush.
+    pub fn flush_if_due(&mut self) -> Result<(), GatewayError> {
+        if self.last_flush.elapsed() >= Duration::from_secs(1) {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes every buffer to the kernel.
+    pub fn flush(&mut self) -> Result<(), GatewayError> {
+        self.last_flush = Instant::now();
+        self.csv
+            .flush()
+            .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
+        self.ulog
+            .flush()
+            .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;
+        if let Some(c) = self.candump.as_mut() {
+            c.flush()
+                .map_err(|e| err(&self.dir.join("flight.candump"), "write", e))?;
+        }
+        Ok(())
+    }
+
+    /// Flushes and syncs every file (the end of a flight, also an
+    /// interrupted one).
+    pub fn finish(mut self) -> Result<(), GatewayError> {
+        self.flush()?;
+        let sync = |w: &BufWriter<File>, name: &str| {
+            w.get_ref()
+                .sync_all()
+                .map_err(|e| err(&self.dir.join(name), "write", e))
+        };
+        sync(&self.csv, "timeseries.csv")?;
+        sync(&self.ulog, "flight.ulg")?;
+        if let Some(c) = &self.candump {
+            sync(c, "flight.candump")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("hil-logs-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn stale_outputs_are_removed_and_symlinks_not_followed() {
+        let d = dir("stale");
+        let _ = std::fs::create_dir_all(&d);
+        let _ = std::fs::write(d.join("metrics.json"), "old");
+        let target = d.join("victim");
+        let _ = std::fs::write(&target, "precious");
+        let _ = std::os::unix::fs::symlink(&target, d.join("timeseries.csv"));
+        let lock = prepare_out_dir(&d).expect("prepare");
+        let e = prepare_out_dir(&d).expect_err("locked by the first run");
+        assert!(matches!(e, GatewayError::OutDirBusy { .. }), "{e}");
+        assert!(e.to_string().contains("another hil process"), "{e}");
+        assert!(!d.join("metrics.json").exists(), "stale file left");
+        assert!(std::fs::symlink_metadata(d.join("timeseries.csv")).is_err());
+        let logs = FlightLogs::create(&d, "t", Some("vcan0")).expect("create");
+        logs.finish().expect("finish");
+        assert_eq!(
+            std::fs::read_to_string(&target).unwrap_or_default(),
+            "precious"
+        );
+        drop(lock);
+        assert!(prepare_out_dir(&d).is_ok(), "released with its guard");
+    }
+
+    #[test]
+    fn an_unwritable_directory_is_refused_before_flying() {
+        let d = dir("ro");
+        let _ = std::fs::create_dir_all(&d);
+        let file = d.join("not-a-dir");
+        let _ = std::fs::write(&file, "x");
+        let e = prepare_out_dir(&file.join("sub")).expect_err("under a file");
+        assert!(e.to_string().contains("cannot create"), "{e}");
+    }
+}

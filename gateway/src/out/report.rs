@@ -1,0 +1,258 @@
+//! Writing results: JSON run objects, the time-series CSV and the sweep's
+//! Markdown report.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use controller::AutopilotParams;
+use serde::Serialize;
+
+use crate::error::GatewayError;
+use crate::sim::lockstep::Sample;
+use crate::sim::metrics::RunMetrics;
+use crate::sim::sweep::SweepResults;
+
+fn out_err(path: &Path, e: std::io::Error) -> GatewayError {
+    GatewayError::io(path, "write", e)
+}
+
+/// Writes `v` as pretty JSON (non-finite numbers become null), through a
+/// temporary file that is synced and renamed into place, so a reader (or
+/// a crash) never sees half a file.
+pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), GatewayError> {
+    let s = serde_json::to_string_pretty(v).map_err(|source| GatewayError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    write_atomic(path, (s + "\n").as_bytes())
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file beside it, synced,
+/// then renamed over it.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GatewayError> {
+    use std::io::Write as _;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        out_err(path, e)
+    })
+}
+
+/// Column names of `timeseries.csv`.
+pub const CSV_HEADER: &str = "t,phase,leg,north,east,alt,va,roll,roll_sp,pitch,pitch_sp,p,p_sp,q,q_sp,r,r_sp,\
+theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,cmd_el,cmd_ru,throttle,\
+pos_la,pos_ra,pos_el,pos_ru,path_error,\
+theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch,p_true,q_true,r_true";
+
+/// Appends one `timeseries.csv` row (SI units, angles in rad).
+pub fn csv_row(s: &mut String, x: &Sample) {
+    {
+        let t = &x.telemetry;
+        let a = &t.actuators;
+        let phase = serde_json::to_string(&x.phase).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5}",
+            x.t,
+            phase.trim_matches('"'),
+            x.leg,
+            x.pos[0],
+            x.pos[1],
+            x.pos[2],
+            x.va,
+            x.roll,
+            t.roll_sp,
+            x.pitch,
+            t.pitch_sp,
+            t.rates.p,
+            t.rate_sp.p,
+            t.rates.q,
+            t.rate_sp.q,
+            t.rates.r,
+            t.rate_sp.r,
+            t.rcac_roll.theta[0],
+            t.rcac_pitch.theta[0],
+            t.rcac_roll.u,
+            t.rcac_pitch.u,
+            t.rcac_rate[0].u,
+            t.rcac_rate[1].u,
+            t.rcac_rate[2].u,
+            t.k_roll,
+            t.k_pitch,
+            a.left_aileron,
+            a.right_aileron,
+            a.elevator,
+            a.rudder,
+            a.throttle,
+            x.surfaces[0],
+            x.surfaces[1],
+            x.surfaces[2],
+            x.surfaces[3],
+            x.path_error,
+            t.rcac_rate[0].theta[0],
+            t.rcac_rate[0].theta[1],
+            t.rcac_rate[1].theta[0],
+            t.rcac_rate[1].theta[1],
+            t.rcac_rate[2].theta[0],
+            t.rcac_rate[2].theta[1],
+            t.rcac_rate[0].trace_p,
+            t.rcac_roll.trace_p,
+            t.rcac_pitch.trace_p,
+            x.true_rates[0],
+            x.true_rates[1],
+            x.true_rates[2],
+        );
+    }
+}
+
+/// Writes the time series (SI units, angles in rad).
+pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
+    let mut s = String::with_capacity(samples.len() * 300);
+    s.push_str(CSV_HEADER);
+    s.push('\n');
+    for x in samples {
+        csv_row(&mut s, x);
+    }
+    std::fs::write(path, s).map_err(|e| out_err(path, e))
+}
+
+fn num(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.3}")).unwrap_or_else(|| "—".into())
+}
+
+/// One line for the terminal (J figures and the worst smoothness
+/// figures, normalised values in brackets).
+pub fn metrics_line(m: &RunMetrics) -> String {
+    let s = &m.smoothness_summary;
+    format!(
+        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({}) at_limit={:.1}% cmd_rate/nom={} roughness/nom={}",
+        m.label,
+        m.completed,
+        m.crashed,
+        m.j_phi,
+        num(m.j_phi_norm),
+        m.j_theta,
+        num(m.j_theta_norm),
+        m.j_traj,
+        num(m.j_traj_norm),
+        100.0 * s.at_limit_max,
+        ratio(s.rate_ratio_max),
+        ratio(s.roughness_ratio_max)
+    )
+}
+
+/// A fraction as a percentage; "—" for an empty window (NaN).
+fn pct(v: f64) -> String {
+    if v.is_nan() {
+        "—".into()
+    } else {
+        format!("{:.1}", 100.0 * v)
+    }
+}
+
+fn ratio(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "—".into())
+}
+
+fn outcome(m: &RunMetrics) -> &'static str {
+    if m.completed {
+        "yes"
+    } else if m.crashed {
+        "crashed"
+    } else {
+        "no"
+    }
+}
+
+/// The normalised-metric table (Markdown), with the smoothness columns:
+/// the largest fraction of the window any healthy surface spends at a
+/// deflection limit, the largest per-surface RMS command rate (°/s) and
+/// its ratio to the healthy nominal's, and the largest body-rate roughness
+/// ratio (p, q, r). The faulty surface of a fault case is left out of the
+/// surface columns.
+pub fn table(runs: &[RunMetrics]) -> String {
+    let mut s = String::new();
+    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | max at limit (%) | max cmd rate (°/s) | max cmd rate/nom | max roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for m in runs {
+        let exclude = m.faulty_surface();
+        let worst_rate = m
+            .smoothness
+            .surfaces
+            .to_array()
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != exclude)
+            .map(|(_, a)| a.rate_rms_dps)
+            .fold(f64::NAN, f64::max);
+        let flagged: Vec<&str> = m
+            .surface_flagged_at
+            .to_array()
+            .iter()
+            .zip(crate::node::supervisor::SURFACE_NAMES)
+            .filter(|(f, _)| f.is_some())
+            .map(|(_, n)| n)
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
+            m.alpha_d,
+            if m.adaptive { "on" } else { "off" },
+            m.fault.as_deref().unwrap_or("—"),
+            outcome(m),
+            m.j_phi,
+            m.j_theta,
+            m.j_traj,
+            num(m.j_phi_norm),
+            num(m.j_theta_norm),
+            num(m.j_traj_norm),
+            pct(m.smoothness_summary.at_limit_max),
+            if worst_rate.is_nan() {
+                "—".to_string()
+            } else {
+                format!("{worst_rate:.1}")
+            },
+            ratio(m.smoothness_summary.rate_ratio_max),
+            ratio(m.smoothness_summary.roughness_ratio_max),
+            if flagged.is_empty() {
+                "—".to_string()
+            } else {
+                flagged.join(", ")
+            },
+            m.theta_roll,
+            m.theta_pitch
+        );
+    }
+    s
+}
+
+/// `report.md` with the table and the plots of the sweep.
+pub fn write_sweep_report(
+    dir: &Path,
+    r: &SweepResults,
+    base: &AutopilotParams,
+) -> Result<(), GatewayError> {
+    crate::out::plots::sweep_plots(dir, r, base)?;
+    let mut s = String::new();
+    s.push_str("# Sweep report\n\n");
+    let _ = writeln!(
+        s,
+        "Mission: catapult launch, climb to 20 m toward T, waypoint, 60 s loiter (R = 65 m, 22 m/s, ~37° bank), landing. Metrics over the mission window (T to the start of the landing leg), normalised by the healthy nominal (α_d = 1, RCAC off). Seed {}. Wall time {:.1} s.\n",
+        r.runs.first().map(|m| m.seed).unwrap_or(0),
+        r.wall_seconds
+    );
+    s.push_str(&table(&r.runs));
+    s.push_str("\n![normalised metrics](metrics_bars.png)\n\n![adaptive gains](rcac_gains.png)\n\n![ground traces](ground_traces.png)\n");
+    let p = dir.join("report.md");
+    std::fs::write(&p, s).map_err(|e| out_err(&p, e))
+}

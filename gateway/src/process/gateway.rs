@@ -1,0 +1,303 @@
+//! `hil gateway`: the autopilot as the bench's real-time CAN node. The
+//! control thread runs [`ControlPath::step_bus`] on a SocketCAN port
+//! through the one periodic loop ([`crate::rt::cycle`]); each cycle's
+//! record and every frame go through bounded lock-free queues to the
+//! logger thread ([`super::logger`]). The lockstep runner runs the same
+//! control path on the in-memory bus: only the clock and the port differ.
+
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use controller::{AutopilotParams, Ne, Telemetry};
+use dbc::Channel;
+use plant_sim::PlantConfig;
+use serde::Serialize;
+
+use super::logger::{LoggerEnd, LoggerInput};
+use super::{SetOnDrop, open_can};
+use crate::bus::codec::RxStats;
+use crate::bus::port::{CanPort, RxFrame, TransportStats};
+use crate::bus::socketcan::{BusErrors, BusState, SocketCanPort};
+use crate::bus::tee::TeePort;
+use crate::error::{GatewayError, panic_message};
+use crate::node::control_path::{ControlPath, PlantReport};
+use crate::node::supervisor::{SupervisorState, not_armed_reason};
+use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
+use crate::rt::cycle::{self, LoopEnd};
+use crate::rt::histogram::{LoopReport, LoopStats};
+use crate::rt::record_queue::{RecordSink, record_queue};
+use crate::rt::sched::{RtSetup, setup_current_thread};
+use crate::sim::lockstep::bench_bus;
+use crate::sim::metrics::{MetricAccumulator, RunMetrics};
+use crate::sim::scenario::{RunSpec, paper_mission_with_loiter};
+
+/// `hil gateway` options.
+#[derive(Debug, Clone)]
+pub struct GatewayOptions {
+    /// CAN interface, e.g. `vcan0` or `can0`.
+    pub can: String,
+    /// Autopilot parameters (α_d and `adaptive.enabled` included).
+    pub params: AutopilotParams,
+    /// Loiter time of the mission (s): the paper's 60, shorter for tests.
+    pub loiter_seconds: f64,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// SCHED_FIFO priority of the control thread (1..99).
+    pub priority: i32,
+    /// CPU to pin the control thread to.
+    pub cpu: Option<usize>,
+    /// Give up after this many seconds of wall time.
+    pub max_time: f64,
+    /// Give up if the servos' feedback is not live after this many seconds.
+    pub arm_timeout: f64,
+    /// Output directory for the logs and run objects.
+    pub out: PathBuf,
+    /// Print a progress line once a second (stderr).
+    pub progress: bool,
+    /// zenoh telemetry (None: off).
+    pub telemetry: Option<crate::telemetry::publisher::TelemetryConfig>,
+    /// Set (by a signal handler, say) to stop the run: the loop ends after
+    /// its current cycle and the logs are flushed.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// One control cycle, handed from the real-time thread to the logger.
+/// Everything here is what the gateway measured: it has no truth.
+#[derive(Debug, Clone, Copy)]
+pub struct CycleRecord {
+    /// Seconds since the loop started.
+    pub t: f64,
+    /// The autopilot's snapshot of this cycle.
+    pub tel: Telemetry,
+    /// GNSS position north, east of the field origin (m).
+    pub pos: Ne,
+    /// Barometric altitude above the field (m).
+    pub altitude: f64,
+    /// True airspeed from the air-data message (m/s).
+    pub va: f64,
+    /// Servo feedback positions (rad, bus order).
+    pub surfaces: [f64; 4],
+    /// The supervisor's state.
+    pub sup: SupervisorState,
+    /// What the plant reports about itself (sim time, crash, faults).
+    pub plant: PlantReport,
+    /// The CAN controller's state.
+    pub bus: BusState,
+}
+
+/// The end of a gateway run.
+#[derive(Debug, Clone, Serialize)]
+pub struct GatewayOutcome {
+    /// The mission landed and stopped.
+    pub completed: bool,
+    /// Why the run ended.
+    pub reason: String,
+    /// Metrics from the gateway's own measurements (no simulator truth).
+    pub metrics: RunMetrics,
+    /// Loop timing.
+    pub timing: LoopReport,
+    /// Real-time set-up obtained.
+    pub rt: RtSetup,
+    /// Receive counters of the codec.
+    pub rx: RxStats,
+    /// Transport counters of the socket.
+    pub tx: TransportStats,
+    /// SocketCAN error counters.
+    pub bus_errors: BusErrors,
+    /// Final supervisor state.
+    pub supervisor: SupervisorState,
+    /// Cycle records dropped because the logger's queue was full.
+    pub telemetry_dropped: u64,
+    /// Frames not logged because the logger's queue was full.
+    pub log_frames_dropped: u64,
+}
+
+/// What the control thread hands back when its loop ends.
+struct ControlEnd {
+    setup: RtSetup,
+    stats: LoopStats,
+    completed: bool,
+    reason: String,
+    records_dropped: u64,
+}
+
+/// Runs `hil gateway` until the mission ends, `o.stop` is set or a limit
+/// is reached. A panic of the control thread still ends in flushed logs
+/// and a run object that says why.
+pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
+    let (db, map) = bench_bus()?;
+    let mission = paper_mission_with_loiter(o.loiter_seconds)?;
+    let ap = controller::Autopilot::new(o.params, mission)?;
+    // The interface first, so a missing one leaves --out untouched; then
+    // --out, checked before flying: a bad one must not cost a flight.
+    let socket = open_can(&o.can, &db, "GATEWAY", false)?;
+    let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
+    let _out_lock = prepare_out_dir(&o.out)?;
+    let logs = FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
+    let (frame_sink, frames) = record_queue::<RxFrame>(1 << 16);
+    let mut port = TeePort::new(socket, frame_sink);
+    let (mut record_sink, records) = record_queue::<CycleRecord>(8192);
+    let done = AtomicBool::new(false);
+    let (control, logged) = std::thread::scope(|s| {
+        let logger = s.spawn(|| {
+            super::logger::run(LoggerInput {
+                logs,
+                frames,
+                records,
+                opts: o,
+                done: &done,
+            })
+        });
+        let control = s.spawn(|| {
+            // Ends the logger however this thread ends, a panic included.
+            let _done = SetOnDrop(&done);
+            control_thread(&mut ctl, &mut port, &mut record_sink, o)
+        });
+        (control.join(), logger.join())
+    });
+    let logged = logged.map_err(|p| GatewayError::panicked("logger", p.as_ref()))?;
+    let (control, panicked) = match control {
+        Ok(c) => (c, None),
+        Err(payload) => {
+            let msg = panic_message(payload.as_ref());
+            let c = ControlEnd {
+                setup: RtSetup::default(),
+                stats: LoopStats::default(),
+                completed: false,
+                reason: format!("the real-time thread panicked: {msg}"),
+                records_dropped: 0,
+            };
+            (c, Some(msg))
+        }
+    };
+    let LoggerEnd {
+        metrics,
+        last_t,
+        result: logged,
+    } = logged;
+    let outcome = outcome(o, control, metrics, last_t, &ctl, &port);
+    crate::out::report::write_json(&o.out.join("metrics.json"), &outcome.metrics)?;
+    crate::out::report::write_json(&o.out.join("gateway.json"), &outcome)?;
+    logged?;
+    if let Some(message) = panicked {
+        return Err(GatewayError::RealTimePanic {
+            message,
+            out: o.out.clone(),
+        });
+    }
+    Ok(outcome)
+}
+
+/// The run object, from the control thread's end, the logger's metrics
+/// and the final counters of the control path and the port.
+fn outcome(
+    o: &GatewayOptions,
+    c: ControlEnd,
+    metrics: MetricAccumulator,
+    last_t: f64,
+    ctl: &ControlPath,
+    port: &TeePort<SocketCanPort>,
+) -> GatewayOutcome {
+    let spec = RunSpec {
+        adaptive: o.params.adaptive.enabled,
+        alpha_d: o.params.alpha_d,
+        ..RunSpec::nominal(0)
+    };
+    let mut metrics = metrics.finish(&spec, c.completed, None, last_t);
+    metrics.why_ended.clone_from(&c.reason);
+    GatewayOutcome {
+        completed: c.completed,
+        metrics,
+        reason: c.reason,
+        timing: c.stats.report(),
+        rt: c.setup,
+        rx: *ctl.rx_stats(),
+        tx: port.stats(),
+        bus_errors: *port.inner().errors(),
+        supervisor: *ctl.supervisor(),
+        telemetry_dropped: c.records_dropped,
+        log_frames_dropped: port.dropped(),
+    }
+}
+
+/// The control thread: real-time set-up, then one control-path step per
+/// cycle until the mission ends, a limit is reached or the stop flag is
+/// set. Allocates nothing, takes no locks and does not log.
+fn control_thread(
+    ctl: &mut ControlPath,
+    port: &mut TeePort<SocketCanPort>,
+    records: &mut RecordSink<CycleRecord>,
+    o: &GatewayOptions,
+) -> ControlEnd {
+    let setup = setup_current_thread(o.priority, o.cpu);
+    // Fault injection for the shutdown test: a panic of the real-time
+    // thread after this many seconds.
+    let inject_panic_after: Option<f64> = std::env::var("HIL_INJECT_RT_PANIC_AFTER")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let mut last: Option<f64> = None;
+    let (stats, end) = cycle::run(1.0 / o.rate_hz, &o.stop, |tick| {
+        let now = tick.now;
+        let dt = last.map_or(1.0 / o.rate_hz, |l| now - l).clamp(0.002, 0.04);
+        last = Some(now);
+        ctl.set_loop_overruns(tick.overruns);
+        // One clock: received frames are stamped with CLOCK_MONOTONIC too.
+        ctl.step_bus(port, now, dt);
+        records.push(cycle_record(ctl, port, tick.elapsed));
+        if inject_panic_after.is_some_and(|t| tick.elapsed > t) {
+            panic!("injected panic (HIL_INJECT_RT_PANIC_AFTER)");
+        }
+        end_of_run(ctl, tick.elapsed, o)
+    });
+    let (completed, reason) = match end {
+        LoopEnd::Done(end) => end,
+        LoopEnd::Stopped => (false, "stopped by signal".to_string()),
+    };
+    ControlEnd {
+        setup,
+        stats,
+        completed,
+        reason,
+        records_dropped: records.dropped(),
+    }
+}
+
+/// What the logger needs of one cycle (plain data, no allocation).
+fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> CycleRecord {
+    use Channel::*;
+    let ch = ctl.channels();
+    CycleRecord {
+        t,
+        tel: *ctl.autopilot().telemetry(),
+        pos: Ne::new(ch.get(GnssNorth), ch.get(GnssEast)),
+        altitude: ch.get(BaroAlt),
+        va: ch.get(AirTas),
+        surfaces: [
+            ch.get(FbLeftAileronPos),
+            ch.get(FbRightAileronPos),
+            ch.get(FbElevatorPos),
+            ch.get(FbRudderPos),
+        ],
+        sup: *ctl.supervisor(),
+        plant: *ctl.plant_report(),
+        bus: port.inner().bus_state(),
+    }
+}
+
+/// Whether the run ends after this cycle: (completed, why).
+fn end_of_run(ctl: &ControlPath, elapsed: f64, o: &GatewayOptions) -> ControlFlow<(bool, String)> {
+    let sup = ctl.supervisor();
+    if ctl.autopilot().mission_complete() {
+        ControlFlow::Break((true, "mission complete: landed and stopped".into()))
+    } else if ctl.plant_report().crashed {
+        ControlFlow::Break((false, "the plant reports a crash".into()))
+    } else if !sup.armed && elapsed > o.arm_timeout {
+        ControlFlow::Break((false, not_armed_reason(sup.missing_feedback, o.arm_timeout)))
+    } else if elapsed > o.max_time {
+        ControlFlow::Break((false, format!("gave up after {:.0} s", o.max_time)))
+    } else {
+        ControlFlow::Continue(())
+    }
+}

@@ -1,0 +1,192 @@
+//! The gateway's logger thread: drains the control thread's cycle
+//! records and frames, computes the metrics, publishes zenoh telemetry,
+//! prints progress and streams the flight logs. It runs at normal
+//! priority and may allocate, block and log; the control thread never
+//! waits for it.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use super::gateway::{CycleRecord, GatewayOptions};
+use crate::bus::port::RxFrame;
+use crate::error::GatewayError;
+use crate::out::flight_logs::FlightLogs;
+use crate::sim::lockstep::Sample;
+use crate::sim::metrics::MetricAccumulator;
+use crate::telemetry::publisher::{StatsView, TelemetryPublisher};
+
+/// Records kept for the flight logs: one in this many (250 Hz → 50 Hz).
+const LOG_EVERY: u64 = 5;
+
+/// What the logger drains and writes.
+pub struct LoggerInput<'a> {
+    /// The streaming flight logs.
+    pub logs: FlightLogs,
+    /// Every frame the control thread received or sent.
+    pub frames: rtrb::Consumer<RxFrame>,
+    /// One record per control cycle.
+    pub records: rtrb::Consumer<CycleRecord>,
+    /// The run's options.
+    pub opts: &'a GatewayOptions,
+    /// Set when the control thread has ended: drain, then stop.
+    pub done: &'a AtomicBool,
+}
+
+/// What the logger hands back.
+pub struct LoggerEnd {
+    /// The metrics accumulated from the gateway's measurements.
+    pub metrics: MetricAccumulator,
+    /// Time of the last record (s since the loop started).
+    pub last_t: f64,
+    /// Whether every log was written and flushed.
+    pub result: Result<(), GatewayError>,
+}
+
+/// The logger's state while it drains.
+struct Logger<'a> {
+    opts: &'a GatewayOptions,
+    logs: FlightLogs,
+    telemetry: Option<TelemetryPublisher>,
+    path_mission: Option<controller::Mission>,
+    metrics: MetricAccumulator,
+    last_t: f64,
+    last_print: f64,
+    error: Option<GatewayError>,
+    k: u64,
+}
+
+/// Runs until the control thread is done and both queues are drained.
+pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
+    let opts = input.opts;
+    // Telemetry is published from this (non-real-time) thread; a failure
+    // to open it never stops the flight.
+    let telemetry = opts
+        .telemetry
+        .clone()
+        .and_then(|c| match TelemetryPublisher::open(c) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                eprintln!("warning: telemetry disabled: {e}");
+                None
+            }
+        });
+    let mut l = Logger {
+        opts,
+        logs: input.logs,
+        telemetry,
+        // the mission flown, built once for the path-error metric
+        path_mission: crate::sim::scenario::paper_mission_with_loiter(opts.loiter_seconds).ok(),
+        metrics: MetricAccumulator::new(MetricAccumulator::limits_of(&opts.params)),
+        last_t: 0.0,
+        last_print: 0.0,
+        error: None,
+        k: 0,
+    };
+    let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
+    loop {
+        let finished = input.done.load(Ordering::Acquire);
+        frame_buf.clear();
+        while let Ok(f) = input.frames.pop() {
+            frame_buf.push(f);
+        }
+        l.frames(&frame_buf);
+        while let Ok(r) = input.records.pop() {
+            l.record(&r);
+        }
+        if finished && input.frames.is_empty() && input.records.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let finished = l.logs.finish();
+    LoggerEnd {
+        metrics: l.metrics,
+        last_t: l.last_t,
+        result: l.error.map_or(finished, Err),
+    }
+}
+
+impl Logger<'_> {
+    fn frames(&mut self, frames: &[RxFrame]) {
+        if self.error.is_none()
+            && let Err(e) = self.logs.frames(frames)
+        {
+            self.error = Some(e);
+        }
+    }
+
+    fn record(&mut self, r: &CycleRecord) {
+        let path_error = self
+            .path_mission
+            .as_ref()
+            .map_or(f64::NAN, |m| m.path_error(r.tel.leg as usize, r.pos));
+        self.metrics.add(
+            &r.tel,
+            [r.tel.roll, r.tel.pitch],
+            [r.tel.rates.p, r.tel.rates.q, r.tel.rates.r],
+            path_error,
+            r.sup.faulty,
+        );
+        let sample = Sample {
+            t: r.t,
+            phase: r.tel.phase,
+            leg: r.tel.leg,
+            pos: [r.pos.n, r.pos.e, r.altitude],
+            va: r.va,
+            roll: r.tel.roll,
+            pitch: r.tel.pitch,
+            telemetry: r.tel,
+            surfaces: r.surfaces,
+            true_rates: [f64::NAN; 3],
+            path_error,
+        };
+        if let Some(tp) = self.telemetry.as_mut() {
+            tp.publish(&sample, &stats_view(r));
+        }
+        self.last_t = r.t;
+        if self.k.is_multiple_of(LOG_EVERY)
+            && self.error.is_none()
+            && let Err(e) = self.logs.sample(&sample)
+        {
+            self.error = Some(e);
+        }
+        self.k += 1;
+        if self.opts.progress && r.t - self.last_print >= 1.0 {
+            self.last_print = r.t;
+            eprintln!(
+                "t={:6.1}s {:?} {:?} leg {} alt {:5.1} m bank {:5.1}° armed={} failsafe={:?} faulty={:04b} bus={:?} plant t={:.1}",
+                r.t,
+                r.tel.mode,
+                r.tel.phase,
+                r.tel.leg,
+                r.altitude,
+                r.tel.roll.to_degrees(),
+                r.sup.armed,
+                r.sup.failsafe,
+                r.sup.faulty,
+                r.bus,
+                r.plant.sim_time
+            );
+        }
+    }
+}
+
+/// The status and fault topics of one cycle.
+fn stats_view(r: &CycleRecord) -> StatsView {
+    StatsView {
+        status: serde_json::json!({
+            "armed": r.sup.armed,
+            "failsafe": r.sup.failsafe,
+            "lost_channel": r.sup.lost_channel,
+            "missing_feedback": r.sup.missing_feedback,
+            "bus_state": r.bus,
+            "plant_sim_time": r.plant.sim_time,
+        }),
+        faults: serde_json::json!({
+            "active": r.plant.active_faults,
+            "faulty_surfaces": r.sup.faulty,
+            "crashed": r.plant.crashed,
+        }),
+        ..Default::default()
+    }
+}

@@ -1,0 +1,171 @@
+//! `hil plant`: the simulated aircraft as the bench's CAN nodes, in real
+//! time. The 1 kHz physics runs through the one periodic loop
+//! ([`crate::rt::cycle`]); late wake-ups are caught up by extra physics
+//! steps (at most 50). A standard-input thread queues `fault SPEC`
+//! commands to the loop through a bounded lock-free queue.
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use plant_sim::{Fault, Plant, PlantConfig, WindConfig};
+use serde::Serialize;
+
+use super::open_can;
+use crate::bus::codec::RxStats;
+use crate::error::GatewayError;
+use crate::node::plant_node::PlantNode;
+use crate::rt::cycle::{self, LoopEnd};
+use crate::rt::sched::{RtSetup, setup_current_thread};
+use crate::sim::lockstep::bench_bus;
+
+/// Most physics steps one cycle catches up after a late wake-up.
+const MAX_CATCH_UP: u64 = 50;
+
+/// `hil plant` options.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// CAN interface, e.g. `vcan0`.
+    pub can: String,
+    /// Faults at start or at a time.
+    pub faults: Vec<Fault>,
+    /// Wind and turbulence.
+    pub wind: WindConfig,
+    /// Seed of every random process of the plant.
+    pub seed: u64,
+    /// Stop after this many seconds of wall time.
+    pub duration: f64,
+    /// SCHED_FIFO priority of the physics loop (1..99).
+    pub priority: i32,
+    /// Read `fault SPEC` lines from standard input while running.
+    pub stdin_commands: bool,
+    /// Set to stop the run after the current physics step.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// The end of a plant run.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlantOutcome {
+    /// Why it ended.
+    pub reason: String,
+    /// Sim time reached (s).
+    pub sim_time: f64,
+    /// The aircraft crashed.
+    pub crashed: bool,
+    /// The aircraft landed and stopped.
+    pub landed: bool,
+    /// Physics steps that had to be caught up after late wake-ups.
+    pub caught_up: u64,
+    /// Receive counters of the command frames.
+    pub rx: RxStats,
+    /// Real-time set-up obtained.
+    pub rt: RtSetup,
+}
+
+/// Runs `hil plant` until the aircraft has landed and stopped, crashed,
+/// `o.stop` is set or `o.duration` has passed.
+pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
+    let (db, map) = bench_bus()?;
+    let mut cfg = PlantConfig::aerosonde(o.seed);
+    cfg.wind = o.wind;
+    cfg.faults = o.faults.clone();
+    let plant = Plant::new(cfg)?;
+    let mut port = open_can(&o.can, &db, "GATEWAY", true)?;
+    let mut node = PlantNode::new(plant, db, &map);
+    let (fault_sink, mut fault_queue) = crate::rt::record_queue::record_queue::<Fault>(16);
+    if o.stdin_commands {
+        std::thread::spawn(move || read_fault_commands(fault_sink));
+    }
+    let rt = setup_current_thread(o.priority, None);
+    for w in &rt.warnings {
+        eprintln!("plant: warning: {w}");
+    }
+    let mut caught_up = 0u64;
+    let mut stopped_since: Option<f64> = None;
+    let (_, end) = cycle::run(node.plant().dt(), &o.stop, |tick| {
+        while let Ok(f) = fault_queue.pop() {
+            if let Err(e) = node.plant_mut().inject(f) {
+                eprintln!("plant: {e}");
+            }
+        }
+        let n = 1 + tick.missed.min(MAX_CATCH_UP);
+        caught_up += n - 1;
+        for _ in 0..n {
+            node.tick(&mut port);
+        }
+        end_of_run(&node, tick.elapsed, &mut stopped_since, o.duration)
+    });
+    let reason = match end {
+        LoopEnd::Done(r) => r,
+        LoopEnd::Stopped => "stopped by signal".to_string(),
+    };
+    let st = *node.plant().status();
+    Ok(PlantOutcome {
+        reason,
+        sim_time: node.plant().time(),
+        crashed: st.crash.is_some(),
+        landed: st.on_ground && st.crash.is_none() && st.has_flown,
+        caught_up,
+        rx: *node.rx_stats(),
+        rt,
+    })
+}
+
+/// Whether the plant run ends after this step, and why. A crash is kept
+/// on the bus for half a second so the gateway sees it; a landing ends
+/// the run after two seconds standing still.
+fn end_of_run(
+    node: &PlantNode,
+    now: f64,
+    stopped_since: &mut Option<f64>,
+    duration: f64,
+) -> ControlFlow<String> {
+    let st = node.plant().status();
+    if st.crash.is_some() {
+        let since = *stopped_since.get_or_insert(now);
+        if now - since > 0.5 {
+            return ControlFlow::Break(format!("crashed: {:?}", st.crash));
+        }
+        return ControlFlow::Continue(());
+    }
+    let v = node.plant().truth().vel;
+    let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    if st.on_ground && st.has_flown && node.plant().time() > 5.0 && speed < 0.5 {
+        let since = *stopped_since.get_or_insert(now);
+        if now - since > 2.0 {
+            return ControlFlow::Break("landed and stopped".to_string());
+        }
+    }
+    if now > duration {
+        return ControlFlow::Break(format!("duration of {duration:.0} s reached"));
+    }
+    ControlFlow::Continue(())
+}
+
+/// Reads `fault SPEC` lines from standard input and queues the faults
+/// for the physics loop; anything else is answered with the grammar.
+fn read_fault_commands(mut sink: crate::rt::record_queue::RecordSink<Fault>) {
+    let mut line = String::new();
+    while std::io::stdin()
+        .read_line(&mut line)
+        .map(|n| n > 0)
+        .unwrap_or(false)
+    {
+        let l = line.trim();
+        if let Some(spec) = l.strip_prefix("fault ") {
+            match spec.parse::<Fault>() {
+                Ok(f) => {
+                    let before = sink.dropped();
+                    sink.push(f);
+                    if sink.dropped() == before {
+                        eprintln!("plant: fault {f} queued");
+                    }
+                }
+                Err(e) => eprintln!("plant: {e}"),
+            }
+        } else if !l.is_empty() {
+            eprintln!("plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T])");
+        }
+        line.clear();
+    }
+}

@@ -1,0 +1,442 @@
+//! The lockstep runner: controller and plant in one process on a simulated
+//! clock, as fast as the CPU allows. The plant steps at its physics rate;
+//! every `physics_hz / control_hz` steps the control path runs once. By
+//! default every value crosses an in-memory CAN bus as frames coded with
+//! the bench DBC (the plant node sends sensor and feedback frames at their
+//! cycle times; the control path sends command frames each cycle).
+
+use controller::{ActuatorCommands, Autopilot, AutopilotParams, FlightPhase, Telemetry};
+use plant_sim::{Plant, SurfaceCommands};
+
+use crate::bus::codec::RxStats;
+use crate::bus::mem_bus::{End, MemBus};
+use crate::bus::port::TransportStats;
+use crate::node::control_path::ControlPath;
+use crate::node::plant_node::PlantNode;
+use serde::{Deserialize, Serialize};
+
+use crate::error::GatewayError;
+use crate::sim::metrics::{MetricAccumulator, RunMetrics};
+use crate::sim::scenario::{RunSpec, paper_mission};
+
+/// Control rate (Hz): PX4's 250 Hz lockstep.
+pub const CONTROL_HZ: f64 = 250.0;
+
+/// How long (s of controller time) the lockstep runner waits for the plant
+/// to be armed (every servo's feedback live) before it gives up.
+pub const ARM_TIMEOUT: f64 = 10.0;
+
+/// One row of the recorded time series.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    /// Sim time (s).
+    pub t: f64,
+    /// Phase of flight.
+    pub phase: FlightPhase,
+    /// Mission leg.
+    pub leg: u8,
+    /// True position north, east (m) and altitude (m).
+    pub pos: [f64; 3],
+    /// True airspeed (m/s).
+    pub va: f64,
+    /// True bank, elevation (rad).
+    pub roll: f64,
+    /// True elevation (rad).
+    pub pitch: f64,
+    /// The autopilot's snapshot.
+    pub telemetry: Telemetry,
+    /// Measured surface positions (rad): left, right aileron, elevator, rudder.
+    pub surfaces: [f64; 4],
+    /// True body rates p, q, r (rad/s); NaN where no truth exists (the
+    /// real-time gateway).
+    pub true_rates: [f64; 3],
+    /// Distance to the desired path (m).
+    pub path_error: f64,
+}
+
+impl Sample {
+    /// The sample of one control step: the true state, the autopilot's
+    /// snapshot and the distance to the path.
+    pub fn of(truth: &plant_sim::Truth, telemetry: Telemetry, path_error: f64) -> Self {
+        Self {
+            t: truth.time,
+            phase: telemetry.phase,
+            leg: telemetry.leg,
+            pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
+            va: truth.va,
+            roll: truth.euler[0],
+            pitch: truth.euler[1],
+            telemetry,
+            surfaces: [
+                truth.surfaces.left_aileron,
+                truth.surfaces.right_aileron,
+                truth.surfaces.elevator,
+                truth.surfaces.rudder,
+            ],
+            true_rates: truth.rates,
+            path_error,
+        }
+    }
+}
+
+/// The outcome of one flight.
+#[derive(Debug, Clone)]
+pub struct FlightResult {
+    /// What was flown.
+    pub spec: RunSpec,
+    /// Metrics (not yet normalised).
+    pub metrics: RunMetrics,
+    /// Time series at `record_hz`.
+    pub samples: Vec<Sample>,
+    /// Simulated seconds flown.
+    pub sim_time: f64,
+    /// Bus counters.
+    pub bus: BusReport,
+    /// Every frame on the bus, if captured.
+    pub frames: Vec<crate::bus::port::RxFrame>,
+}
+
+/// Maps the autopilot's outputs to the plant's inputs (same units).
+pub fn to_plant(a: &ActuatorCommands) -> SurfaceCommands {
+    SurfaceCommands {
+        left_aileron: a.left_aileron,
+        right_aileron: a.right_aileron,
+        elevator: a.elevator,
+        rudder: a.rudder,
+        throttle: a.throttle,
+    }
+}
+
+/// How the controller and the plant exchange values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exchange {
+    /// CAN frames on an in-memory bus, coded with the bench DBC and bus map
+    /// (the quantisation and rates of the real bench).
+    #[default]
+    Frames,
+    /// Direct function calls (no quantisation; every sensor sample).
+    Direct,
+}
+
+/// What a flight hands out while it flies: every control step's sample,
+/// and (with [`RunnerOptions::stream_frames`]) the bus frames as they pass.
+/// A closure `|s: &Sample| …` is a sink that takes the samples only.
+pub trait FlightSink {
+    /// One control step.
+    fn sample(&mut self, s: &Sample);
+    /// Frames that crossed the bus since the last call.
+    fn frames(&mut self, _frames: &[crate::bus::port::RxFrame]) {}
+}
+
+impl<F: FnMut(&Sample)> FlightSink for F {
+    fn sample(&mut self, s: &Sample) {
+        self(s)
+    }
+}
+
+/// Options of the runner.
+#[derive(Debug, Clone, Copy)]
+pub struct RunnerOptions<'a> {
+    /// Time-series recording rate (Hz); 0 records nothing.
+    pub record_hz: f64,
+    /// Frames or direct calls.
+    pub exchange: Exchange,
+    /// Keep every bus frame (for a candump log).
+    pub capture_frames: bool,
+    /// Pace the simulation at wall-clock speed (for live dashboards).
+    pub realtime: bool,
+    /// Hand the bus frames to the sink as they pass instead of keeping
+    /// them for [`FlightResult::frames`] (implies capturing them).
+    pub stream_frames: bool,
+    /// Ends the flight early (not completed) when set, e.g. by a signal
+    /// handler of the binary.
+    pub stop: Option<&'a std::sync::atomic::AtomicBool>,
+}
+
+impl Default for RunnerOptions<'_> {
+    fn default() -> Self {
+        Self {
+            record_hz: 50.0,
+            exchange: Exchange::Frames,
+            capture_frames: false,
+            realtime: false,
+            stream_frames: false,
+            stop: None,
+        }
+    }
+}
+
+/// The bench database and bus map (embedded copies of `dbc/hil.dbc` and
+/// `dbc/busmap.toml`).
+pub fn bench_bus() -> Result<(dbc::Database, dbc::BusMap), GatewayError> {
+    let db = dbc::bench_database()?;
+    let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "dbc/busmap.toml", &db)?;
+    Ok((db, map))
+}
+
+/// Flies `spec` with the autopilot parameters `base` in lockstep.
+pub fn fly(
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions<'_>,
+) -> Result<FlightResult, GatewayError> {
+    fly_with(spec, base, opts, |_: &Sample| {})
+}
+
+/// Normalises `metrics` of a flight of `spec` by its reference flight
+/// ([`RunSpec::reference`]: the healthy nominal with the same seed and
+/// wind), flown here without recording unless `spec` is its own
+/// reference.
+pub fn normalise_by_reference(
+    metrics: &mut RunMetrics,
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    exchange: Exchange,
+) -> Result<(), GatewayError> {
+    let reference = if spec.is_reference() {
+        metrics.clone()
+    } else {
+        let opts = RunnerOptions {
+            record_hz: 0.0,
+            exchange,
+            ..RunnerOptions::default()
+        };
+        fly(&spec.reference(), base, opts)?.metrics
+    };
+    metrics.normalise(&reference);
+    Ok(())
+}
+
+/// As [`fly`], handing every control step's sample (and, if asked, the
+/// bus frames) to `sink`.
+pub fn fly_with(
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions<'_>,
+    mut sink: impl FlightSink,
+) -> Result<FlightResult, GatewayError> {
+    let mut run = Lockstep::new(spec, base, opts)?;
+    let mut k: u64 = 0;
+    let ended = loop {
+        run.control_step();
+        let sample = run.sample();
+        run.metrics.add(
+            &sample.telemetry,
+            [sample.roll, sample.pitch],
+            sample.true_rates,
+            sample.path_error,
+            run.ctl.supervisor().faulty,
+        );
+        sink.sample(&sample);
+        if opts.stream_frames {
+            sink.frames(run.bus.captured());
+            run.bus.clear_captured();
+        }
+        if opts.realtime {
+            run.pace(sample.t);
+        }
+        if k.is_multiple_of(run.record_every) {
+            run.samples.push(sample);
+        }
+        k += 1;
+        if let Some(why) = run.why_ended(k as f64 * run.dt_control) {
+            break why;
+        }
+        run.physics();
+    };
+    Ok(run.finish(ended))
+}
+
+/// One lockstep flight in progress: the two nodes, the bus between them
+/// and what is recorded.
+struct Lockstep<'a> {
+    spec: &'a RunSpec,
+    opts: RunnerOptions<'a>,
+    ctl: ControlPath,
+    node: PlantNode,
+    bus: MemBus,
+    /// Physics steps per control step.
+    ticks_per_control: u64,
+    /// Control period (s).
+    dt_control: f64,
+    /// Record one sample every this many control steps.
+    record_every: u64,
+    metrics: MetricAccumulator,
+    samples: Vec<Sample>,
+    /// Sensor-freshness bits gathered since the last direct exchange.
+    fresh: u8,
+    wall0: std::time::Instant,
+}
+
+impl<'a> Lockstep<'a> {
+    fn new(
+        spec: &'a RunSpec,
+        base: &AutopilotParams,
+        opts: RunnerOptions<'a>,
+    ) -> Result<Self, GatewayError> {
+        let params = spec.autopilot_params(base);
+        let ap = Autopilot::new(params, paper_mission()?)?;
+        let cfg = spec.plant_config();
+        let gnss_delay = cfg.sensors.gnss_delay;
+        let plant = Plant::new(cfg)?;
+        let (db, map) = bench_bus()?;
+        let ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map);
+        let node = PlantNode::new(plant, db, &map);
+        let mut bus = MemBus::new(256);
+        bus.capture(opts.capture_frames || opts.stream_frames);
+        let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
+            .round()
+            .max(1.0) as u64;
+        let recording = opts.record_hz > 0.0;
+        Ok(Self {
+            dt_control: ticks_per_control as f64 * node.plant().dt(),
+            ticks_per_control,
+            record_every: if recording {
+                ((CONTROL_HZ / opts.record_hz).round() as u64).max(1)
+            } else {
+                u64::MAX
+            },
+            metrics: MetricAccumulator::new(MetricAccumulator::limits_of(&params)),
+            samples: Vec::with_capacity(if recording {
+                (spec.max_time * opts.record_hz) as usize + 1
+            } else {
+                0
+            }),
+            fresh: node.plant().sensors().fresh,
+            wall0: std::time::Instant::now(),
+            spec,
+            opts,
+            ctl,
+            node,
+            bus,
+        })
+    }
+
+    /// One step of the control path, through the bus or by direct calls.
+    fn control_step(&mut self) {
+        let now = self.node.plant().time();
+        match self.opts.exchange {
+            Exchange::Frames => {
+                self.ctl
+                    .step_bus(&mut self.bus.port(End::A), now, self.dt_control);
+            }
+            Exchange::Direct => {
+                let mut sensors = *self.node.plant().sensors();
+                sensors.fresh = self.fresh;
+                self.fresh = 0;
+                let act = self.ctl.step_with_sensors(&sensors, self.dt_control);
+                self.node.plant_mut().set_commands(&to_plant(&act));
+            }
+        }
+    }
+
+    /// This step's sample: the true state and the autopilot's snapshot.
+    fn sample(&self) -> Sample {
+        let ap = self.ctl.autopilot();
+        let tel = *ap.telemetry();
+        let truth = self.node.plant().truth();
+        let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
+        let path_error = ap.mission().path_error(tel.leg as usize, pos);
+        Sample::of(truth, tel, path_error)
+    }
+
+    /// Sleeps until the wall clock catches up with sim time `t`.
+    fn pace(&self, t: f64) {
+        let ahead = t - self.wall0.elapsed().as_secs_f64();
+        if ahead > 0.0 {
+            std::thread::sleep(std::time::Duration::from_secs_f64(ahead));
+        }
+    }
+
+    /// Why the flight ends after this step, if it does. Every run is
+    /// bounded: by the mission, a crash, the plant's clock, and (through
+    /// frames) an arming timeout on the controller's clock, since an
+    /// unarmed plant never advances its own.
+    fn why_ended(&self, controller_time: f64) -> Option<String> {
+        let plant = self.node.plant();
+        let max_time = self.spec.max_time;
+        if self.ctl.autopilot().mission_complete() {
+            Some("mission completed".into())
+        } else if self
+            .opts
+            .stop
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            Some("interrupted by a signal".into())
+        } else if let Some(c) = plant.status().crash {
+            Some(format!("crashed: it {c}"))
+        } else if plant.time() >= max_time {
+            Some(format!(
+                "time limit: {max_time:.0} s of flight without completing the mission"
+            ))
+        } else if self.opts.exchange == Exchange::Frames
+            && !self.node.armed()
+            && controller_time >= ARM_TIMEOUT
+        {
+            Some(crate::node::supervisor::not_armed_reason(
+                self.ctl.supervisor().missing_feedback,
+                ARM_TIMEOUT,
+            ))
+        } else if controller_time >= max_time + ARM_TIMEOUT {
+            Some(format!(
+                "time limit: {:.0} s of controller time",
+                max_time + ARM_TIMEOUT
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// Plant physics until the next control step.
+    fn physics(&mut self) {
+        for _ in 0..self.ticks_per_control {
+            match self.opts.exchange {
+                Exchange::Frames => self.node.tick(&mut self.bus.port(End::B)),
+                Exchange::Direct => {
+                    self.node.plant_mut().step();
+                    self.fresh |= self.node.plant().sensors().fresh;
+                }
+            }
+        }
+    }
+
+    /// The flight's result, its metrics finished.
+    fn finish(self, ended: String) -> FlightResult {
+        let status = *self.node.plant().status();
+        let complete = self.ctl.autopilot().mission_complete();
+        let mut metrics = self.metrics.finish(
+            self.spec,
+            complete && status.crash.is_none(),
+            status.crash,
+            self.node.plant().time(),
+        );
+        metrics.why_ended = ended;
+        FlightResult {
+            spec: self.spec.clone(),
+            metrics,
+            samples: self.samples,
+            sim_time: self.node.plant().time(),
+            bus: BusReport {
+                gateway_rx: *self.ctl.rx_stats(),
+                plant_rx: *self.node.rx_stats(),
+                gateway_tx: self.bus.stats(End::A),
+                plant_tx: self.bus.stats(End::B),
+            },
+            frames: self.bus.captured().to_vec(),
+        }
+    }
+}
+
+/// Bus counters of a flight (all zero for the direct exchange).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct BusReport {
+    /// What the gateway received.
+    pub gateway_rx: RxStats,
+    /// What the plant received.
+    pub plant_rx: RxStats,
+    /// Gateway port counters.
+    pub gateway_tx: TransportStats,
+    /// Plant port counters.
+    pub plant_tx: TransportStats,
+}

@@ -1,5 +1,6 @@
 //! One full autopilot step (mission, L1, TECS, attitude, rate loops,
 //! allocation) with every RCAC law active.
+#![allow(clippy::expect_used)] // a benchmark whose set-up fails has nothing to measure
 
 use controller::{Autopilot, AutopilotParams, BodyRates, Leg, Measurements, Mission, Ne};
 use criterion::{Criterion, criterion_group, criterion_main};

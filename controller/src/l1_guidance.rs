@@ -19,7 +19,7 @@ pub struct Ne {
     pub e: f64,
 }
 
-impl std::ops::Sub for Ne {
+impl Sub for Ne {
     type Output = Ne;
     /// Component-wise difference.
     fn sub(self, o: Ne) -> Ne {

@@ -22,16 +22,21 @@ fn count() {
     }
 }
 
+// SAFETY: every method forwards to the system allocator with the caller's
+// arguments unchanged; counting touches only a thread-local and an atomic.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         count();
+        // SAFETY: forwarded as received; the caller upholds GlobalAlloc's contract.
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarded as received; the caller upholds GlobalAlloc's contract.
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
         count();
+        // SAFETY: forwarded as received; the caller upholds GlobalAlloc's contract.
         unsafe { System.realloc(p, l, n) }
     }
 }

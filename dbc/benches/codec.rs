@@ -1,5 +1,6 @@
 //! Decode + encode of one frame of the bench database (IMU_RATES: five
 //! signals, E2E counter and CRC, Intel layout).
+#![allow(clippy::expect_used)] // a benchmark whose set-up fails has nothing to measure
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use dbc::{Crc8Variant, bench_database};

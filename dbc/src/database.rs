@@ -243,263 +243,27 @@ impl Database {
 
     /// Compiles DBC text; `file` names it in errors.
     pub fn from_str_named(text: &str, file: &str) -> Result<Self, DbcError> {
-        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| match e {
-            can_dbc::DbcError::Pest(pe) => {
-                let (line, column) = match pe.line_col {
-                    pest::error::LineColLocation::Pos(p) => p,
-                    pest::error::LineColLocation::Span(p, _) => p,
-                };
-                let msg = pe.variant.message().to_string();
-                DbcError::Syntax {
-                    file: file.into(),
-                    line,
-                    column,
-                    message: msg,
-                }
-            }
-            other => {
-                let (line, column) = (0, 0);
-                DbcError::Syntax {
-                    file: file.into(),
-                    line,
-                    column,
-                    message: other.to_string(),
-                }
-            }
-        })?;
+        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| syntax_error(e, file))?;
         let mut messages = Vec::with_capacity(dbc.messages.len());
         let mut by_id = HashMap::new();
         for m in &dbc.messages {
-            let (id, extended) = match m.id {
-                can_dbc::MessageId::Standard(i) => (u32::from(i), false),
-                can_dbc::MessageId::Extended(i) => (i, true),
-            };
-            let dlc = m.size as usize;
-            if dlc > 8 {
-                return Err(DbcError::Invalid {
-                    file: file.into(),
-                    message: format!(
-                        "message {} has DLC {dlc}: only classic CAN (≤ 8 bytes) is supported",
-                        m.name
-                    ),
-                });
-            }
-            if !extended && id > 0x7FF {
-                return Err(DbcError::Invalid {
-                    file: file.into(),
-                    message: format!("message {}: standard ID 0x{id:X} > 0x7FF", m.name),
-                });
-            }
-            let mut signals = Vec::with_capacity(m.signals.len());
-            let mut mux_switch = None;
-            for s in &m.signals {
-                let bad = |reason: String| DbcError::Layout {
-                    message: m.name.clone(),
-                    signal: s.name.clone(),
-                    reason,
-                };
-                let order = match s.byte_order {
-                    can_dbc::ByteOrder::LittleEndian => ByteOrder::LittleEndian,
-                    can_dbc::ByteOrder::BigEndian => ByteOrder::BigEndian,
-                };
-                let start = u16::try_from(s.start_bit)
-                    .map_err(|_| bad(format!("start bit {} out of range", s.start_bit)))?;
-                let size = u16::try_from(s.size)
-                    .map_err(|_| bad(format!("size {} out of range", s.size)))?;
-                let (shift, mask) = layout(start, size, order)
-                    .ok_or_else(|| bad(format!("bits {start}|{size} do not fit in a CAN frame")))?;
-                let mut kind = match s.value_type {
-                    can_dbc::ValueType::Signed => ValueKind::Signed,
-                    can_dbc::ValueType::Unsigned => ValueKind::Unsigned,
-                };
-                if let Some(t) = dbc.extended_value_type_for_signal(m.id, &s.name) {
-                    kind = match t {
-                        can_dbc::SignalExtendedValueType::IEEEfloat32Bit => ValueKind::Float32,
-                        can_dbc::SignalExtendedValueType::IEEEdouble64bit => ValueKind::Float64,
-                        can_dbc::SignalExtendedValueType::SignedOrUnsignedInteger => kind,
-                    };
-                }
-                match kind {
-                    ValueKind::Float32 if size != 32 => {
-                        return Err(bad(format!(
-                            "a 32-bit float signal must be 32 bits wide, is {size}"
-                        )));
-                    }
-                    ValueKind::Float64 if size != 64 => {
-                        return Err(bad(format!(
-                            "a 64-bit float signal must be 64 bits wide, is {size}"
-                        )));
-                    }
-                    _ => {}
-                }
-                if !(s.factor.is_finite() && s.factor != 0.0 && s.offset.is_finite()) {
-                    return Err(bad(format!(
-                        "factor {} / offset {} must be finite and the factor non-zero",
-                        s.factor, s.offset
-                    )));
-                }
-                let (lo, hi) = (numeric(&s.min), numeric(&s.max));
-                let (min, max) = if lo == 0.0 && hi == 0.0 {
-                    (None, None)
-                } else {
-                    (Some(lo), Some(hi))
-                };
-                let mux = match s.multiplexer_indicator {
-                    can_dbc::MultiplexIndicator::Plain => Mux::Plain,
-                    can_dbc::MultiplexIndicator::Multiplexor => Mux::Switch,
-                    can_dbc::MultiplexIndicator::MultiplexedSignal(v) => Mux::When(v),
-                    can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(_) => {
-                        return Err(bad("extended (nested) multiplexing is not supported".into()));
-                    }
-                };
-                if mux == Mux::Switch {
-                    if mux_switch.is_some() {
-                        return Err(bad("a second multiplexor switch in one message".into()));
-                    }
-                    mux_switch = Some(signals.len());
-                }
-                let values = dbc
-                    .value_descriptions_for_signal(m.id, &s.name)
-                    .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
-                    .unwrap_or_default();
-                let sig = Signal {
-                    name: s.name.clone(),
-                    start,
-                    size,
-                    byte_order: order,
-                    kind,
-                    factor: s.factor,
-                    offset: s.offset,
-                    min,
-                    max,
-                    unit: s.unit.clone(),
-                    mux,
-                    values,
-                    comment: dbc
-                        .signal_comment(m.id, &s.name)
-                        .unwrap_or_default()
-                        .to_string(),
-                    shift,
-                    mask,
-                    inv_factor: 1.0 / s.factor,
-                    lo: match (min, max) {
-                        (Some(a), Some(b)) if a < b => a,
-                        _ => f64::NEG_INFINITY,
-                    },
-                    hi: match (min, max) {
-                        (Some(a), Some(b)) if a < b => b,
-                        _ => f64::INFINITY,
-                    },
-                };
-                let dlc_mask = if dlc == 8 {
-                    u64::MAX
-                } else {
-                    (1u64 << (8 * dlc)) - 1
-                };
-                if sig.occupancy() & !dlc_mask != 0 {
-                    return Err(bad(format!(
-                        "bits {start}|{size} reach beyond the DLC of {dlc} bytes"
-                    )));
-                }
-                for other in &signals {
-                    let o: &Signal = other;
-                    let exclusive =
-                        matches!((o.mux, sig.mux), (Mux::When(a), Mux::When(b)) if a != b);
-                    if !exclusive && o.occupancy() & sig.occupancy() != 0 {
-                        return Err(bad(format!("overlaps signal {}", o.name)));
-                    }
-                }
-                signals.push(sig);
-            }
-            if mux_switch.is_none() && signals.iter().any(|s| matches!(s.mux, Mux::When(_))) {
-                return Err(DbcError::Invalid {
-                    file: file.into(),
-                    message: format!("message {} has multiplexed signals but no switch", m.name),
-                });
-            }
-            let cycle_ms = dbc
-                .message_attribute(m.id, "GenMsgCycleTime")
-                .and_then(attr_number)
-                .filter(|c| *c > 0.0);
-            let e2e = match dbc
-                .message_attribute(m.id, "E2E_DataID")
-                .and_then(attr_number)
+            let msg = compile_message(&dbc, m, file)?;
+            if by_id
+                .insert((msg.id, msg.extended), messages.len())
+                .is_some()
             {
-                Some(did) => {
-                    let crc = signals.iter().position(|s| s.name.ends_with("_CRC"));
-                    let cnt = signals.iter().position(|s| s.name.ends_with("_Counter"));
-                    match (crc, cnt) {
-                        (Some(c), Some(k)) => {
-                            let cs = &signals[c];
-                            if cs.size != 8
-                                || cs.byte_order != ByteOrder::LittleEndian
-                                || cs.start % 8 != 0
-                            {
-                                return Err(DbcError::Layout {
-                                    message: m.name.clone(),
-                                    signal: cs.name.clone(),
-                                    reason: "an E2E CRC must be one whole byte".into(),
-                                });
-                            }
-                            if signals[k].size != 4 {
-                                return Err(DbcError::Layout {
-                                    message: m.name.clone(),
-                                    signal: signals[k].name.clone(),
-                                    reason: "an E2E counter must be 4 bits".into(),
-                                });
-                            }
-                            if !(0.0..=65535.0).contains(&did) {
-                                return Err(DbcError::Invalid {
-                                    file: file.into(),
-                                    message: format!(
-                                        "message {}: E2E_DataID {did} is not 16-bit",
-                                        m.name
-                                    ),
-                                });
-                            }
-                            Some(E2eLayout {
-                                data_id: did as u16,
-                                crc_byte: usize::from(cs.start / 8),
-                                counter_signal: k,
-                                crc_signal: c,
-                            })
-                        }
-                        _ => {
-                            return Err(DbcError::Invalid {
-                                file: file.into(),
-                                message: format!(
-                                    "message {} has E2E_DataID but no *_CRC and *_Counter signals",
-                                    m.name
-                                ),
-                            });
-                        }
-                    }
-                }
-                None => None,
-            };
-            if by_id.insert((id, extended), messages.len()).is_some() {
                 let at = find_line(text, &format!("BO_ {} ", m.id.raw()));
                 return Err(DbcError::Invalid {
                     file: file.into(),
                     message: format!(
-                        "duplicate message ID 0x{id:X} ({}){}",
+                        "duplicate message ID 0x{:X} ({}){}",
+                        msg.id,
                         m.name,
                         at.map(|(l, _)| format!(" at line {l}")).unwrap_or_default()
                     ),
                 });
             }
-            messages.push(Message {
-                name: m.name.clone(),
-                id,
-                extended,
-                dlc,
-                transmitter: m.transmitter.clone(),
-                cycle_ms,
-                comment: dbc.message_comment(m.id).unwrap_or_default().to_string(),
-                signals,
-                e2e,
-                mux_switch,
-            });
+            messages.push(msg);
         }
         let comment = dbc
             .comments
@@ -547,6 +311,282 @@ impl Database {
         m.decode(f.payload(), &mut v)?;
         Ok((m, v))
     }
+}
+
+/// The parser's error as a [`DbcError::Syntax`] with line and column.
+fn syntax_error(e: can_dbc::DbcError, file: &str) -> DbcError {
+    let (line, column, message) = match e {
+        can_dbc::DbcError::Pest(pe) => {
+            let (line, column) = match pe.line_col {
+                pest::error::LineColLocation::Pos(p) => p,
+                pest::error::LineColLocation::Span(p, _) => p,
+            };
+            (line, column, pe.variant.message().to_string())
+        }
+        other => (0, 0, other.to_string()),
+    };
+    DbcError::Syntax {
+        file: file.into(),
+        line,
+        column,
+        message,
+    }
+}
+
+/// Compiles one message: its ID and DLC checked, its signals laid out
+/// and checked against each other, its cycle time and E2E layout read.
+fn compile_message(
+    dbc: &can_dbc::Dbc,
+    m: &can_dbc::Message,
+    file: &str,
+) -> Result<Message, DbcError> {
+    let (id, extended) = match m.id {
+        can_dbc::MessageId::Standard(i) => (u32::from(i), false),
+        can_dbc::MessageId::Extended(i) => (i, true),
+    };
+    let dlc = m.size as usize;
+    if dlc > 8 {
+        return Err(DbcError::Invalid {
+            file: file.into(),
+            message: format!(
+                "message {} has DLC {dlc}: only classic CAN (≤ 8 bytes) is supported",
+                m.name
+            ),
+        });
+    }
+    if !extended && id > 0x7FF {
+        return Err(DbcError::Invalid {
+            file: file.into(),
+            message: format!("message {}: standard ID 0x{id:X} > 0x7FF", m.name),
+        });
+    }
+    let mut signals: Vec<Signal> = Vec::with_capacity(m.signals.len());
+    let mut mux_switch = None;
+    for s in &m.signals {
+        let sig = compile_signal(dbc, m, s, dlc, &signals, mux_switch.is_some())?;
+        if sig.mux == Mux::Switch {
+            mux_switch = Some(signals.len());
+        }
+        signals.push(sig);
+    }
+    if mux_switch.is_none() && signals.iter().any(|s| matches!(s.mux, Mux::When(_))) {
+        return Err(DbcError::Invalid {
+            file: file.into(),
+            message: format!("message {} has multiplexed signals but no switch", m.name),
+        });
+    }
+    let cycle_ms = dbc
+        .message_attribute(m.id, "GenMsgCycleTime")
+        .and_then(attr_number)
+        .filter(|c| *c > 0.0);
+    let e2e = e2e_layout(dbc, m, &signals, file)?;
+    Ok(Message {
+        name: m.name.clone(),
+        id,
+        extended,
+        dlc,
+        transmitter: m.transmitter.clone(),
+        cycle_ms,
+        comment: dbc.message_comment(m.id).unwrap_or_default().to_string(),
+        signals,
+        e2e,
+        mux_switch,
+    })
+}
+
+/// Compiles one signal of message `m` (DLC `dlc`): bit layout, value
+/// kind, scaling, range, multiplexing, value table and comment, checked
+/// to fit the DLC and not to overlap the signals before it.
+fn compile_signal(
+    dbc: &can_dbc::Dbc,
+    m: &can_dbc::Message,
+    s: &can_dbc::Signal,
+    dlc: usize,
+    signals: &[Signal],
+    has_switch: bool,
+) -> Result<Signal, DbcError> {
+    let bad = |reason: String| DbcError::Layout {
+        message: m.name.clone(),
+        signal: s.name.clone(),
+        reason,
+    };
+    let order = match s.byte_order {
+        can_dbc::ByteOrder::LittleEndian => ByteOrder::LittleEndian,
+        can_dbc::ByteOrder::BigEndian => ByteOrder::BigEndian,
+    };
+    let start = u16::try_from(s.start_bit)
+        .map_err(|_| bad(format!("start bit {} out of range", s.start_bit)))?;
+    let size = u16::try_from(s.size).map_err(|_| bad(format!("size {} out of range", s.size)))?;
+    let (shift, mask) = layout(start, size, order)
+        .ok_or_else(|| bad(format!("bits {start}|{size} do not fit in a CAN frame")))?;
+    let kind = value_kind(dbc, m, s).map_err(|w| {
+        bad(format!(
+            "a {w}-bit float signal must be {w} bits wide, is {size}"
+        ))
+    })?;
+    if !(s.factor.is_finite() && s.factor != 0.0 && s.offset.is_finite()) {
+        return Err(bad(format!(
+            "factor {} / offset {} must be finite and the factor non-zero",
+            s.factor, s.offset
+        )));
+    }
+    let (lo, hi) = (numeric(&s.min), numeric(&s.max));
+    let (min, max) = if lo == 0.0 && hi == 0.0 {
+        (None, None)
+    } else {
+        (Some(lo), Some(hi))
+    };
+    let mux = match s.multiplexer_indicator {
+        can_dbc::MultiplexIndicator::Plain => Mux::Plain,
+        can_dbc::MultiplexIndicator::Multiplexor => Mux::Switch,
+        can_dbc::MultiplexIndicator::MultiplexedSignal(v) => Mux::When(v),
+        can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(_) => {
+            return Err(bad("extended (nested) multiplexing is not supported".into()));
+        }
+    };
+    if mux == Mux::Switch && has_switch {
+        return Err(bad("a second multiplexor switch in one message".into()));
+    }
+    let values = dbc
+        .value_descriptions_for_signal(m.id, &s.name)
+        .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
+        .unwrap_or_default();
+    let sig = Signal {
+        name: s.name.clone(),
+        start,
+        size,
+        byte_order: order,
+        kind,
+        factor: s.factor,
+        offset: s.offset,
+        min,
+        max,
+        unit: s.unit.clone(),
+        mux,
+        values,
+        comment: dbc
+            .signal_comment(m.id, &s.name)
+            .unwrap_or_default()
+            .to_string(),
+        shift,
+        mask,
+        inv_factor: 1.0 / s.factor,
+        lo: match (min, max) {
+            (Some(a), Some(b)) if a < b => a,
+            _ => f64::NEG_INFINITY,
+        },
+        hi: match (min, max) {
+            (Some(a), Some(b)) if a < b => b,
+            _ => f64::INFINITY,
+        },
+    };
+    let dlc_mask = if dlc == 8 {
+        u64::MAX
+    } else {
+        (1u64 << (8 * dlc)) - 1
+    };
+    if sig.occupancy() & !dlc_mask != 0 {
+        return Err(bad(format!(
+            "bits {start}|{size} reach beyond the DLC of {dlc} bytes"
+        )));
+    }
+    for o in signals {
+        let exclusive = matches!((o.mux, sig.mux), (Mux::When(a), Mux::When(b)) if a != b);
+        if !exclusive && o.occupancy() & sig.occupancy() != 0 {
+            return Err(bad(format!("overlaps signal {}", o.name)));
+        }
+    }
+    Ok(sig)
+}
+
+/// The value kind of signal `s`: signed or unsigned, or a float by the
+/// `SIG_VALTYPE_` extension. A float whose width is not its type's is an
+/// error carrying the width it should have (32 or 64).
+fn value_kind(
+    dbc: &can_dbc::Dbc,
+    m: &can_dbc::Message,
+    s: &can_dbc::Signal,
+) -> Result<ValueKind, u16> {
+    let mut kind = match s.value_type {
+        can_dbc::ValueType::Signed => ValueKind::Signed,
+        can_dbc::ValueType::Unsigned => ValueKind::Unsigned,
+    };
+    if let Some(t) = dbc.extended_value_type_for_signal(m.id, &s.name) {
+        kind = match t {
+            can_dbc::SignalExtendedValueType::IEEEfloat32Bit => ValueKind::Float32,
+            can_dbc::SignalExtendedValueType::IEEEdouble64bit => ValueKind::Float64,
+            can_dbc::SignalExtendedValueType::SignedOrUnsignedInteger => kind,
+        };
+    }
+    match kind {
+        ValueKind::Float32 if s.size != 32 => Err(32),
+        ValueKind::Float64 if s.size != 64 => Err(64),
+        _ => Ok(kind),
+    }
+}
+
+/// The E2E layout of message `m`, if it has an `E2E_DataID` attribute:
+/// a one-byte `*_CRC` and a 4-bit `*_Counter` signal are then required.
+fn e2e_layout(
+    dbc: &can_dbc::Dbc,
+    m: &can_dbc::Message,
+    signals: &[Signal],
+    file: &str,
+) -> Result<Option<E2eLayout>, DbcError> {
+    let e2e = match dbc
+        .message_attribute(m.id, "E2E_DataID")
+        .and_then(attr_number)
+    {
+        Some(did) => {
+            let crc = signals.iter().position(|s| s.name.ends_with("_CRC"));
+            let cnt = signals.iter().position(|s| s.name.ends_with("_Counter"));
+            match (crc, cnt) {
+                (Some(c), Some(k)) => {
+                    let cs = &signals[c];
+                    if cs.size != 8
+                        || cs.byte_order != ByteOrder::LittleEndian
+                        || !cs.start.is_multiple_of(8)
+                    {
+                        return Err(DbcError::Layout {
+                            message: m.name.clone(),
+                            signal: cs.name.clone(),
+                            reason: "an E2E CRC must be one whole byte".into(),
+                        });
+                    }
+                    if signals[k].size != 4 {
+                        return Err(DbcError::Layout {
+                            message: m.name.clone(),
+                            signal: signals[k].name.clone(),
+                            reason: "an E2E counter must be 4 bits".into(),
+                        });
+                    }
+                    if !(0.0..=65535.0).contains(&did) {
+                        return Err(DbcError::Invalid {
+                            file: file.into(),
+                            message: format!("message {}: E2E_DataID {did} is not 16-bit", m.name),
+                        });
+                    }
+                    Some(E2eLayout {
+                        data_id: did as u16,
+                        crc_byte: usize::from(cs.start / 8),
+                        counter_signal: k,
+                        crc_signal: c,
+                    })
+                }
+                _ => {
+                    return Err(DbcError::Invalid {
+                        file: file.into(),
+                        message: format!(
+                            "message {} has E2E_DataID but no *_CRC and *_Counter signals",
+                            m.name
+                        ),
+                    });
+                }
+            }
+        }
+        None => None,
+    };
+    Ok(e2e)
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! frames of one 4 ms period, supervise, estimate, autopilot step with all
 //! RCAC laws, encode and send five command frames). The plant node that
 //! produces the frames runs outside the timed section.
+#![allow(clippy::expect_used)] // a benchmark whose set-up fails has nothing to measure
 
 use std::time::{Duration, Instant};
 

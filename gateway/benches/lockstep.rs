@@ -2,6 +2,7 @@
 //! (catapult to touch-down) on one core. Throughput is in physics steps
 //! (1 ms of simulated time each), so "Kelem/s" reads as simulated seconds
 //! per wall second.
+#![allow(clippy::expect_used)] // a benchmark whose set-up fails has nothing to measure
 
 use controller::AutopilotParams;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

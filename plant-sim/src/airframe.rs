@@ -225,6 +225,13 @@ impl Airframe {
 
     /// Rejects non-physical values, naming the field.
     pub fn validate(&self) -> Result<(), PlantError> {
+        self.validate_mass_and_geometry()?;
+        self.validate_longitudinal()?;
+        self.validate_lateral()?;
+        self.validate_propulsion()
+    }
+
+    fn validate_mass_and_geometry(&self) -> Result<(), PlantError> {
         let m = &self.mass;
         check("mass.mass", m.mass, m.mass > 0.0, "must be > 0")?;
         check("mass.jx", m.jx, m.jx > 0.0, "must be > 0")?;
@@ -248,6 +255,10 @@ impl Airframe {
         )?;
         check("geometry.rho", g.rho, g.rho > 0.0, "must be > 0")?;
         check("geometry.g", g.g, g.g > 0.0, "must be > 0")?;
+        Ok(())
+    }
+
+    fn validate_longitudinal(&self) -> Result<(), PlantError> {
         let l = &self.longitudinal;
         for (f, v) in [
             ("longitudinal.c_l_0", l.c_l_0),
@@ -288,6 +299,11 @@ impl Airframe {
             l.alpha0 > 0.0 && l.alpha0 < 1.5,
             "must be in (0, 1.5) rad",
         )?;
+        Ok(())
+    }
+
+    /// The lateral coefficients and the flap's.
+    fn validate_lateral(&self) -> Result<(), PlantError> {
         let t = &self.lateral;
         for (f, v) in [
             ("lateral.c_y_0", t.c_y_0),
@@ -333,6 +349,10 @@ impl Airframe {
             true,
             "must be finite",
         )?;
+        Ok(())
+    }
+
+    fn validate_propulsion(&self) -> Result<(), PlantError> {
         let p = &self.propulsion;
         check("propulsion.d_prop", p.d_prop, p.d_prop > 0.0, "must be > 0")?;
         check("propulsion.k_v", p.k_v, p.k_v > 0.0, "must be > 0")?;

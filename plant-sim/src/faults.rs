@@ -134,6 +134,39 @@ fn fmt_num(v: f64) -> String {
     format!("{r}")
 }
 
+/// `BODY@T` → (BODY, T); no `@`: onset at 0. The onset must be a finite,
+/// non-negative number of seconds.
+fn split_onset(spec: &str) -> Result<(&str, f64), String> {
+    match spec.split_once('@') {
+        Some((b, t)) => {
+            let t: f64 = t
+                .trim()
+                .parse()
+                .map_err(|_| format!("onset time `{t}` is not a number"))?;
+            if !t.is_finite() {
+                return Err("onset time must be a finite number of seconds".into());
+            }
+            if t < 0.0 {
+                return Err("onset time must be ≥ 0".into());
+            }
+            Ok((b, t))
+        }
+        None => Ok((spec, 0.0)),
+    }
+}
+
+/// The channel a fault spec names.
+fn channel_named(name: &str) -> Option<Channel> {
+    Some(match name {
+        "left_aileron" => Channel::LeftAileron,
+        "right_aileron" => Channel::RightAileron,
+        "elevator" => Channel::Elevator,
+        "rudder" => Channel::Rudder,
+        "throttle" => Channel::Throttle,
+        _ => return None,
+    })
+}
+
 impl FromStr for Fault {
     type Err = PlantError;
 
@@ -142,30 +175,12 @@ impl FromStr for Fault {
             spec: spec.to_string(),
             reason: reason.to_string(),
         };
-        let (body, at) = match spec.split_once('@') {
-            Some((b, t)) => {
-                let t: f64 = t
-                    .trim()
-                    .parse()
-                    .map_err(|_| bad(&format!("onset time `{t}` is not a number")))?;
-                if !t.is_finite() {
-                    return Err(bad("onset time must be a finite number of seconds"));
-                }
-                if t < 0.0 {
-                    return Err(bad("onset time must be ≥ 0"));
-                }
-                (b, t)
-            }
-            None => (spec, 0.0),
-        };
+        let (body, at) = split_onset(spec).map_err(|r| bad(&r))?;
         let parts: Vec<&str> = body.trim().split(':').collect();
         let channel = match parts.first().copied() {
-            Some("left_aileron") => Channel::LeftAileron,
-            Some("right_aileron") => Channel::RightAileron,
-            Some("elevator") => Channel::Elevator,
-            Some("rudder") => Channel::Rudder,
-            Some("throttle") => Channel::Throttle,
-            Some(other) => return Err(bad(&format!("unknown channel `{other}`"))),
+            Some(name) => {
+                channel_named(name).ok_or_else(|| bad(&format!("unknown channel `{name}`")))?
+            }
             None => return Err(bad("empty spec")),
         };
         let value = |i: usize, what: &str| -> Result<f64, PlantError> {

@@ -467,7 +467,63 @@ impl Plant {
         self.time += dt;
         self.activate_faults();
 
-        // Actuators.
+        let thr_eff = self.step_actuators(dt);
+
+        // Environment.
+        self.wind.step(dt);
+        let wind = self.wind_input();
+        let surf = self.surfaces_effective();
+        let af = &self.cfg.airframe;
+        let mass = af.mass.mass;
+        let gm = self.gm;
+        let ground = self.cfg.ground;
+        let on_rail = self.status.on_rail;
+        let launch = self.cfg.launch;
+
+        let x0 = self.x;
+        let airborne_before = -x0[2] > 0.0;
+        let prop =
+            crate::propulsion::propeller(&af.propulsion, af.geometry.rho, self.truth.va, thr_eff);
+        let mut f = |x: &StateVec| -> StateVec {
+            let l = loads_with_prop(af, x, &wind, &surf, prop);
+            let mut force = l.force;
+            let mut moment = l.moment;
+            if on_rail {
+                return rail_derivative(x, force[0] + launch.force, mass);
+            }
+            if -x[2] <= 0.0 {
+                ground_reaction(
+                    x,
+                    mass,
+                    af.geometry.g,
+                    ground.friction,
+                    &mut force,
+                    &mut moment,
+                );
+            }
+            derivative(mass, &gm, x, force, moment)
+        };
+        let mut x1 = rk4(&x0, dt, &mut f);
+
+        if !x1.iter().all(|v| v.is_finite()) {
+            self.status.crash = Some(Crash::Diverged);
+            return;
+        }
+        if on_rail && self.time >= launch.duration {
+            self.status.on_rail = false;
+            self.status.has_flown = true;
+        }
+        self.touch_down(&mut x1, airborne_before);
+        self.x = x1;
+        // Truth and sensors at the new state, with this step's propeller.
+        let l = loads_with_prop(&self.cfg.airframe, &self.x, &wind, &surf, prop);
+        self.update_truth(&l);
+        self.sample_sensors();
+    }
+
+    /// Servos and ESC for one step: standby on a command timeout, the
+    /// throttle's faults. Returns the effective throttle.
+    fn step_actuators(&mut self, dt: f64) -> f64 {
         let timed_out =
             self.time - self.last_cmd_time > self.cfg.command_timeout && !self.status.on_rail;
         let cmds = [
@@ -502,83 +558,15 @@ impl Plant {
                     (thr_cmd - self.throttle) * (dt / self.cfg.esc_tau.max(dt)).min(1.0)
             }
         }
-        let thr_eff = match self.throttle_fault {
+        match self.throttle_fault {
             Some(FaultKind::LossOfEffectiveness { factor }) => self.throttle * factor,
             _ => self.throttle,
-        };
-
-        // Environment.
-        self.wind.step(dt);
-        let wind = self.wind_input();
-        let surf = self.surfaces_effective();
-        let af = &self.cfg.airframe;
-        let mass = af.mass.mass;
-        let gm = self.gm;
-        let ground = self.cfg.ground;
-        let on_rail = self.status.on_rail;
-        let launch = self.cfg.launch;
-
-        let x0 = self.x;
-        let airborne_before = -x0[2] > 0.0;
-        let prop =
-            crate::propulsion::propeller(&af.propulsion, af.geometry.rho, self.truth.va, thr_eff);
-        let mut f = |x: &StateVec| -> StateVec {
-            let l = loads_with_prop(af, x, &wind, &surf, prop);
-            let mut force = l.force;
-            let mut moment = l.moment;
-            if on_rail {
-                // Constrained to the rail: only the along-rail (body x) force acts.
-                let mut xd = [0.0; NX];
-                let ax = (force[0] + launch.force) / mass;
-                let u = x[3];
-                xd[3] = ax.max(if u > 0.0 { f64::NEG_INFINITY } else { 0.0 });
-                let r = rotation([x[6], x[7], x[8], x[9]]);
-                let pd = mul(&r, [u, 0.0, 0.0]);
-                xd[0] = pd[0];
-                xd[1] = pd[1];
-                xd[2] = pd[2];
-                return xd;
-            }
-            let h = -x[2];
-            if h <= 0.0 {
-                let r = rotation([x[6], x[7], x[8], x[9]]);
-                let v_ned = mul(&r, [x[3], x[4], x[5]]);
-                let k = mass * af.geometry.g / 0.02;
-                let c = 2.0 * 0.7 * (k * mass).sqrt();
-                let normal = (k * (-h) + c * v_ned[2]).max(0.0);
-                let vh = (v_ned[0] * v_ned[0] + v_ned[1] * v_ned[1]).sqrt();
-                let (fnx, fny) = if vh > 0.05 {
-                    (
-                        -ground.friction * normal * v_ned[0] / vh,
-                        -ground.friction * normal * v_ned[1] / vh,
-                    )
-                } else {
-                    (-v_ned[0] * mass * 20.0, -v_ned[1] * mass * 20.0)
-                };
-                let fb = crate::rigid_body::mul_t(&r, [fnx, fny, -normal]);
-                for i in 0..3 {
-                    force[i] += fb[i];
-                }
-                // Gear/belly contact levels the airframe and damps rotation.
-                let e = euler([x[6], x[7], x[8], x[9]]);
-                let kr = normal * 0.5;
-                moment[0] += -kr * e[0] - 0.2 * normal * x[10];
-                moment[1] += -kr * e[1] - 0.2 * normal * x[11];
-                moment[2] += -0.2 * normal * x[12];
-            }
-            derivative(mass, &gm, x, force, moment)
-        };
-        let mut x1 = rk4(&x0, dt, &mut f);
-
-        if !x1.iter().all(|v| v.is_finite()) {
-            self.status.crash = Some(Crash::Diverged);
-            return;
         }
-        if on_rail && self.time >= launch.duration {
-            self.status.on_rail = false;
-            self.status.has_flown = true;
-        }
-        // Touch-down checks.
+    }
+
+    /// On the ground after this step (`x1`): a touch-down judged for a
+    /// crash (sink rate, bank, pitch), the state kept out of the ground.
+    fn touch_down(&mut self, x1: &mut StateVec, airborne_before: bool) {
         let h1 = -x1[2];
         if !self.status.on_rail && h1 <= 0.0 {
             if airborne_before && self.status.has_flown && !self.status.on_ground {
@@ -605,11 +593,6 @@ impl Plant {
         } else if h1 > 0.05 {
             self.status.on_ground = false;
         }
-        self.x = x1;
-        // Truth and sensors at the new state, with this step's propeller.
-        let l = loads_with_prop(af, &self.x, &wind, &surf, prop);
-        self.update_truth(&l);
-        self.sample_sensors();
     }
 
     fn update_truth(&mut self, l: &crate::rigid_body::Loads) {
@@ -690,6 +673,60 @@ impl Plant {
     pub fn status(&self) -> &PlantStatus {
         &self.status
     }
+}
+
+/// The state derivative on the launch rail: only the along-rail (body x)
+/// force `force_x` acts, and the aircraft cannot slide backwards.
+fn rail_derivative(x: &StateVec, force_x: f64, mass: f64) -> StateVec {
+    let mut xd = [0.0; NX];
+    let ax = force_x / mass;
+    let u = x[3];
+    xd[3] = ax.max(if u > 0.0 { f64::NEG_INFINITY } else { 0.0 });
+    let r = rotation([x[6], x[7], x[8], x[9]]);
+    let pd = mul(&r, [u, 0.0, 0.0]);
+    xd[0] = pd[0];
+    xd[1] = pd[1];
+    xd[2] = pd[2];
+    xd
+}
+
+/// Ground contact at or below the ground (height −x[2] ≤ 0): a damped
+/// spring normal force, Coulomb friction (or a stiff stop when nearly
+/// still), and gear/belly moments that level and damp the airframe.
+fn ground_reaction(
+    x: &StateVec,
+    mass: f64,
+    g: f64,
+    friction: f64,
+    force: &mut [f64; 3],
+    moment: &mut [f64; 3],
+) {
+    let h = -x[2];
+
+    let r = rotation([x[6], x[7], x[8], x[9]]);
+    let v_ned = mul(&r, [x[3], x[4], x[5]]);
+    let k = mass * g / 0.02;
+    let c = 2.0 * 0.7 * (k * mass).sqrt();
+    let normal = (k * (-h) + c * v_ned[2]).max(0.0);
+    let vh = (v_ned[0] * v_ned[0] + v_ned[1] * v_ned[1]).sqrt();
+    let (fnx, fny) = if vh > 0.05 {
+        (
+            -friction * normal * v_ned[0] / vh,
+            -friction * normal * v_ned[1] / vh,
+        )
+    } else {
+        (-v_ned[0] * mass * 20.0, -v_ned[1] * mass * 20.0)
+    };
+    let fb = crate::rigid_body::mul_t(&r, [fnx, fny, -normal]);
+    for i in 0..3 {
+        force[i] += fb[i];
+    }
+    // Gear/belly contact levels the airframe and damps rotation.
+    let e = euler([x[6], x[7], x[8], x[9]]);
+    let kr = normal * 0.5;
+    moment[0] += -kr * e[0] - 0.2 * normal * x[10];
+    moment[1] += -kr * e[1] - 0.2 * normal * x[11];
+    moment[2] += -0.2 * normal * x[12];
 }
 
 #[cfg(test)]

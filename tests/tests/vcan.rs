@@ -525,6 +525,7 @@ fn vcan_interface_down_and_up_is_survived() {
 /// kernel's ID filter; they used to cost a full decode each, and the
 /// receive loops had no per-cycle bound. Returns the frames sent and the
 /// gateway's compute p99 (µs).
+#[allow(clippy::expect_used)] // a test helper: a failed set-up fails the test
 fn flood_mission(name: &str, rate: f64) -> (u64, f64) {
     let out = out_dir(name);
     let db = bench_database().expect("bench db");

@@ -302,12 +302,11 @@ mod tests {
     #[test]
     fn bad_crc_frames_are_rejected_before_decoding() {
         let db = dbc::bench_database().expect("db");
-        let map =
-            dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db).expect("map");
+        let map = BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db).expect("map");
         let mut c = BusCodec::new(db, &map, |_| true);
         let mut out = ChannelValues::default();
         let f = RxFrame {
-            frame: dbc::Frame::new(0x110, false, &[0x00, 0x01, 0x10, 0x27, 0, 0, 0, 0]),
+            frame: Frame::new(0x110, false, &[0x00, 0x01, 0x10, 0x27, 0, 0, 0, 0]),
             time: 1.0,
         };
         assert_eq!(c.receive(&f, &mut out), RxOutcome::E2eRejected);

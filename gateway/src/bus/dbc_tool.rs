@@ -189,7 +189,7 @@ fn assignment(m: &dbc::Message, a: &str, strict: bool) -> Result<(usize, f64), D
             }
         },
     };
-    if s.kind == dbc::signal::ValueKind::Float32
+    if s.kind == ValueKind::Float32
         && v.is_finite()
         && ((v - s.offset) / s.factor).abs() > f64::from(f32::MAX)
     {

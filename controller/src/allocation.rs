@@ -39,6 +39,19 @@ pub struct ActuatorCommands {
     pub throttle: f64,
 }
 
+impl ActuatorCommands {
+    /// The four deflections in bus order: left, right aileron, elevator,
+    /// rudder (rad).
+    pub fn deflections(&self) -> [f64; 4] {
+        [
+            self.left_aileron,
+            self.right_aileron,
+            self.elevator,
+            self.rudder,
+        ]
+    }
+}
+
 /// Mixes axis commands to surfaces, each limited to its maximum.
 pub fn allocate(c: &AxisCommands, p: &AllocationParams) -> ActuatorCommands {
     let sat = |v: f64, m: f64| if v.is_finite() { v.limit(-m, m) } else { 0.0 };

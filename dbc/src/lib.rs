@@ -8,6 +8,7 @@
 //! | [`busload`] | worst-case bus load with bit stuffing |
 //! | [`busmap`] | logical channels → DBC message/signal, unit-checked |
 //! | [`frame`] | a classic CAN frame and its candump text form |
+//! | [`surface`] | the control surfaces and their command and feedback channels |
 //!
 //! The codec is independent of any CAN driver, so it is tested without a bus.
 #![deny(missing_docs)]
@@ -19,12 +20,14 @@ pub mod e2e;
 pub mod error;
 pub mod frame;
 pub mod signal;
+pub mod surface;
 
 pub use busmap::{BusMap, Channel};
 pub use database::{Database, EncodeReport, Message};
 pub use e2e::{Crc8Variant, E2eChecker, E2eStatus};
 pub use error::DbcError;
 pub use frame::Frame;
+pub use surface::Surface;
 
 /// The bench database `dbc/hil.dbc`, embedded.
 pub const BENCH_DBC: &str = include_str!("../hil.dbc");

@@ -21,7 +21,7 @@ fn bench(c: &mut Criterion) {
     let mut params = AutopilotParams::default();
     params.adaptive.enabled = true;
     let ap = Autopilot::new(params, paper_mission().expect("mission")).expect("autopilot");
-    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map);
+    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map).expect("control path");
     let mut node = PlantNode::new(
         Plant::new(PlantConfig::aerosonde(5)).expect("plant"),
         db,

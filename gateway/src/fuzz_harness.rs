@@ -7,9 +7,10 @@ use std::sync::OnceLock;
 
 use controller::{Autopilot, AutopilotParams, BodyRates, Measurements, Ne};
 
-use crate::bus::candump::{Replayer, parse_line};
+use crate::bus::candump::parse_line;
 use crate::bus::codec::{BusCodec, ChannelValues};
 use crate::bus::port::RxFrame;
+use crate::sim::replay::Replayer;
 
 /// The bench database, parsed once per process.
 fn bench_db() -> Option<&'static dbc::Database> {

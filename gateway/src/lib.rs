@@ -7,6 +7,7 @@
 //! | [`rt`] | real-time scheduling, the periodic timer and clock, latency histograms, the one periodic loop |
 //! | [`process`] | the real-time processes built on `rt`: `hil gateway`, `hil plant`, `hil latency` |
 //! | [`sim`] | the lockstep runner, scenarios, the paper's sweep, the metrics |
+//! | [`record`] | the flight record (snapshot, measurements, truth apart) and the one field table of CSV, ULog and zenoh |
 //! | [`out`] | what is written: JSON and Markdown reports, plots, ULog, streaming flight logs |
 //! | [`telemetry`] | zenoh publishing and the `hil monitor` dashboard |
 //!
@@ -21,6 +22,7 @@ pub mod fuzz_harness;
 pub mod node;
 pub mod out;
 pub mod process;
+pub mod record;
 pub mod rt;
 pub mod sim;
 pub mod telemetry;

@@ -39,15 +39,10 @@ fn ulog_of_a_flight_parses_back() {
     let roll = fields.iter().position(|(_, n)| n == "roll").expect("roll");
     for (row, s) in att.iter().zip(&r.samples).step_by(97) {
         assert_eq!(row[0], (s.t * 1e6).round());
-        assert!((row[roll] - s.roll).abs() < 1e-6);
+        assert!((row[roll] - s.state().roll).abs() < 1e-6);
     }
-    for t in ulog::flight_topics() {
-        assert_eq!(
-            f.data.get(t.name).map(Vec::len),
-            Some(r.samples.len()),
-            "{}",
-            t.name
-        );
+    for t in gateway::record::fields::ULOG_TOPICS {
+        assert_eq!(f.data.get(t).map(Vec::len), Some(r.samples.len()), "{t}");
     }
     // corrupt the magic: rejected
     let mut bad = bytes.clone();
@@ -72,7 +67,7 @@ fn candump_log_round_trips_and_replays_to_the_flight_metrics() {
             .all(|(a, b)| a.frame == b.frame && (a.time - b.time).abs() < 1e-6)
     );
     let db = dbc::bench_database().expect("db");
-    let m = candump_log::replay(&db, &back, 60.0).expect("replay");
+    let m = gateway::sim::replay::replay(&db, &back, 60.0).expect("replay");
     assert_eq!(m.unknown, 0);
     assert!(m.landed && !m.crashed);
     // the replay uses the logged (measured) attitude and GNSS position, the

@@ -5,6 +5,7 @@
 pub mod candump;
 pub mod codec;
 pub mod dbc_tool;
+pub mod frames;
 pub mod mem_bus;
 pub mod port;
 pub mod socketcan;

@@ -21,7 +21,7 @@ pub struct ReplayArgs {
 /// Runs `hil replay`: prints the metrics as JSON.
 pub fn run(a: ReplayArgs) -> Result<()> {
     let db = gateway::bus::dbc_tool::open(a.dbc.as_deref()).context("loading the DBC")?;
-    let m = gateway::bus::candump::replay_file(&db, &a.log, a.loiter_seconds)?;
+    let m = gateway::sim::replay::replay_file(&db, &a.log, a.loiter_seconds)?;
     if m.truncated_last_line {
         eprintln!(
             "warning: the last line of {} is cut short; skipped",

@@ -3,16 +3,19 @@
 //! autopilot step → command frames. Only the clock and the transport
 //! differ between the two.
 
-use controller::{ActuatorCommands, Autopilot};
-use dbc::{BusMap, Channel, Database};
+use controller::{ActuatorCommands, Autopilot, Measurements};
+use dbc::{BusMap, Channel, Database, Surface};
 use plant_sim::sensors::{SensorOutputs, fresh};
 
 use controller::Mode;
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats, is_command};
+use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
 use crate::node::estimator::Estimator;
-use crate::node::supervisor::{FailsafeCause, Supervisor, SupervisorConfig, SupervisorState};
+use crate::node::supervisor::{
+    FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, watched_cycle_times,
+};
 
 /// What the gateway learns from the plant's status frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -40,13 +43,14 @@ pub struct ControlPath {
     last_gnss: f64,
     sup: Supervisor,
     resume_mode: Mode,
-    gw_status: Option<(usize, [usize; 8])>,
-    gw_setpoints: Option<(usize, [usize; 4])>,
-    plant_status: Option<(usize, [usize; 5])>,
+    gw_status: Option<Layout<8>>,
+    gw_setpoints: Option<Layout<4>>,
+    plant_status: Option<Layout<5>>,
     scratch: Vec<f64>,
     cycles: u64,
     loop_overruns: u64,
     plant: PlantReport,
+    measured: Measurements,
 }
 
 /// Sensor samples from the latest channel values (SI units).
@@ -67,7 +71,13 @@ pub fn sensors_from_channels(v: &ChannelValues) -> SensorOutputs {
 
 impl ControlPath {
     /// The control path around `ap`, with GNSS latency `gnss_delay` (s).
-    pub fn new(ap: Autopilot, gnss_delay: f64, db: Database, map: &BusMap) -> Self {
+    /// The supervisor's receive timeouts come from the DBC's cycle times.
+    pub fn new(
+        ap: Autopilot,
+        gnss_delay: f64,
+        db: Database,
+        map: &BusMap,
+    ) -> Result<Self, dbc::DbcError> {
         Self::with_supervisor(ap, gnss_delay, db, map, SupervisorConfig::default())
     }
 
@@ -78,47 +88,11 @@ impl ControlPath {
         db: Database,
         map: &BusMap,
         sup: SupervisorConfig,
-    ) -> Self {
-        let sig = |m: usize, n: &str| db.messages[m].signal_index(n);
-        let gw_status = db.index_of_name("GW_STATUS").and_then(|m| {
-            let names = [
-                "GW_Mode",
-                "GW_Armed",
-                "GW_FailsafeCause",
-                "GW_RcacEnabled",
-                "GW_Phase",
-                "GW_FaultySurfaces",
-                "GW_LoopOverruns",
-                "GW_E2eErrors",
-            ];
-            let mut idx = [0usize; 8];
-            for (k, n) in names.iter().enumerate() {
-                idx[k] = sig(m, n)?;
-            }
-            Some((m, idx))
-        });
-        let gw_setpoints = db.index_of_name("GW_SETPOINTS").and_then(|m| {
-            let names = ["GWS_RollSp", "GWS_PitchSp", "GWS_Leg", "GWS_Phase"];
-            let mut idx = [0usize; 4];
-            for (k, n) in names.iter().enumerate() {
-                idx[k] = sig(m, n)?;
-            }
-            Some((m, idx))
-        });
-        let plant_status = db.index_of_name("PLANT_STATUS").and_then(|m| {
-            let names = [
-                "PS_SimTime",
-                "PS_ActiveFaults",
-                "PS_Crashed",
-                "PS_OnGround",
-                "PS_Standby",
-            ];
-            let mut idx = [0usize; 5];
-            for (k, n) in names.iter().enumerate() {
-                idx[k] = sig(m, n)?;
-            }
-            Some((m, idx))
-        });
+    ) -> Result<Self, dbc::DbcError> {
+        let cycle_times = watched_cycle_times(&db, map)?;
+        let gw_status = GatewayStatus::layout(&db).ok();
+        let gw_setpoints = GatewaySetpoints::layout(&db).ok();
+        let plant_status = PlantStatus::layout(&db).ok();
         let longest = db
             .messages
             .iter()
@@ -127,7 +101,7 @@ impl ControlPath {
             .unwrap_or(0);
         let codec = BusCodec::new(db, map, |c| !is_command(c));
         let cmd_msgs = codec.messages_with(is_command);
-        Self {
+        Ok(Self {
             ap,
             est: Estimator::new(gnss_delay),
             codec,
@@ -135,7 +109,7 @@ impl ControlPath {
             tx: ChannelValues::default(),
             cmd_msgs,
             last_gnss: f64::NEG_INFINITY,
-            sup: Supervisor::new(sup),
+            sup: Supervisor::new(sup, cycle_times),
             resume_mode: Mode::Mission,
             gw_status,
             gw_setpoints,
@@ -144,7 +118,8 @@ impl ControlPath {
             cycles: 0,
             loop_overruns: 0,
             plant: PlantReport::default(),
-        }
+            measured: Measurements::default(),
+        })
     }
 
     /// The supervisor's latest decision.
@@ -184,8 +159,37 @@ impl ControlPath {
 
     /// The estimator and the autopilot on given sensor samples.
     pub fn step_with_sensors(&mut self, s: &SensorOutputs, dt: f64) -> ActuatorCommands {
-        let m = self.est.update(s, dt);
-        self.ap.step(&m, dt)
+        self.measured = self.est.update(s, dt);
+        self.ap.step(&self.measured, dt)
+    }
+
+    /// The state estimate of the last step (what the autopilot flew on).
+    pub fn measurements(&self) -> &Measurements {
+        &self.measured
+    }
+
+    /// What the gateway measured, as received: GNSS position, barometric
+    /// altitude, air-data airspeed and servo feedback from the bus (NaN for
+    /// a channel never received, as with direct calls), attitude and rates
+    /// as the autopilot's last step used them.
+    pub fn measured_state(&self) -> crate::record::StateView {
+        use Channel::*;
+        let rx = |c: Channel| {
+            if self.rx.time(c) == f64::NEG_INFINITY {
+                f64::NAN
+            } else {
+                self.rx.get(c)
+            }
+        };
+        let m = &self.measured;
+        crate::record::StateView {
+            pos: [rx(GnssNorth), rx(GnssEast), rx(BaroAlt)],
+            airspeed: rx(AirTas),
+            roll: m.roll,
+            pitch: m.pitch,
+            rates: [m.rates.p, m.rates.q, m.rates.r],
+            surfaces: Surface::ALL.map(|s| rx(s.position())),
+        }
     }
 
     /// One cycle on a CAN port: drain and decode, supervise, step, encode
@@ -204,16 +208,16 @@ impl ControlPath {
             }
             let Some(f) = port.recv() else { break };
             if let RxOutcome::Ignored(i) = self.codec.receive(&f, &mut self.rx)
-                && let Some((ps, idx)) = self.plant_status
-                && i == ps
+                && let Some(ps) = self.plant_status
+                && i == ps.message
                 && self.codec.decode_values(&f, &mut self.scratch).is_some()
             {
-                let v = &self.scratch;
+                let st = PlantStatus::from_values(ps.read(&self.scratch));
                 self.plant = PlantReport {
-                    sim_time: v[idx[0]],
-                    active_faults: v[idx[1]] as u8,
-                    crashed: v[idx[2]] > 0.5,
-                    on_ground: v[idx[3]] > 0.5,
+                    sim_time: st.sim_time,
+                    active_faults: st.active_faults,
+                    crashed: st.crashed,
+                    on_ground: st.on_ground,
                     received_at: now,
                 };
             }
@@ -250,23 +254,24 @@ impl ControlPath {
     }
 
     fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
-        let Some((m, idx)) = self.gw_setpoints else {
+        let Some(layout) = self.gw_setpoints else {
             return;
         };
         let t = self.ap.telemetry();
-        let v = &mut self.scratch;
-        v.iter_mut().for_each(|x| *x = 0.0);
-        v[idx[0]] = t.roll_sp;
-        v[idx[1]] = t.pitch_sp;
-        v[idx[2]] = f64::from(t.leg.min(15));
-        v[idx[3]] = t.phase as u8 as f64;
-        if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+        let sp = GatewaySetpoints {
+            roll_sp: t.roll_sp,
+            pitch_sp: t.pitch_sp,
+            leg: t.leg,
+            phase: t.phase as u8,
+        };
+        layout.fill(&mut self.scratch, sp.values());
+        if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
             port.send(&f, now);
         }
     }
 
     fn send_status(&mut self, port: &mut impl CanPort, now: f64) {
-        let Some((m, idx)) = self.gw_status else {
+        let Some(layout) = self.gw_status else {
             return;
         };
         let st = *self.sup.state();
@@ -280,22 +285,23 @@ impl ControlPath {
         ]
         .iter()
         .enumerate()
-        .fold(0u32, |a, (i, on)| a | (u32::from(*on) << i));
-        let v = &mut self.scratch;
-        v.iter_mut().for_each(|x| *x = 0.0);
-        v[idx[0]] = match self.ap.mode() {
-            Mode::Mission => 0.0,
-            Mode::Stabilized => 1.0,
-            Mode::Failsafe => 2.0,
+        .fold(0u8, |a, (i, on)| a | (u8::from(*on) << i));
+        let status = GatewayStatus {
+            mode: match self.ap.mode() {
+                Mode::Mission => 0,
+                Mode::Stabilized => 1,
+                Mode::Failsafe => 2,
+            },
+            armed: st.armed,
+            failsafe_cause: st.failsafe as u8,
+            rcac_enabled: rcac,
+            phase: t.phase as u8,
+            faulty_surfaces: st.faulty,
+            loop_overruns: self.loop_overruns,
+            e2e_errors: self.codec.stats().e2e.errors(),
         };
-        v[idx[1]] = f64::from(u8::from(st.armed));
-        v[idx[2]] = st.failsafe as u8 as f64;
-        v[idx[3]] = f64::from(rcac);
-        v[idx[4]] = t.phase as u8 as f64;
-        v[idx[5]] = f64::from(st.faulty);
-        v[idx[6]] = self.loop_overruns.min(65_535) as f64;
-        v[idx[7]] = self.codec.stats().e2e.errors().min(65_535) as f64;
-        if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+        layout.fill(&mut self.scratch, status.values());
+        if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
             port.send(&f, now);
         }
     }
@@ -303,10 +309,9 @@ impl ControlPath {
     /// Encodes and sends the actuator commands.
     pub fn send_commands(&mut self, port: &mut impl CanPort, act: &ActuatorCommands, now: f64) {
         let t = &mut self.tx;
-        t.set(Channel::CmdLeftAileron, act.left_aileron, now);
-        t.set(Channel::CmdRightAileron, act.right_aileron, now);
-        t.set(Channel::CmdElevator, act.elevator, now);
-        t.set(Channel::CmdRudder, act.rudder, now);
+        for (s, v) in Surface::ALL.into_iter().zip(act.deflections()) {
+            t.set(s.command(), v, now);
+        }
         t.set(Channel::CmdThrottle, act.throttle, now);
         t.set(Channel::CmdEscArm, 1.0, now);
         for k in 0..self.cmd_msgs.len() {

@@ -2,7 +2,9 @@
 //! frames and servo/ESC feedback at the DBC's cycle times. One call of
 //! [`PlantNode::tick`] is one physics step.
 
-use dbc::{BusMap, Channel, Database};
+use dbc::{BusMap, Channel, Database, Surface};
+
+use crate::bus::frames::{Layout, PlantStatus};
 use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, is_command};
@@ -13,8 +15,8 @@ use crate::bus::port::CanPort;
 struct TxSlot {
     message: usize,
     period_ticks: u64,
-    /// Servo index (0..4) if this is a servo-feedback message.
-    servo: Option<usize>,
+    /// The surface whose servo this message reports, if it is feedback.
+    servo: Option<Surface>,
     phase: u64,
 }
 
@@ -29,7 +31,7 @@ pub struct PlantNode {
     cmd: SurfaceCommands,
     armed: bool,
     require_arm: bool,
-    status: Option<(usize, [usize; 5])>,
+    status: Option<Layout<5>>,
     scratch: Vec<f64>,
 }
 
@@ -38,21 +40,6 @@ fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
         .iter()
         .enumerate()
         .fold(0u8, |m, (i, c)| m | (u8::from(a.on_channel(*c)) << i))
-}
-
-fn servo_of(c: Channel) -> Option<usize> {
-    use Channel::*;
-    match c {
-        FbLeftAileronPos | FbLeftAileronCurrent | FbLeftAileronTemp | FbLeftAileronStatus => {
-            Some(0)
-        }
-        FbRightAileronPos | FbRightAileronCurrent | FbRightAileronTemp | FbRightAileronStatus => {
-            Some(1)
-        }
-        FbElevatorPos | FbElevatorCurrent | FbElevatorTemp | FbElevatorStatus => Some(2),
-        FbRudderPos | FbRudderCurrent | FbRudderTemp | FbRudderStatus => Some(3),
-        _ => None,
-    }
 }
 
 impl PlantNode {
@@ -73,7 +60,7 @@ impl PlantNode {
                         .find(|(_, r)| r.message == i && m.signals[r.signal].name == s.name)
                         .map(|(c, _)| c)
                 })
-                .find_map(servo_of);
+                .find_map(Surface::of_feedback);
             // spread the slow messages over the ticks of their period
             let phase = (tx.len() as u64) % period_ticks;
             tx.push(TxSlot {
@@ -83,26 +70,7 @@ impl PlantNode {
                 phase,
             });
         }
-        let status = codec
-            .database()
-            .index_of_name("PLANT_STATUS")
-            .and_then(|m| {
-                let msg = &codec.database().messages[m];
-                let mut idx = [0usize; 5];
-                for (k, n) in [
-                    "PS_SimTime",
-                    "PS_ActiveFaults",
-                    "PS_Crashed",
-                    "PS_OnGround",
-                    "PS_Standby",
-                ]
-                .iter()
-                .enumerate()
-                {
-                    idx[k] = msg.signal_index(n)?;
-                }
-                Some((m, idx))
-            });
+        let status = PlantStatus::layout(codec.database()).ok();
         let longest = codec
             .database()
             .messages
@@ -168,11 +136,13 @@ impl PlantNode {
         }
         if got {
             let r = &self.rx;
+            let [left_aileron, right_aileron, elevator, rudder] =
+                Surface::ALL.map(|s| r.get(s.command()));
             self.cmd = SurfaceCommands {
-                left_aileron: r.get(Channel::CmdLeftAileron),
-                right_aileron: r.get(Channel::CmdRightAileron),
-                elevator: r.get(Channel::CmdElevator),
-                rudder: r.get(Channel::CmdRudder),
+                left_aileron,
+                right_aileron,
+                elevator,
+                rudder,
                 throttle: r.get(Channel::CmdThrottle),
             };
             if r.get(Channel::CmdEscArm) > 0.5 {
@@ -186,20 +156,20 @@ impl PlantNode {
             self.plant.step();
         }
         self.publish(port, now);
-        if let Some((m, idx)) = self.status
+        if let Some(layout) = self.status
             && self.tick.is_multiple_of(100)
         {
             let st = *self.plant.status();
-            let v = &mut self.scratch;
-            v.iter_mut().for_each(|x| *x = 0.0);
-            v[idx[0]] = self.plant.time();
-            v[idx[1]] = f64::from(
-                (st.active_faults.bits.count_ones() > 0) as u8 * faults_mask(&st.active_faults),
-            );
-            v[idx[2]] = f64::from(u8::from(st.crash.is_some()));
-            v[idx[3]] = f64::from(u8::from(st.on_ground));
-            v[idx[4]] = f64::from(st.standby);
-            if let Some(f) = self.codec.encode_values(m, &self.scratch) {
+            let status = PlantStatus {
+                sim_time: self.plant.time(),
+                active_faults: (st.active_faults.bits.count_ones() > 0) as u8
+                    * faults_mask(&st.active_faults),
+                crashed: st.crash.is_some(),
+                on_ground: st.on_ground,
+                standby: st.standby,
+            };
+            layout.fill(&mut self.scratch, status.values());
+            if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
                 port.send(&f, now);
             }
         }
@@ -230,41 +200,15 @@ impl PlantNode {
             if self.tick % s.period_ticks != s.phase {
                 continue;
             }
-            if let Some(i) = s.servo {
-                let f = fb[i];
+            if let Some(surface) = s.servo {
+                let f = fb[surface.index()];
                 if !f.valid {
                     continue; // dropout: the servo is silent
                 }
-                let (pos, cur, temp, st) = [
-                    (
-                        Channel::FbLeftAileronPos,
-                        Channel::FbLeftAileronCurrent,
-                        Channel::FbLeftAileronTemp,
-                        Channel::FbLeftAileronStatus,
-                    ),
-                    (
-                        Channel::FbRightAileronPos,
-                        Channel::FbRightAileronCurrent,
-                        Channel::FbRightAileronTemp,
-                        Channel::FbRightAileronStatus,
-                    ),
-                    (
-                        Channel::FbElevatorPos,
-                        Channel::FbElevatorCurrent,
-                        Channel::FbElevatorTemp,
-                        Channel::FbElevatorStatus,
-                    ),
-                    (
-                        Channel::FbRudderPos,
-                        Channel::FbRudderCurrent,
-                        Channel::FbRudderTemp,
-                        Channel::FbRudderStatus,
-                    ),
-                ][i];
-                self.out.set(pos, f.position, now);
-                self.out.set(cur, f.current, now);
-                self.out.set(temp, f.temperature, now);
-                self.out.set(st, f64::from(f.status), now);
+                self.out.set(surface.position(), f.position, now);
+                self.out.set(surface.current(), f.current, now);
+                self.out.set(surface.temperature(), f.temperature, now);
+                self.out.set(surface.status(), f64::from(f.status), now);
             }
             if let Some(frame) = self.codec.encode(s.message, &self.out) {
                 port.send(&frame, now);

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::bus::codec::ChannelValues;
-use dbc::Channel;
+use dbc::{Channel, Surface};
 
 /// Supervisor settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -55,33 +55,52 @@ pub enum FailsafeCause {
     SensorTimeout = 1,
 }
 
-/// The sensor channels watched, with the cycle time of their message (s).
-pub const WATCHED: [(Channel, f64); 5] = [
-    (Channel::GyroP, 0.004),
-    (Channel::AttRoll, 0.004),
-    (Channel::AccelX, 0.004),
-    (Channel::AirIas, 0.020),
-    (Channel::GnssNorth, 0.100),
+/// The sensor channels watched for loss, one per sensor message.
+pub const WATCHED: [Channel; 5] = [
+    Channel::GyroP,
+    Channel::AttRoll,
+    Channel::AccelX,
+    Channel::AirIas,
+    Channel::GnssNorth,
 ];
 
-const SURFACES: [(Channel, Channel); 4] = [
-    (Channel::CmdLeftAileron, Channel::FbLeftAileronPos),
-    (Channel::CmdRightAileron, Channel::FbRightAileronPos),
-    (Channel::CmdElevator, Channel::FbElevatorPos),
-    (Channel::CmdRudder, Channel::FbRudderPos),
-];
-
-/// Surface names, in bit order of the faulty/missing masks.
-pub const SURFACE_NAMES: [&str; 4] = ["left_aileron", "right_aileron", "elevator", "rudder"];
+/// The cycle time (s) of the message that carries each [`WATCHED`]
+/// channel, from the DBC's `GenMsgCycleTime` through the bus map. A
+/// channel the map does not route, or a message without a cycle time,
+/// is an error naming it: its timeout would be a guess.
+pub fn watched_cycle_times(
+    db: &dbc::Database,
+    map: &dbc::BusMap,
+) -> Result<[f64; WATCHED.len()], dbc::DbcError> {
+    let mut out = [0.0; WATCHED.len()];
+    for (slot, ch) in out.iter_mut().zip(WATCHED) {
+        let route = map.route(ch).ok_or_else(|| dbc::DbcError::Invalid {
+            file: "bus map".into(),
+            message: format!(
+                "the supervisor watches `{}`, which the bus map does not route",
+                ch.name()
+            ),
+        })?;
+        let m = &db.messages[route.message];
+        *slot = m.cycle_ms.map(|ms| ms / 1000.0).ok_or_else(|| dbc::DbcError::Invalid {
+            file: "DBC".into(),
+            message: format!(
+                "message {} carries the watched channel `{}` but has no GenMsgCycleTime: its receive timeout cannot be derived",
+                m.name,
+                ch.name()
+            ),
+        })?;
+    }
+    Ok(out)
+}
 
 /// Why a run gave up waiting to arm after `timeout` seconds, naming the
 /// surfaces in `missing` (bit per surface) whose feedback never came.
 pub fn not_armed_reason(missing: u8, timeout: f64) -> String {
-    let names: Vec<&str> = SURFACE_NAMES
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| missing & (1 << i) != 0)
-        .map(|(_, n)| *n)
+    let names: Vec<&str> = Surface::ALL
+        .into_iter()
+        .filter(|s| missing & (1 << s.index()) != 0)
+        .map(Surface::name)
         .collect();
     if names.is_empty() {
         format!("not armed after {timeout:.0} s")
@@ -120,12 +139,16 @@ pub struct Supervisor {
     healthy_since: f64,
     err_f: [f64; 4],
     over_since: [f64; 4],
+    /// Cycle time (s) of each [`WATCHED`] channel's message.
+    cycle_times: [f64; WATCHED.len()],
 }
 
 impl Supervisor {
-    /// A new supervisor (disarmed, no failsafe).
-    pub fn new(cfg: SupervisorConfig) -> Self {
+    /// A new supervisor (disarmed, no failsafe) watching the sensor
+    /// messages with these cycle times (see [`watched_cycle_times`]).
+    pub fn new(cfg: SupervisorConfig, cycle_times: [f64; WATCHED.len()]) -> Self {
         Self {
+            cycle_times,
             cfg,
             state: SupervisorState::default(),
             healthy_since: f64::NEG_INFINITY,
@@ -151,9 +174,9 @@ impl Supervisor {
         let c = self.cfg;
         // Arming: feedback of every surface live.
         let mut missing = 0u8;
-        for (i, (_, fb)) in SURFACES.iter().enumerate() {
-            if now - rx.time(*fb) > c.feedback_timeout {
-                missing |= 1 << i;
+        for s in Surface::ALL {
+            if now - rx.time(s.position()) > c.feedback_timeout {
+                missing |= 1 << s.index();
             }
         }
         self.state.missing_feedback = missing;
@@ -163,6 +186,7 @@ impl Supervisor {
         // Sensor timeouts → failsafe; recovery after `recovery_time`.
         let lost = WATCHED
             .iter()
+            .zip(self.cycle_times)
             .position(|(ch, cyc)| now - rx.time(*ch) > (c.timeout_cycles * cyc).max(c.min_timeout));
         match (lost, self.state.failsafe) {
             (Some(i), FailsafeCause::None) => {
@@ -186,11 +210,12 @@ impl Supervisor {
         }
         // Actuator monitor (only with live feedback and while armed).
         let a = (dt / (dt + c.fault_filter_tau)).clamp(0.0, 1.0);
-        for (i, (cc, fb)) in SURFACES.iter().enumerate() {
+        for s in Surface::ALL {
+            let i = s.index();
             if missing & (1 << i) != 0 || !self.state.armed {
                 continue;
             }
-            let e = (cmd.get(*cc) - rx.get(*fb)).abs();
+            let e = (cmd.get(s.command()) - rx.get(s.position())).abs();
             if !e.is_finite() {
                 continue;
             }
@@ -214,6 +239,19 @@ impl Supervisor {
 mod tests {
     use super::*;
 
+    fn bench_cycle_times() -> [f64; WATCHED.len()] {
+        let db = dbc::bench_database().expect("bench db");
+        let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db)
+            .expect("bench bus map");
+        watched_cycle_times(&db, &map).expect("cycle times")
+    }
+
+    /// The timeouts come from the DBC: the bench's 4, 4, 4, 20 and 100 ms.
+    #[test]
+    fn receive_timeouts_are_the_dbc_cycle_times() {
+        assert_eq!(bench_cycle_times(), [0.004, 0.004, 0.004, 0.020, 0.100]);
+    }
+
     fn all_fresh(t: f64) -> ChannelValues {
         let mut v = ChannelValues::default();
         for ch in Channel::ALL {
@@ -224,15 +262,15 @@ mod tests {
 
     #[test]
     fn arms_only_with_every_surface_live_and_names_the_missing_one() {
-        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
         let mut rx = all_fresh(0.0);
         rx.t[Channel::FbElevatorPos as usize] = f64::NEG_INFINITY;
         let st = *s.update(0.01, 0.004, &rx, &ChannelValues::default());
         assert!(!st.armed);
         assert_eq!(st.missing_feedback, 0b0100);
         assert_eq!(
-            SURFACE_NAMES[st.missing_feedback.trailing_zeros() as usize],
-            "elevator"
+            Surface::ALL[st.missing_feedback.trailing_zeros() as usize],
+            Surface::Elevator
         );
         rx.set(Channel::FbElevatorPos, 0.0, 0.01);
         assert!(s.update(0.012, 0.004, &rx, &ChannelValues::default()).armed);
@@ -240,7 +278,7 @@ mod tests {
 
     #[test]
     fn sensor_loss_enters_failsafe_within_two_periods_and_recovers() {
-        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
         let mut t = 0.0;
         // healthy for a while
         for _ in 0..50 {
@@ -291,7 +329,7 @@ mod tests {
 
     #[test]
     fn a_stuck_surface_is_flagged_and_a_tracking_one_is_not() {
-        let mut s = Supervisor::new(SupervisorConfig::default());
+        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
         let mut t = 0.0;
         let mut flagged_at = None;
         for k in 0..500 {
@@ -299,9 +337,9 @@ mod tests {
             let mut rx = all_fresh(t);
             let mut cmd = ChannelValues::default();
             let c = 0.1 * ((k as f64) * 0.05).sin();
-            for (cc, fb) in SURFACES {
-                cmd.set(cc, c, t);
-                rx.set(fb, c - 0.01, t); // tracking within 0.6°
+            for s in Surface::ALL {
+                cmd.set(s.command(), c, t);
+                rx.set(s.position(), c - 0.01, t); // tracking within 0.6°
             }
             // left aileron stuck at +10° from t = 0.4 s
             if t >= 0.4 {

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use crate::bus::port::RxFrame;
 use crate::error::GatewayError;
-use crate::sim::lockstep::Sample;
+use crate::record::{FlightRecord, fields};
 
 /// The files a flight may write into its output directory.
 pub const OUTPUTS: [&str; 11] = [
@@ -105,7 +105,6 @@ pub struct FlightLogs {
     csv: BufWriter<File>,
     ulog: BufWriter<File>,
     candump: Option<BufWriter<File>>,
-    topics: Vec<crate::out::ulog::Topic>,
     iface: String,
     text: String,
     bytes: Vec<u8>,
@@ -125,7 +124,7 @@ impl FlightLogs {
         candump_iface: Option<&str>,
     ) -> Result<Self, GatewayError> {
         let mut csv = create_new(&dir.join("timeseries.csv"))?;
-        writeln!(csv, "{}", crate::out::report::CSV_HEADER)
+        writeln!(csv, "{}", fields::csv_header())
             .map_err(|e| err(&dir.join("timeseries.csv"), "write", e))?;
         let mut ulog = create_new(&dir.join("flight.ulg"))?;
         ulog.write_all(&crate::out::ulog::header(sys_name))
@@ -139,7 +138,6 @@ impl FlightLogs {
             csv,
             ulog,
             candump,
-            topics: crate::out::ulog::flight_topics(),
             iface: candump_iface.unwrap_or("vcan0").to_string(),
             text: String::with_capacity(4096),
             bytes: Vec::with_capacity(4096),
@@ -150,14 +148,14 @@ impl FlightLogs {
     }
 
     /// Appends one sample to the CSV and the ULog.
-    pub fn sample(&mut self, s: &Sample) -> Result<(), GatewayError> {
+    pub fn sample(&mut self, s: &FlightRecord) -> Result<(), GatewayError> {
         self.text.clear();
-        crate::out::report::csv_row(&mut self.text, s);
+        fields::csv_row(&mut self.text, s);
         self.csv
             .write_all(self.text.as_bytes())
             .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
         self.bytes.clear();
-        crate::out::ulog::append_sample(&mut self.bytes, &self.topics, s);
+        crate::out::ulog::append_sample(&mut self.bytes, s);
         self.ulog
             .write_all(&self.bytes)
             .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;

@@ -10,7 +10,8 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::error::GatewayError;
-use crate::sim::lockstep::{FlightResult, Sample};
+use crate::record::FlightRecord;
+use crate::sim::lockstep::FlightResult;
 use crate::sim::scenario::paper_mission;
 use crate::sim::sweep::SweepResults;
 
@@ -88,12 +89,12 @@ fn desired_path() -> Vec<Vec<(f64, f64)>> {
     out
 }
 
-fn ground_trace(path: &Path, traces: &[(&str, &[Sample])]) -> PlotResult {
+fn ground_trace(path: &Path, traces: &[(&str, &[FlightRecord])]) -> PlotResult {
     let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let pts = || traces.iter().flat_map(|(_, s)| s.iter());
-    let (e0, e1) = range(pts().map(|s| s.pos[1]).chain([-120.0, 140.0]));
-    let (n0, n1) = range(pts().map(|s| s.pos[0]).chain([-10.0, 540.0]));
+    let (e0, e1) = range(pts().map(|s| s.state().pos[1]).chain([-120.0, 140.0]));
+    let (n0, n1) = range(pts().map(|s| s.state().pos[0]).chain([-10.0, 540.0]));
     // equal scale
     let span = (e1 - e0).max(n1 - n0);
     let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
@@ -116,7 +117,7 @@ fn ground_trace(path: &Path, traces: &[(&str, &[Sample])]) -> PlotResult {
     for (i, (name, s)) in traces.iter().enumerate() {
         let col = COLORS[i % COLORS.len()];
         c.draw_series(LineSeries::new(
-            s.iter().map(|x| (x.pos[1], x.pos[0])),
+            s.iter().map(|x| (x.state().pos[1], x.state().pos[0])),
             col.stroke_width(2),
         ))?
         .label(*name)
@@ -135,9 +136,9 @@ fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     title: &str,
     unit: &str,
-    s: &[Sample],
-    meas: fn(&Sample) -> f64,
-    sp: fn(&Sample) -> f64,
+    s: &[FlightRecord],
+    meas: fn(&FlightRecord) -> f64,
+    sp: fn(&FlightRecord) -> f64,
 ) -> PlotResult {
     let (t0, t1) = range(s.iter().map(|x| x.t));
     let (y0, y1) = range(s.iter().flat_map(|x| [meas(x), sp(x)]));
@@ -169,7 +170,7 @@ fn panel(
     Ok(())
 }
 
-fn attitude(path: &Path, s: &[Sample]) -> PlotResult {
+fn attitude(path: &Path, s: &[FlightRecord]) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
@@ -178,7 +179,7 @@ fn attitude(path: &Path, s: &[Sample]) -> PlotResult {
         "Bank Φ and setpoint Φ_s",
         "deg",
         s,
-        |x| x.roll.to_degrees(),
+        |x| x.state().roll.to_degrees(),
         |x| x.telemetry.roll_sp.to_degrees(),
     )?;
     panel(
@@ -186,14 +187,14 @@ fn attitude(path: &Path, s: &[Sample]) -> PlotResult {
         "Elevation Θ and setpoint Θ_s",
         "deg",
         s,
-        |x| x.pitch.to_degrees(),
+        |x| x.state().pitch.to_degrees(),
         |x| x.telemetry.pitch_sp.to_degrees(),
     )?;
     root.present()?;
     Ok(())
 }
 
-fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
+fn surfaces(path: &Path, s: &[FlightRecord]) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
     let a = root.split_evenly((4, 1));
@@ -202,7 +203,7 @@ fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
         "Left aileron: measured vs commanded",
         "deg",
         s,
-        |x| x.surfaces[0].to_degrees(),
+        |x| x.state().surfaces[0].to_degrees(),
         |x| x.telemetry.actuators.left_aileron.to_degrees(),
     )?;
     panel(
@@ -210,7 +211,7 @@ fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
         "Right aileron",
         "deg",
         s,
-        |x| x.surfaces[1].to_degrees(),
+        |x| x.state().surfaces[1].to_degrees(),
         |x| x.telemetry.actuators.right_aileron.to_degrees(),
     )?;
     panel(
@@ -218,7 +219,7 @@ fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
         "Elevator",
         "deg",
         s,
-        |x| x.surfaces[2].to_degrees(),
+        |x| x.state().surfaces[2].to_degrees(),
         |x| x.telemetry.actuators.elevator.to_degrees(),
     )?;
     panel(
@@ -226,27 +227,27 @@ fn surfaces(path: &Path, s: &[Sample]) -> PlotResult {
         "Rudder",
         "deg",
         s,
-        |x| x.surfaces[3].to_degrees(),
+        |x| x.state().surfaces[3].to_degrees(),
         |x| x.telemetry.actuators.rudder.to_degrees(),
     )?;
     root.present()?;
     Ok(())
 }
 
-fn gains(path: &Path, runs: &[(&str, &[Sample])], base: &AutopilotParams) -> PlotResult {
+fn gains(path: &Path, runs: &[(&str, &[FlightRecord])], base: &AutopilotParams) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
     let k_nom = [1.0 / base.attitude.roll_tc, 1.0 / base.attitude.pitch_tc];
     for (ax, area) in areas.iter().enumerate() {
-        let get = |x: &Sample| {
+        let get = |x: &FlightRecord| {
             if ax == 0 {
                 x.telemetry.rcac_roll.theta[0]
             } else {
                 x.telemetry.rcac_pitch.theta[0]
             }
         };
-        let fixed = |x: &Sample| {
+        let fixed = |x: &FlightRecord| {
             if ax == 0 {
                 x.telemetry.k_roll
             } else {
@@ -418,7 +419,7 @@ pub fn sweep_plots(
     let p = dir.join("metrics_bars.png");
     wrap(&p, bars(&p, r))?;
     let labels: Vec<String> = r.flights.iter().map(|f| f.spec.label()).collect();
-    let adaptive_healthy: Vec<(&str, &[Sample])> = r
+    let adaptive_healthy: Vec<(&str, &[FlightRecord])> = r
         .flights
         .iter()
         .zip(&labels)
@@ -427,7 +428,7 @@ pub fn sweep_plots(
         .collect();
     let p = dir.join("rcac_gains.png");
     wrap(&p, gains(&p, &adaptive_healthy, base))?;
-    let traces: Vec<(&str, &[Sample])> = r
+    let traces: Vec<(&str, &[FlightRecord])> = r
         .flights
         .iter()
         .zip(&labels)

@@ -8,7 +8,7 @@ use controller::AutopilotParams;
 use serde::Serialize;
 
 use crate::error::GatewayError;
-use crate::sim::lockstep::Sample;
+use crate::record::{FlightRecord, fields};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::sweep::SweepResults;
 
@@ -48,80 +48,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GatewayError> {
     })
 }
 
-/// Column names of `timeseries.csv`.
-pub const CSV_HEADER: &str = "t,phase,leg,north,east,alt,va,roll,roll_sp,pitch,pitch_sp,p,p_sp,q,q_sp,r,r_sp,\
-theta_roll,theta_pitch,u_roll,u_pitch,u_p,u_q,u_r,k_roll,k_pitch,cmd_la,cmd_ra,cmd_el,cmd_ru,throttle,\
-pos_la,pos_ra,pos_el,pos_ru,path_error,\
-theta_p_e,theta_p_g,theta_q_e,theta_q_g,theta_r_e,theta_r_g,trace_p_roll_rate,trace_p_roll,trace_p_pitch,p_true,q_true,r_true";
-
-/// Appends one `timeseries.csv` row (SI units, angles in rad).
-pub fn csv_row(s: &mut String, x: &Sample) {
-    {
-        let t = &x.telemetry;
-        let a = &t.actuators;
-        let phase = serde_json::to_string(&x.phase).unwrap_or_default();
-        let _ = writeln!(
-            s,
-            "{:.3},{},{},{:.3},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.6},{:.6},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.5},{:.5},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5}",
-            x.t,
-            phase.trim_matches('"'),
-            x.leg,
-            x.pos[0],
-            x.pos[1],
-            x.pos[2],
-            x.va,
-            x.roll,
-            t.roll_sp,
-            x.pitch,
-            t.pitch_sp,
-            t.rates.p,
-            t.rate_sp.p,
-            t.rates.q,
-            t.rate_sp.q,
-            t.rates.r,
-            t.rate_sp.r,
-            t.rcac_roll.theta[0],
-            t.rcac_pitch.theta[0],
-            t.rcac_roll.u,
-            t.rcac_pitch.u,
-            t.rcac_rate[0].u,
-            t.rcac_rate[1].u,
-            t.rcac_rate[2].u,
-            t.k_roll,
-            t.k_pitch,
-            a.left_aileron,
-            a.right_aileron,
-            a.elevator,
-            a.rudder,
-            a.throttle,
-            x.surfaces[0],
-            x.surfaces[1],
-            x.surfaces[2],
-            x.surfaces[3],
-            x.path_error,
-            t.rcac_rate[0].theta[0],
-            t.rcac_rate[0].theta[1],
-            t.rcac_rate[1].theta[0],
-            t.rcac_rate[1].theta[1],
-            t.rcac_rate[2].theta[0],
-            t.rcac_rate[2].theta[1],
-            t.rcac_rate[0].trace_p,
-            t.rcac_roll.trace_p,
-            t.rcac_pitch.trace_p,
-            x.true_rates[0],
-            x.true_rates[1],
-            x.true_rates[2],
-        );
-    }
-}
-
 /// Writes the time series (SI units, angles in rad).
-pub fn write_timeseries(path: &Path, samples: &[Sample]) -> Result<(), GatewayError> {
+pub fn write_timeseries(path: &Path, samples: &[FlightRecord]) -> Result<(), GatewayError> {
     let mut s = String::with_capacity(samples.len() * 300);
-    s.push_str(CSV_HEADER);
+    s.push_str(&fields::csv_header());
     s.push('\n');
     for x in samples {
-        csv_row(&mut s, x);
+        fields::csv_row(&mut s, x);
     }
     std::fs::write(path, s).map_err(|e| out_err(path, e))
 }
@@ -199,9 +132,9 @@ pub fn table(runs: &[RunMetrics]) -> String {
             .surface_flagged_at
             .to_array()
             .iter()
-            .zip(crate::node::supervisor::SURFACE_NAMES)
+            .zip(dbc::Surface::ALL)
             .filter(|(f, _)| f.is_some())
-            .map(|(_, n)| n)
+            .map(|(_, s)| s.name())
             .collect();
         let _ = writeln!(
             s,

@@ -9,136 +9,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::error::GatewayError;
-use crate::sim::lockstep::Sample;
+use crate::record::{FlightRecord, fields};
 
 const MAGIC: [u8; 7] = [0x55, 0x4C, 0x6F, 0x67, 0x01, 0x12, 0x35];
-
-/// One topic: name and float fields (after the `uint64_t timestamp`).
-#[derive(Clone, Copy)]
-pub struct Topic {
-    /// Message name.
-    pub name: &'static str,
-    /// Field names (all `float`).
-    pub fields: &'static [&'static str],
-    /// Values of one sample, in field order.
-    pub values: fn(&Sample) -> Vec<f64>,
-}
-
-/// The `hil_attitude` topic.
-const ATTITUDE: Topic = Topic {
-    name: "hil_attitude",
-    fields: &["roll", "pitch", "roll_sp", "pitch_sp"],
-    values: |s| vec![s.roll, s.pitch, s.telemetry.roll_sp, s.telemetry.pitch_sp],
-};
-
-/// The `hil_rates` topic.
-const RATES: Topic = Topic {
-    name: "hil_rates",
-    fields: &["p", "q", "r", "p_sp", "q_sp", "r_sp"],
-    values: |s| {
-        let t = &s.telemetry;
-        vec![
-            t.rates.p,
-            t.rates.q,
-            t.rates.r,
-            t.rate_sp.p,
-            t.rate_sp.q,
-            t.rate_sp.r,
-        ]
-    },
-};
-
-/// The `hil_rcac` topic.
-const RCAC: Topic = Topic {
-    name: "hil_rcac",
-    fields: &[
-        "theta_roll",
-        "theta_pitch",
-        "u_roll",
-        "u_pitch",
-        "u_p",
-        "u_q",
-        "u_r",
-        "k_roll",
-        "k_pitch",
-        "trace_p_roll",
-    ],
-    values: |s| {
-        let t = &s.telemetry;
-        vec![
-            t.rcac_roll.theta[0],
-            t.rcac_pitch.theta[0],
-            t.rcac_roll.u,
-            t.rcac_pitch.u,
-            t.rcac_rate[0].u,
-            t.rcac_rate[1].u,
-            t.rcac_rate[2].u,
-            t.k_roll,
-            t.k_pitch,
-            t.rcac_roll.trace_p,
-        ]
-    },
-};
-
-/// The `hil_actuators` topic.
-const ACTUATORS: Topic = Topic {
-    name: "hil_actuators",
-    fields: &[
-        "cmd_left_aileron",
-        "cmd_right_aileron",
-        "cmd_elevator",
-        "cmd_rudder",
-        "throttle",
-        "pos_left_aileron",
-        "pos_right_aileron",
-        "pos_elevator",
-        "pos_rudder",
-    ],
-    values: |s| {
-        let a = &s.telemetry.actuators;
-        vec![
-            a.left_aileron,
-            a.right_aileron,
-            a.elevator,
-            a.rudder,
-            a.throttle,
-            s.surfaces[0],
-            s.surfaces[1],
-            s.surfaces[2],
-            s.surfaces[3],
-        ]
-    },
-};
-
-/// The `hil_position` topic.
-const POSITION: Topic = Topic {
-    name: "hil_position",
-    fields: &[
-        "north",
-        "east",
-        "altitude",
-        "airspeed",
-        "path_error",
-        "leg",
-        "phase",
-    ],
-    values: |s| {
-        vec![
-            s.pos[0],
-            s.pos[1],
-            s.pos[2],
-            s.va,
-            s.path_error,
-            f64::from(s.leg),
-            s.phase as u8 as f64,
-        ]
-    },
-};
-
-/// The topics written for a flight.
-pub fn flight_topics() -> Vec<Topic> {
-    vec![ATTITUDE, RATES, RCAC, ACTUATORS, POSITION]
-}
 
 fn msg(out: &mut Vec<u8>, kind: u8, payload: &[u8]) {
     out.extend_from_slice(&(payload.len() as u16).to_le_bytes());
@@ -155,9 +28,9 @@ fn info(out: &mut Vec<u8>, key: &str, value: &str) {
 }
 
 /// The ULog header, info and format messages, and one `A` message per
-/// topic: everything before the first data message.
+/// topic ([`fields::ULOG_TOPICS`], fields from [`fields::FIELDS`]):
+/// everything before the first data message.
 pub fn header(sys_name: &str) -> Vec<u8> {
-    let topics = flight_topics();
     let mut out = Vec::with_capacity(1024);
     out.extend_from_slice(&MAGIC);
     out.push(1);
@@ -167,49 +40,48 @@ pub fn header(sys_name: &str) -> Vec<u8> {
     msg(&mut out, b'B', &flags);
     info(&mut out, "sys_name", sys_name);
     info(&mut out, "ver_sw", env!("CARGO_PKG_VERSION"));
-    for t in &topics {
-        let mut f = format!("{}:uint64_t timestamp;", t.name);
-        for field in t.fields {
-            f.push_str(&format!("float {field};"));
+    for t in fields::ULOG_TOPICS {
+        let mut f = format!("{t}:uint64_t timestamp;");
+        for (key, _) in fields::ulog_fields(t) {
+            f.push_str(&format!("float {key};"));
         }
         msg(&mut out, b'F', f.as_bytes());
     }
-    for (id, t) in topics.iter().enumerate() {
+    for (id, t) in fields::ULOG_TOPICS.iter().enumerate() {
         let mut p = vec![0u8];
         p.extend_from_slice(&(id as u16).to_le_bytes());
-        p.extend_from_slice(t.name.as_bytes());
+        p.extend_from_slice(t.as_bytes());
         msg(&mut out, b'A', &p);
     }
     out
 }
 
-/// Appends the data messages of one sample (one per topic of `topics`).
-pub fn append_sample(out: &mut Vec<u8>, topics: &[Topic], s: &Sample) {
+/// Appends the data messages of one record (one per topic).
+pub fn append_sample(out: &mut Vec<u8>, s: &FlightRecord) {
     let ts = (s.t * 1e6).round().max(0.0) as u64;
-    for (id, t) in topics.iter().enumerate() {
-        let mut p = Vec::with_capacity(2 + 8 + 4 * t.fields.len());
+    for (id, t) in fields::ULOG_TOPICS.iter().enumerate() {
+        let mut p = Vec::with_capacity(2 + 8 + 4 * 16);
         p.extend_from_slice(&(id as u16).to_le_bytes());
         p.extend_from_slice(&ts.to_le_bytes());
-        for v in (t.values)(s) {
-            p.extend_from_slice(&(v as f32).to_le_bytes());
+        for (_, f) in fields::ulog_fields(t) {
+            p.extend_from_slice(&((f.get)(s) as f32).to_le_bytes());
         }
         msg(out, b'D', &p);
     }
 }
 
 /// Encodes a flight as ULog bytes.
-pub fn encode(samples: &[Sample], sys_name: &str) -> Vec<u8> {
-    let topics = flight_topics();
+pub fn encode(samples: &[FlightRecord], sys_name: &str) -> Vec<u8> {
     let mut out = header(sys_name);
     out.reserve(samples.len() * 200);
     for s in samples {
-        append_sample(&mut out, &topics, s);
+        append_sample(&mut out, s);
     }
     out
 }
 
 /// Writes a flight's ULog file.
-pub fn write(path: &Path, samples: &[Sample], sys_name: &str) -> Result<(), GatewayError> {
+pub fn write(path: &Path, samples: &[FlightRecord], sys_name: &str) -> Result<(), GatewayError> {
     std::fs::write(path, encode(samples, sys_name)).map_err(|e| GatewayError::io(path, "write", e))
 }
 

@@ -10,8 +10,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use controller::{AutopilotParams, Ne, Telemetry};
-use dbc::Channel;
+use controller::{AutopilotParams, Telemetry};
 use plant_sim::PlantConfig;
 use serde::Serialize;
 
@@ -25,6 +24,7 @@ use crate::error::{GatewayError, panic_message};
 use crate::node::control_path::{ControlPath, PlantReport};
 use crate::node::supervisor::{SupervisorState, not_armed_reason};
 use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
+use crate::record::StateView;
 use crate::rt::cycle::{self, LoopEnd};
 use crate::rt::histogram::{LoopReport, LoopStats};
 use crate::rt::record_queue::{RecordSink, record_queue};
@@ -71,14 +71,8 @@ pub struct CycleRecord {
     pub t: f64,
     /// The autopilot's snapshot of this cycle.
     pub tel: Telemetry,
-    /// GNSS position north, east of the field origin (m).
-    pub pos: Ne,
-    /// Barometric altitude above the field (m).
-    pub altitude: f64,
-    /// True airspeed from the air-data message (m/s).
-    pub va: f64,
-    /// Servo feedback positions (rad, bus order).
-    pub surfaces: [f64; 4],
+    /// What the gateway measured (GNSS, baro, air data, servo feedback).
+    pub measured: StateView,
     /// The supervisor's state.
     pub sup: SupervisorState,
     /// What the plant reports about itself (sim time, crash, faults).
@@ -133,7 +127,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     // The interface first, so a missing one leaves --out untouched; then
     // --out, checked before flying: a bad one must not cost a flight.
     let socket = open_can(&o.can, &db, "GATEWAY", false)?;
-    let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map);
+    let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map)?;
     let _out_lock = prepare_out_dir(&o.out)?;
     let logs = FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
     let (frame_sink, frames) = record_queue::<RxFrame>(1 << 16);
@@ -266,20 +260,10 @@ fn control_thread(
 
 /// What the logger needs of one cycle (plain data, no allocation).
 fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> CycleRecord {
-    use Channel::*;
-    let ch = ctl.channels();
     CycleRecord {
         t,
         tel: *ctl.autopilot().telemetry(),
-        pos: Ne::new(ch.get(GnssNorth), ch.get(GnssEast)),
-        altitude: ch.get(BaroAlt),
-        va: ch.get(AirTas),
-        surfaces: [
-            ch.get(FbLeftAileronPos),
-            ch.get(FbRightAileronPos),
-            ch.get(FbElevatorPos),
-            ch.get(FbRudderPos),
-        ],
+        measured: ctl.measured_state(),
         sup: *ctl.supervisor(),
         plant: *ctl.plant_report(),
         bus: port.inner().bus_state(),

@@ -16,11 +16,12 @@ use crate::bus::mem_bus::{End, MemBus};
 use crate::error::GatewayError;
 use crate::node::control_path::ControlPath;
 use crate::node::plant_node::PlantNode;
+use crate::record::{FlightRecord, StateView};
 use crate::rt::cycle;
 use crate::rt::histogram::LoopReport;
 use crate::rt::record_queue::record_queue;
 use crate::rt::sched::{RtSetup, setup_current_thread};
-use crate::sim::lockstep::{Sample, bench_bus};
+use crate::sim::lockstep::bench_bus;
 use crate::telemetry::publisher::{StatsView, TelemetryConfig, TelemetryPublisher};
 
 /// `hil latency` options.
@@ -53,11 +54,11 @@ pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayE
         ..Default::default()
     };
     let ap = controller::Autopilot::new(params, crate::sim::scenario::paper_mission()?)?;
-    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map);
+    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map)?;
     let mut node = PlantNode::new(Plant::new(PlantConfig::aerosonde(1))?, db, &map);
     let mut bus = MemBus::new(256);
     let ticks = ((1.0 / o.rate_hz) / node.plant().dt()).round().max(1.0) as usize;
-    let (mut samples, mut published) = record_queue::<Sample>(4096);
+    let (mut samples, mut published) = record_queue::<FlightRecord>(4096);
     let publishing = o.telemetry.is_some();
     let done = AtomicBool::new(false);
     std::thread::scope(|s| {
@@ -83,8 +84,14 @@ pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayE
                 let now = node.plant().time();
                 ctl.step_bus(&mut bus.port(End::A), now, 1.0 / o.rate_hz);
                 if publishing {
-                    let tel = *ctl.autopilot().telemetry();
-                    samples.push(Sample::of(node.plant().truth(), tel, 0.0));
+                    let truth = node.plant().truth();
+                    samples.push(FlightRecord {
+                        t: truth.time,
+                        telemetry: *ctl.autopilot().telemetry(),
+                        measured: ctl.measured_state(),
+                        truth: Some(StateView::of_truth(truth)),
+                        path_error: 0.0,
+                    });
                 }
                 tick.end_compute();
                 for _ in 0..ticks {

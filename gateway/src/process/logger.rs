@@ -11,7 +11,7 @@ use super::gateway::{CycleRecord, GatewayOptions};
 use crate::bus::port::RxFrame;
 use crate::error::GatewayError;
 use crate::out::flight_logs::FlightLogs;
-use crate::sim::lockstep::Sample;
+use crate::record::FlightRecord;
 use crate::sim::metrics::MetricAccumulator;
 use crate::telemetry::publisher::{StatsView, TelemetryPublisher};
 
@@ -116,10 +116,11 @@ impl Logger<'_> {
     }
 
     fn record(&mut self, r: &CycleRecord) {
+        let pos = controller::Ne::new(r.measured.pos[0], r.measured.pos[1]);
         let path_error = self
             .path_mission
             .as_ref()
-            .map_or(f64::NAN, |m| m.path_error(r.tel.leg as usize, r.pos));
+            .map_or(f64::NAN, |m| m.path_error(r.tel.leg as usize, pos));
         self.metrics.add(
             &r.tel,
             [r.tel.roll, r.tel.pitch],
@@ -127,17 +128,11 @@ impl Logger<'_> {
             path_error,
             r.sup.faulty,
         );
-        let sample = Sample {
+        let sample = FlightRecord {
             t: r.t,
-            phase: r.tel.phase,
-            leg: r.tel.leg,
-            pos: [r.pos.n, r.pos.e, r.altitude],
-            va: r.va,
-            roll: r.tel.roll,
-            pitch: r.tel.pitch,
             telemetry: r.tel,
-            surfaces: r.surfaces,
-            true_rates: [f64::NAN; 3],
+            measured: r.measured,
+            truth: None,
             path_error,
         };
         if let Some(tp) = self.telemetry.as_mut() {
@@ -159,7 +154,7 @@ impl Logger<'_> {
                 r.tel.mode,
                 r.tel.phase,
                 r.tel.leg,
-                r.altitude,
+                r.measured.pos[2],
                 r.tel.roll.to_degrees(),
                 r.sup.armed,
                 r.sup.failsafe,

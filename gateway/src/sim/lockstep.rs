@@ -5,7 +5,7 @@
 //! the bench DBC (the plant node sends sensor and feedback frames at their
 //! cycle times; the control path sends command frames each cycle).
 
-use controller::{ActuatorCommands, Autopilot, AutopilotParams, FlightPhase, Telemetry};
+use controller::{ActuatorCommands, Autopilot, AutopilotParams};
 use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::RxStats;
@@ -13,9 +13,9 @@ use crate::bus::mem_bus::{End, MemBus};
 use crate::bus::port::TransportStats;
 use crate::node::control_path::ControlPath;
 use crate::node::plant_node::PlantNode;
-use serde::{Deserialize, Serialize};
 
 use crate::error::GatewayError;
+use crate::record::{FlightRecord, StateView};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::{RunSpec, paper_mission};
 
@@ -26,58 +26,9 @@ pub const CONTROL_HZ: f64 = 250.0;
 /// to be armed (every servo's feedback live) before it gives up.
 pub const ARM_TIMEOUT: f64 = 10.0;
 
-/// One row of the recorded time series.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Sample {
-    /// Sim time (s).
-    pub t: f64,
-    /// Phase of flight.
-    pub phase: FlightPhase,
-    /// Mission leg.
-    pub leg: u8,
-    /// True position north, east (m) and altitude (m).
-    pub pos: [f64; 3],
-    /// True airspeed (m/s).
-    pub va: f64,
-    /// True bank, elevation (rad).
-    pub roll: f64,
-    /// True elevation (rad).
-    pub pitch: f64,
-    /// The autopilot's snapshot.
-    pub telemetry: Telemetry,
-    /// Measured surface positions (rad): left, right aileron, elevator, rudder.
-    pub surfaces: [f64; 4],
-    /// True body rates p, q, r (rad/s); NaN where no truth exists (the
-    /// real-time gateway).
-    pub true_rates: [f64; 3],
-    /// Distance to the desired path (m).
-    pub path_error: f64,
-}
-
-impl Sample {
-    /// The sample of one control step: the true state, the autopilot's
-    /// snapshot and the distance to the path.
-    pub fn of(truth: &plant_sim::Truth, telemetry: Telemetry, path_error: f64) -> Self {
-        Self {
-            t: truth.time,
-            phase: telemetry.phase,
-            leg: telemetry.leg,
-            pos: [truth.pos[0], truth.pos[1], -truth.pos[2]],
-            va: truth.va,
-            roll: truth.euler[0],
-            pitch: truth.euler[1],
-            telemetry,
-            surfaces: [
-                truth.surfaces.left_aileron,
-                truth.surfaces.right_aileron,
-                truth.surfaces.elevator,
-                truth.surfaces.rudder,
-            ],
-            true_rates: truth.rates,
-            path_error,
-        }
-    }
-}
+/// One row of the recorded time series (kept as an alias: a flight's
+/// samples are [`FlightRecord`]s).
+pub type Sample = FlightRecord;
 
 /// The outcome of one flight.
 #[derive(Debug, Clone)]
@@ -221,10 +172,11 @@ pub fn fly_with(
     let ended = loop {
         run.control_step();
         let sample = run.sample();
+        let truth = sample.state();
         run.metrics.add(
             &sample.telemetry,
-            [sample.roll, sample.pitch],
-            sample.true_rates,
+            [truth.roll, truth.pitch],
+            truth.rates,
             sample.path_error,
             run.ctl.supervisor().faulty,
         );
@@ -281,7 +233,7 @@ impl<'a> Lockstep<'a> {
         let gnss_delay = cfg.sensors.gnss_delay;
         let plant = Plant::new(cfg)?;
         let (db, map) = bench_bus()?;
-        let ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map);
+        let ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map)?;
         let node = PlantNode::new(plant, db, &map);
         let mut bus = MemBus::new(256);
         bus.capture(opts.capture_frames || opts.stream_frames);
@@ -331,14 +283,20 @@ impl<'a> Lockstep<'a> {
         }
     }
 
-    /// This step's sample: the true state and the autopilot's snapshot.
-    fn sample(&self) -> Sample {
+    /// This step's record: the autopilot's snapshot, the gateway's
+    /// measurements and the true state (the path error from the truth).
+    fn sample(&self) -> FlightRecord {
         let ap = self.ctl.autopilot();
         let tel = *ap.telemetry();
         let truth = self.node.plant().truth();
         let pos = controller::Ne::new(truth.pos[0], truth.pos[1]);
-        let path_error = ap.mission().path_error(tel.leg as usize, pos);
-        Sample::of(truth, tel, path_error)
+        FlightRecord {
+            t: truth.time,
+            telemetry: tel,
+            measured: self.ctl.measured_state(),
+            truth: Some(StateView::of_truth(truth)),
+            path_error: ap.mission().path_error(tel.leg as usize, pos),
+        }
     }
 
     /// Sleeps until the wall clock catches up with sim time `t`.

@@ -60,13 +60,8 @@ impl MetricAccumulator {
         }
         let in_window = t.phase == FlightPhase::Cruise;
         let a = &t.actuators;
-        self.smooth.add(
-            in_window,
-            t.time,
-            [a.left_aileron, a.right_aileron, a.elevator, a.rudder],
-            self.limits,
-            rates,
-        );
+        self.smooth
+            .add(in_window, t.time, a.deflections(), self.limits, rates);
         if in_window {
             self.n += 1;
             self.s_phi += (t.roll_sp - attitude[0]).powi(2);

@@ -3,6 +3,7 @@
 
 pub mod lockstep;
 pub mod metrics;
+pub mod replay;
 pub mod scenario;
 pub mod smoothness;
 pub mod sweep;

@@ -35,9 +35,6 @@ pub struct PerSurface<T> {
     pub rudder: T,
 }
 
-/// Surface names in bus order (the field names of [`PerSurface`]).
-pub use crate::node::supervisor::SURFACE_NAMES;
-
 impl<T: Copy> PerSurface<T> {
     /// From an array in bus order.
     pub fn from_array(a: [T; 4]) -> Self {

@@ -303,7 +303,7 @@ fn rcac_lines(s: &MonitorState) -> Vec<Line<'static>> {
 fn surface_lines(s: &MonitorState) -> Vec<Line<'static>> {
     let sv = s.get("servos");
     let mut lines = Vec::new();
-    for name in ["left_aileron", "right_aileron", "elevator", "rudder"] {
+    for name in dbc::Surface::ALL.map(dbc::Surface::name) {
         lines.push(Line::raw(format!(
             "{name:<14} cmd {:6.1}° pos {:6.1}°",
             num(sv, &[name, "cmd"]).to_degrees(),

@@ -7,12 +7,13 @@
 use std::path::PathBuf;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use serde_json::{Value, json};
+use dbc::Surface;
+use serde_json::{Map, Value, json};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
 use crate::error::GatewayError;
-use crate::sim::lockstep::Sample;
+use crate::record::{FlightRecord, fields};
 
 /// Schema version of every payload.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -76,7 +77,7 @@ pub struct TelemetryPublisher {
     pub failed: u64,
 }
 
-/// Extra, non-`Sample` data for the stats topics.
+/// Extra data (not in the flight record) for the stats topics.
 #[derive(Debug, Clone, Default)]
 pub struct StatsView {
     /// `loop` payload.
@@ -152,13 +153,13 @@ impl TelemetryPublisher {
     }
 
     /// Publishes whatever is due at `s.t` (rate-limited per topic).
-    pub fn publish(&mut self, s: &Sample, stats: &StatsView) {
+    pub fn publish(&mut self, s: &FlightRecord, stats: &StatsView) {
         let t = s.t;
         let a = &s.telemetry.actuators;
         let r = &s.telemetry.rates;
         self.activity.update(
             s.telemetry.time,
-            [a.left_aileron, a.right_aileron, a.elevator, a.rudder],
+            a.deflections(),
             self.cfg.surface_limits,
             [r.p, r.q, r.r],
         );
@@ -183,34 +184,35 @@ impl TelemetryPublisher {
 }
 
 /// The JSON body of one topic (documented in the README).
-pub fn topic_body(topic: &str, s: &Sample, stats: &StatsView) -> Value {
+pub fn topic_body(topic: &str, s: &FlightRecord, stats: &StatsView) -> Value {
     let tel = &s.telemetry;
+    let st = s.state();
     match topic {
-        "state" => json!({
-            "north": s.pos[0], "east": s.pos[1], "altitude": s.pos[2], "airspeed": s.va,
-            "roll": s.roll, "pitch": s.pitch, "p": tel.rates.p, "q": tel.rates.q, "r": tel.rates.r,
-            "path_error": s.path_error,
-        }),
-        "setpoints" => json!({
-            "roll_sp": tel.roll_sp, "pitch_sp": tel.pitch_sp, "p_sp": tel.rate_sp.p, "q_sp": tel.rate_sp.q, "r_sp": tel.rate_sp.r,
-            "altitude_sp": tel.altitude_sp, "airspeed_sp": tel.airspeed_sp,
-            "mode": tel.mode, "phase": tel.phase, "leg": tel.leg,
-        }),
+        "state" | "setpoints" => Value::Object(fields::zenoh_body(topic, s)),
         "rcac" => json!({
             "k_roll": tel.k_roll, "k_pitch": tel.k_pitch,
             "roll_angle": tel.rcac_roll, "pitch_angle": tel.rcac_pitch,
             "roll_rate": tel.rcac_rate[0], "pitch_rate": tel.rcac_rate[1], "yaw_rate": tel.rcac_rate[2],
         }),
-        "actuators" => json!({
-            "commanded": tel.actuators,
-            "measured": {"left_aileron": s.surfaces[0], "right_aileron": s.surfaces[1], "elevator": s.surfaces[2], "rudder": s.surfaces[3]},
-        }),
-        "servos" => json!({
-            "left_aileron": {"cmd": tel.actuators.left_aileron, "pos": s.surfaces[0]},
-            "right_aileron": {"cmd": tel.actuators.right_aileron, "pos": s.surfaces[1]},
-            "elevator": {"cmd": tel.actuators.elevator, "pos": s.surfaces[2]},
-            "rudder": {"cmd": tel.actuators.rudder, "pos": s.surfaces[3]},
-        }),
+        "actuators" => {
+            let measured: Map<String, Value> = Surface::ALL
+                .into_iter()
+                .map(|sf| (sf.name().to_string(), json!(st.surfaces[sf.index()])))
+                .collect();
+            json!({"commanded": tel.actuators, "measured": measured})
+        }
+        "servos" => {
+            let cmd = tel.actuators.deflections();
+            let servos: Map<String, Value> = Surface::ALL
+                .into_iter()
+                .map(|sf| {
+                    let i = sf.index();
+                    let v = json!({"cmd": cmd[i], "pos": st.surfaces[i]});
+                    (sf.name().to_string(), v)
+                })
+                .collect();
+            Value::Object(servos)
+        }
         "faults" => stats.faults.clone(),
         "loop" => stats.loop_stats.clone(),
         "bus" => stats.bus.clone(),

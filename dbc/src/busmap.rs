@@ -255,7 +255,7 @@ impl BusMap {
     pub fn load(path: &Path, db: &Database) -> Result<Self, DbcError> {
         let text = std::fs::read_to_string(path).map_err(|e| DbcError::Io {
             path: path.display().to_string(),
-            message: e.to_string(),
+            source: e.into(),
         })?;
         Self::from_str_named(&text, &path.display().to_string(), db)
     }

@@ -224,7 +224,7 @@ impl Database {
     pub fn load(path: &Path) -> Result<Self, DbcError> {
         let bytes = std::fs::read(path).map_err(|e| DbcError::Io {
             path: path.display().to_string(),
-            message: e.to_string(),
+            source: e.into(),
         })?;
         let text = String::from_utf8(bytes).map_err(|e| {
             let (line, column) = match std::str::from_utf8(e.as_bytes()) {

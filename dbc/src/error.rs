@@ -36,12 +36,13 @@ pub enum DbcError {
         reason: String,
     },
     /// A file cannot be read.
-    #[error("cannot read {path}: {message}")]
+    #[error("cannot read {path}")]
     Io {
         /// The path.
         path: String,
-        /// The OS error.
-        message: String,
+        /// The operating system's error.
+        #[source]
+        source: IoError,
     },
     /// No message with this ID.
     #[error("unknown CAN ID 0x{id:X}{}", if *.extended { " (extended)" } else { "" })]
@@ -111,4 +112,35 @@ pub enum DbcError {
         /// What is wrong (names the channel, message, signal or unit).
         message: String,
     },
+}
+
+/// An I/O error kept as a cause: shared so the error stays `Clone`, and
+/// compared by kind and message.
+#[derive(Debug, Clone)]
+pub struct IoError(pub std::sync::Arc<std::io::Error>);
+
+impl From<std::io::Error> for IoError {
+    fn from(e: std::io::Error) -> Self {
+        Self(std::sync::Arc::new(e))
+    }
+}
+
+impl std::fmt::Display for IoError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for IoError {
+    // Transparent: the I/O error's own cause, not the I/O error again
+    // (its message is this one's Display).
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+impl PartialEq for IoError {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.kind() == other.0.kind() && self.0.to_string() == other.0.to_string()
+    }
 }

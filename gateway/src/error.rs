@@ -21,7 +21,7 @@ pub enum GatewayError {
     #[error(transparent)]
     Ulog(#[from] crate::out::ulog::UlogError),
     /// Reading or writing a file or directory failed.
-    #[error("{}: {what}: {source}", path.display())]
+    #[error("{}: {what}", path.display())]
     Io {
         /// The file or directory.
         path: PathBuf,
@@ -32,7 +32,7 @@ pub enum GatewayError {
         source: std::io::Error,
     },
     /// A report could not be serialised.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: cannot serialise the report", path.display())]
     Json {
         /// The file being written.
         path: PathBuf,
@@ -41,7 +41,7 @@ pub enum GatewayError {
         source: serde_json::Error,
     },
     /// A plot could not be drawn.
-    #[error("{}: plot: {source}", path.display())]
+    #[error("{}: cannot draw the plot", path.display())]
     Plot {
         /// The PNG being drawn.
         path: PathBuf,
@@ -59,27 +59,27 @@ pub enum GatewayError {
         path: PathBuf,
     },
     /// A CAN interface could not be opened.
-    #[error("CAN interface {iface}: {source}{hint}")]
+    #[error("CAN interface {iface}{hint}")]
     CanOpen {
         /// The interface name, e.g. `vcan0`.
         iface: String,
-        /// What a user can do about it (may be empty).
+        /// What a user can do about it, e.g. " does not exist; create …"
+        /// (may be empty).
         hint: &'static str,
         /// The socket error.
         #[source]
         source: std::io::Error,
     },
     /// zenoh refused to open a session, a publisher or a subscriber.
-    #[error("zenoh {what}: {message}")]
+    #[error("zenoh {what}{hint}")]
     Zenoh {
         /// What was being opened, e.g. "open" or "publisher hil/sim/state".
         what: String,
-        /// zenoh's message without the source location it appends, plus a
-        /// hint where one helps.
-        message: String,
+        /// What a user can do about it (may be empty).
+        hint: &'static str,
         /// zenoh's error.
         #[source]
-        source: zenoh::Error,
+        source: ZenohCause,
     },
     /// The terminal could not be drawn on.
     #[error("terminal: {source}")]
@@ -141,15 +141,13 @@ impl GatewayError {
         }
     }
 
-    /// A zenoh error while opening `what`, with zenoh's appended source
-    /// location (" at /…/lib.rs:62.") cut off: it says nothing to a user.
-    pub fn zenoh(what: impl Into<String>, source: zenoh::Error, hint: &str) -> Self {
-        let text = source.to_string();
-        let text = text.find(" at /").map_or(text.as_str(), |i| &text[..i]);
+    /// A zenoh error while opening `what`; `hint` (may be empty) follows
+    /// `what` in the message.
+    pub fn zenoh(what: impl Into<String>, source: zenoh::Error, hint: &'static str) -> Self {
         Self::Zenoh {
             what: what.into(),
-            message: format!("{text}{hint}"),
-            source,
+            hint,
+            source: ZenohCause(source),
         }
     }
 
@@ -162,6 +160,19 @@ impl GatewayError {
     }
 }
 
+/// An error and its causes on one line, `outer: cause: cause`, as
+/// `anyhow`'s `{:#}` prints them: for the library's own warnings.
+pub fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}
+
 /// The message of a panic payload (`&str` or `String`), or "unknown panic".
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     payload
@@ -169,4 +180,49 @@ pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .map(|s| (*s).to_string())
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// zenoh's error as a cause, its message without the source location
+/// zenoh appends (" at /…/lib.rs:62."): that says nothing to a user.
+#[derive(Debug)]
+pub struct ZenohCause(pub zenoh::Error);
+
+impl std::fmt::Display for ZenohCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let text = self.0.to_string();
+        f.write_str(text.find(" at /").map_or(text.as_str(), |i| &text[..i]))
+    }
+}
+
+impl std::error::Error for ZenohCause {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each error says its part once: the cause's text comes from the
+    /// chain, not repeated in the outer message.
+    #[test]
+    fn the_chain_names_the_file_what_failed_and_the_os_error_once() {
+        let e = GatewayError::io(
+            "out/fly",
+            "cannot create it",
+            std::io::Error::from(std::io::ErrorKind::PermissionDenied),
+        );
+        let text = chain(&e);
+        assert!(text.starts_with("out/fly: cannot create it: "), "{text}");
+        assert_eq!(text.matches("ermission denied").count(), 1, "{text}");
+        assert!(std::error::Error::source(&e).is_some());
+    }
+
+    #[test]
+    fn a_panic_payload_gives_its_message() {
+        let p: Box<dyn std::any::Any + Send> = Box::new("boom");
+        assert_eq!(panic_message(p.as_ref()), "boom");
+        let p: Box<dyn std::any::Any + Send> = Box::new(String::from("bang"));
+        assert_eq!(
+            GatewayError::panicked("logger", p.as_ref()).to_string(),
+            "the logger thread panicked: bang"
+        );
+    }
 }

@@ -51,7 +51,7 @@ impl ChannelValues {
 /// Receive-side counters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct RxStats {
-    /// Frames seen.
+    /// Frames read from the port, whatever became of them.
     pub frames: u64,
     /// Frames accepted into the channel values.
     pub accepted: u64,
@@ -85,9 +85,9 @@ pub enum RxOutcome {
     Accepted(usize),
     /// Known message, not routed to this node (message index).
     Ignored(usize),
-    /// Unknown ID.
+    /// An ID the database does not know.
     UnknownId,
-    /// Wrong DLC.
+    /// A length other than the message's DLC (rejected before decoding).
     WrongLength,
     /// Rejected by the E2E checker.
     E2eRejected,
@@ -152,12 +152,12 @@ impl BusCodec {
         }
     }
 
-    /// The database.
+    /// The DBC the codec was built from.
     pub fn database(&self) -> &Database {
         &self.db
     }
 
-    /// Counters.
+    /// What was received, accepted and rejected so far.
     pub fn stats(&self) -> &RxStats {
         &self.stats
     }

@@ -31,10 +31,12 @@ pub struct TransportStats {
 /// One node's port on a CAN bus.
 pub trait CanPort {
     /// Queues a frame for transmission; never blocks. A full transmit
-    /// queue drops (and counts) rather than waits.
+    /// queue drops (and counts) rather than waits. `time` (s, on the
+    /// sender's clock) stamps the frame where the transport itself has no
+    /// clock: the in-memory bus and the logging tee.
     fn send(&mut self, f: &Frame, time: f64);
     /// The next received frame, if any; never blocks.
     fn recv(&mut self) -> Option<RxFrame>;
-    /// Counters.
+    /// Frames sent, received and dropped by this port so far.
     fn stats(&self) -> TransportStats;
 }

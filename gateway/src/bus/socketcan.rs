@@ -5,31 +5,10 @@
 
 use std::io::ErrorKind;
 
+use socketcan::errors::{CanError, ControllerProblems, ErrorCause};
 use socketcan::{CanFilter, CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
 use crate::bus::port::{CanPort, RxFrame, TransportStats};
-
-/// CAN error classes (`linux/can/error.h`).
-pub mod err_class {
-    /// TX timeout.
-    pub const TX_TIMEOUT: u32 = 0x1;
-    /// Lost arbitration.
-    pub const LOSTARB: u32 = 0x2;
-    /// Controller problem (data\[1\]).
-    pub const CRTL: u32 = 0x4;
-    /// Protocol violation.
-    pub const PROT: u32 = 0x8;
-    /// Transceiver.
-    pub const TRX: u32 = 0x10;
-    /// No ACK.
-    pub const ACK: u32 = 0x20;
-    /// Bus off.
-    pub const BUSOFF: u32 = 0x40;
-    /// Bus error.
-    pub const BUSERROR: u32 = 0x80;
-    /// Controller restarted.
-    pub const RESTARTED: u32 = 0x100;
-}
 
 /// The controller's state as seen through error frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -64,24 +43,25 @@ pub struct BusErrors {
     pub remote_frames: u64,
 }
 
-/// Decodes an error frame's class bits and controller byte into a state.
-pub fn decode_error(class: u32, data: &[u8]) -> BusState {
-    if class & err_class::BUSOFF != 0 {
+/// The bus state an error frame reports, from socketcan's own decoding
+/// of it: bus off; else the controller's passive, warning or active flag;
+/// else active after a restart; anything else counts as a warning.
+pub fn bus_state_of(e: &CanError) -> BusState {
+    if e.causes().any(|c| matches!(c, ErrorCause::BusOff)) {
         return BusState::Off;
     }
-    if class & err_class::CRTL != 0 {
-        let c = data.get(1).copied().unwrap_or(0);
-        if c & 0x30 != 0 {
+    if let Some(p) = e.controller() {
+        if p.intersects(ControllerProblems::RX_PASSIVE | ControllerProblems::TX_PASSIVE) {
             return BusState::Passive;
         }
-        if c & 0x0C != 0 {
+        if p.intersects(ControllerProblems::RX_WARNING | ControllerProblems::TX_WARNING) {
             return BusState::Warning;
         }
-        if c & 0x40 != 0 {
+        if p.contains(ControllerProblems::ACTIVE) {
             return BusState::Active;
         }
     }
-    if class & err_class::RESTARTED != 0 {
+    if e.causes().any(|c| matches!(c, ErrorCause::Restarted)) {
         return BusState::Active;
     }
     BusState::Warning
@@ -89,7 +69,8 @@ pub fn decode_error(class: u32, data: &[u8]) -> BusState {
 
 const PENDING: usize = 16;
 
-/// A SocketCAN port.
+/// A non-blocking raw CAN socket on one interface, reopened after bus-off
+/// or interface down/up.
 pub struct SocketCanPort {
     iface: String,
     ids: Vec<(u32, bool)>,
@@ -161,12 +142,12 @@ impl SocketCanPort {
         &self.iface
     }
 
-    /// The bus state.
+    /// The controller's state from the latest error frame.
     pub fn bus_state(&self) -> BusState {
         self.state
     }
 
-    /// Error counters.
+    /// Error frames, bus-off and passive events, reopens and I/O errors.
     pub fn errors(&self) -> &BusErrors {
         &self.errors
     }
@@ -244,6 +225,10 @@ impl CanPort for SocketCanPort {
     /// frame waits in a one-slot-per-ID table and a newer frame of the same
     /// ID replaces it (latest value wins; the replaced one is counted as
     /// dropped). Waiting frames go first on the next send.
+    ///
+    /// `_time` is not used: the kernel stamps what goes on the wire, and the
+    /// port times its reopen back-off on its own CLOCK_MONOTONIC, because
+    /// its callers' clocks differ (the plant node passes sim time).
     fn send(&mut self, f: &dbc::Frame, _time: f64) {
         let now = (self.clock)();
         self.maybe_reopen(now);
@@ -301,7 +286,7 @@ impl CanPort for SocketCanPort {
                         }
                         CanFrame::Remote(_) => self.errors.remote_frames += 1,
                         CanFrame::Error(e) => {
-                            if self.on_error_frame(e.error_bits(), e.data(), now) {
+                            if self.on_error_frame(&e.into_error(), now) {
                                 return None;
                             }
                         }
@@ -325,9 +310,9 @@ impl CanPort for SocketCanPort {
 
 impl SocketCanPort {
     /// Handles one error frame; true when the socket was closed (bus off).
-    fn on_error_frame(&mut self, class: u32, data: &[u8], now: f64) -> bool {
+    fn on_error_frame(&mut self, e: &CanError, now: f64) -> bool {
         self.errors.error_frames += 1;
-        let st = decode_error(class, data);
+        let st = bus_state_of(e);
         match st {
             BusState::Off => {
                 self.errors.bus_off += 1;
@@ -346,20 +331,28 @@ impl SocketCanPort {
 mod tests {
     use super::*;
 
+    /// An error frame with class bits `class` (linux/can/error.h) and data.
+    fn decode(class: u32, data: &[u8]) -> BusState {
+        let f = socketcan::CanErrorFrame::new_error(class, data).expect("an error frame");
+        bus_state_of(&f.into_error())
+    }
+
     #[test]
     fn error_frames_decode_to_bus_state() {
-        assert_eq!(decode_error(err_class::BUSOFF, &[]), BusState::Off);
-        assert_eq!(decode_error(err_class::CRTL, &[0, 0x20]), BusState::Passive);
-        assert_eq!(decode_error(err_class::CRTL, &[0, 0x08]), BusState::Warning);
+        const CRTL: u32 = 0x4;
+        const PROT: u32 = 0x8;
+        const BUSOFF: u32 = 0x40;
+        const BUSERROR: u32 = 0x80;
+        const RESTARTED: u32 = 0x100;
+        assert_eq!(decode(BUSOFF, &[]), BusState::Off);
+        assert_eq!(decode(CRTL, &[0, 0x20]), BusState::Passive);
+        assert_eq!(decode(CRTL, &[0, 0x08]), BusState::Warning);
+        assert_eq!(decode(CRTL | PROT, &[0, 0x40]), BusState::Active);
         assert_eq!(
-            decode_error(err_class::CRTL | err_class::PROT, &[0, 0x40]),
-            BusState::Active
-        );
-        assert_eq!(
-            decode_error(err_class::PROT | err_class::BUSERROR, &[]),
+            decode(PROT | BUSERROR, &[]),
             BusState::Warning,
             "0x88 decodes as flags, not 'unknown'"
         );
-        assert_eq!(decode_error(err_class::RESTARTED, &[]), BusState::Active);
+        assert_eq!(decode(RESTARTED, &[]), BusState::Active);
     }
 }

@@ -5,14 +5,13 @@
 
 use controller::{ActuatorCommands, Autopilot, Measurements};
 use dbc::{BusMap, Channel, Database, Surface};
-use plant_sim::sensors::{SensorOutputs, fresh};
 
 use controller::Mode;
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats, is_command};
 use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
-use crate::node::estimator::Estimator;
+use crate::node::estimator::{Estimator, SensorSample};
 use crate::node::supervisor::{
     FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, watched_cycle_times,
 };
@@ -54,19 +53,21 @@ pub struct ControlPath {
 }
 
 /// Sensor samples from the latest channel values (SI units).
-pub fn sensors_from_channels(v: &ChannelValues) -> SensorOutputs {
+/// Sensor samples from the latest channel values (SI units); the GNSS
+/// freshness is decided by the caller.
+pub fn sensors_from_channels(v: &ChannelValues) -> SensorSample {
     use Channel::*;
-    let mut s = SensorOutputs::default();
-    s.ahrs.rates = [v.get(GyroP), v.get(GyroQ), v.get(GyroR)];
-    s.ahrs.euler = [v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)];
-    s.imu.gyro = s.ahrs.rates;
-    s.imu.accel = [v.get(AccelX), v.get(AccelY), v.get(AccelZ)];
-    s.air.ias = v.get(AirIas);
-    s.air.tas = v.get(AirTas);
-    s.baro_altitude = v.get(BaroAlt);
-    s.gnss.pos = [v.get(GnssNorth), v.get(GnssEast), v.get(GnssDown)];
-    s.gnss.vel = [v.get(GnssVelN), v.get(GnssVelE), v.get(GnssVelD)];
-    s
+    SensorSample {
+        attitude: [v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)],
+        rates: [v.get(GyroP), v.get(GyroQ), v.get(GyroR)],
+        accel: [v.get(AccelX), v.get(AccelY), v.get(AccelZ)],
+        ias: v.get(AirIas),
+        tas: v.get(AirTas),
+        baro_altitude: v.get(BaroAlt),
+        gnss_pos: [v.get(GnssNorth), v.get(GnssEast), v.get(GnssDown)],
+        gnss_vel: [v.get(GnssVelN), v.get(GnssVelE), v.get(GnssVelD)],
+        gnss_fresh: false,
+    }
 }
 
 impl ControlPath {
@@ -147,7 +148,7 @@ impl ControlPath {
         &mut self.ap
     }
 
-    /// Receive counters.
+    /// What the gateway received, accepted and rejected so far.
     pub fn rx_stats(&self) -> &RxStats {
         self.codec.stats()
     }
@@ -158,7 +159,7 @@ impl ControlPath {
     }
 
     /// The estimator and the autopilot on given sensor samples.
-    pub fn step_with_sensors(&mut self, s: &SensorOutputs, dt: f64) -> ActuatorCommands {
+    pub fn step_with_sensors(&mut self, s: &SensorSample, dt: f64) -> ActuatorCommands {
         self.measured = self.est.update(s, dt);
         self.ap.step(&self.measured, dt)
     }
@@ -242,7 +243,7 @@ impl ControlPath {
         let mut s = sensors_from_channels(&self.rx);
         let g = self.rx.time(Channel::GnssNorth);
         if g > self.last_gnss {
-            s.fresh |= fresh::GNSS;
+            s.gnss_fresh = true;
             self.last_gnss = g;
         }
         let act = self.step_with_sensors(&s, dt);

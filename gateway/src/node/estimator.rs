@@ -9,7 +9,32 @@
 //! the delay (ψ̇ from the AHRS rates) and integrates the position with it.
 
 use controller::{BodyRates, Measurements, Ne};
-use plant_sim::sensors::{SensorOutputs, fresh};
+
+/// The latest sample of every sensor, as the gateway received it (SI
+/// units, NED and body axes). The estimator's own input type: the bus
+/// decodes into it, and the lockstep runner's direct exchange fills it
+/// from the simulator's sensors.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorSample {
+    /// AHRS attitude: bank, elevation, heading (rad).
+    pub attitude: [f64; 3],
+    /// Gyro rates p, q, r (rad/s).
+    pub rates: [f64; 3],
+    /// Specific force along the body axes (m/s²).
+    pub accel: [f64; 3],
+    /// Indicated airspeed (m/s).
+    pub ias: f64,
+    /// True airspeed (m/s).
+    pub tas: f64,
+    /// Barometric altitude above the field (m).
+    pub baro_altitude: f64,
+    /// GNSS position north, east, down of the field origin (m), delayed.
+    pub gnss_pos: [f64; 3],
+    /// GNSS velocity north, east, down (m/s), delayed.
+    pub gnss_vel: [f64; 3],
+    /// A new GNSS fix arrived since the previous sample.
+    pub gnss_fresh: bool,
+}
 
 /// Builds [`Measurements`] from sensor samples.
 #[derive(Debug, Clone, Copy)]
@@ -37,19 +62,18 @@ impl Estimator {
     }
 
     /// One estimate; `dt` is the time since the previous call.
-    pub fn update(&mut self, s: &SensorOutputs, dt: f64) -> Measurements {
-        let g = &s.gnss;
-        let [phi, theta, _] = s.ahrs.euler;
-        let [_, q, r] = s.ahrs.rates;
+    pub fn update(&mut self, s: &SensorSample, dt: f64) -> Measurements {
+        let [phi, theta, _] = s.attitude;
+        let [_, q, r] = s.rates;
         let psi_dot = (q * phi.sin() + r * phi.cos()) / theta.cos().max(0.1);
-        if s.fresh & fresh::GNSS != 0 || !self.initialised {
-            let v = Ne::new(g.vel[0], g.vel[1]);
+        if s.gnss_fresh || !self.initialised {
+            let v = Ne::new(s.gnss_vel[0], s.gnss_vel[1]);
             let turn = psi_dot * self.gnss_delay;
             self.vel = rotate(v, turn);
             let v_mid = rotate(v, 0.5 * turn);
             self.pos = Ne::new(
-                g.pos[0] + v_mid.n * self.gnss_delay,
-                g.pos[1] + v_mid.e * self.gnss_delay,
+                s.gnss_pos[0] + v_mid.n * self.gnss_delay,
+                s.gnss_pos[1] + v_mid.e * self.gnss_delay,
             );
             self.initialised = true;
         } else {
@@ -60,19 +84,19 @@ impl Estimator {
         Measurements {
             roll: phi,
             pitch: theta,
-            yaw: s.ahrs.euler[2],
+            yaw: s.attitude[2],
             rates: BodyRates {
-                p: s.ahrs.rates[0],
+                p: s.rates[0],
                 q,
                 r,
             },
-            ias: s.air.ias,
-            tas: s.air.tas,
-            accel_x: s.imu.accel[0],
+            ias: s.ias,
+            tas: s.tas,
+            accel_x: s.accel[0],
             position: self.pos,
             altitude: s.baro_altitude,
             velocity: self.vel,
-            climb_rate: -g.vel[2],
+            climb_rate: -s.gnss_vel[2],
         }
     }
 }
@@ -85,10 +109,12 @@ mod tests {
     #[test]
     fn delayed_velocity_is_rotated_by_the_turn() {
         let mut e = Estimator::new(0.1);
-        let mut s = SensorOutputs::default();
-        s.ahrs.rates = [0.0, 0.0, 0.5]; // ψ̇ = 0.5 rad/s, wings level
-        s.gnss.vel = [20.0, 0.0, 0.0];
-        s.fresh = fresh::GNSS;
+        let s = SensorSample {
+            rates: [0.0, 0.0, 0.5], // ψ̇ = 0.5 rad/s, wings level
+            gnss_vel: [20.0, 0.0, 0.0],
+            gnss_fresh: true,
+            ..SensorSample::default()
+        };
         let m = e.update(&s, 0.004);
         let expected = rotate(Ne::new(20.0, 0.0), 0.05);
         assert!(

@@ -114,7 +114,7 @@ impl PlantNode {
         &mut self.plant
     }
 
-    /// Receive counters.
+    /// What the plant node received of the command frames.
     pub fn rx_stats(&self) -> &crate::bus::codec::RxStats {
         self.codec.stats()
     }

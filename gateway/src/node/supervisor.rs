@@ -119,7 +119,7 @@ pub struct SupervisorState {
     pub armed: bool,
     /// Surfaces whose feedback is not live (bit per surface).
     pub missing_feedback: u8,
-    /// Failsafe cause.
+    /// Why the failsafe is active (none when flying normally).
     pub failsafe: FailsafeCause,
     /// The first lost channel (index into [`WATCHED`]) while in failsafe.
     pub lost_channel: Option<u8>,
@@ -131,7 +131,8 @@ pub struct SupervisorState {
     pub recoveries: u32,
 }
 
-/// The supervisor.
+/// The safety supervisor of the control path: receive timeouts and
+/// failsafe, arming, the actuator monitor.
 #[derive(Debug, Clone, Copy)]
 pub struct Supervisor {
     cfg: SupervisorConfig,

@@ -109,9 +109,9 @@ pub struct FlightLogs {
     text: String,
     bytes: Vec<u8>,
     last_flush: Instant,
-    /// Samples written.
+    /// Records written to the CSV and the ULog.
     pub samples: u64,
-    /// Frames written.
+    /// Frames written to the candump log.
     pub frames: u64,
 }
 

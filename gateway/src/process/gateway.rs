@@ -90,7 +90,7 @@ pub struct GatewayOutcome {
     pub reason: String,
     /// Metrics from the gateway's own measurements (no simulator truth).
     pub metrics: RunMetrics,
-    /// Loop timing.
+    /// Wake-up latency, compute time and overruns of the control loop.
     pub timing: LoopReport,
     /// Real-time set-up obtained.
     pub rt: RtSetup,

@@ -66,7 +66,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         .and_then(|c| match TelemetryPublisher::open(c) {
             Ok(p) => Some(p),
             Err(e) => {
-                eprintln!("warning: telemetry disabled: {e}");
+                eprintln!("warning: telemetry disabled: {}", crate::error::chain(&e));
                 None
             }
         });

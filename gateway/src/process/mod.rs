@@ -33,8 +33,8 @@ fn open_can(
     SocketCanPort::open(iface, &ids).map_err(|source| GatewayError::CanOpen {
         iface: iface.to_string(),
         hint: if source.raw_os_error() == Some(libc::ENODEV) {
-            ": there is no such interface; create virtual ones with \
-             `sudo ./vcan-setup.sh` (see the README), or name a real one with --can"
+            " does not exist; create virtual ones with `sudo ./vcan-setup.sh` \
+             (see the README), or name a real one with --can"
         } else {
             ""
         },

@@ -29,7 +29,7 @@ impl Default for Histogram {
 /// p50, p99 and max of a histogram (µs).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Percentiles {
-    /// Samples.
+    /// Number of values recorded.
     pub n: u64,
     /// Median (µs, within 0.1 %).
     pub p50_us: f64,
@@ -55,7 +55,7 @@ impl Histogram {
         self.h.value_at_quantile(q) as f64 / 1e3
     }
 
-    /// Summary.
+    /// p50, p99 and maximum of what was recorded.
     pub fn percentiles(&self) -> Percentiles {
         Percentiles {
             n: self.h.len(),
@@ -89,7 +89,7 @@ pub struct LoopReport {
 }
 
 impl LoopStats {
-    /// Summary.
+    /// Percentiles of wake-up latency and compute time, and the overruns.
     pub fn report(&self) -> LoopReport {
         LoopReport {
             wake: self.wake.percentiles(),

@@ -8,9 +8,9 @@ use serde::Serialize;
 pub struct RtSetup {
     /// SCHED_FIFO obtained.
     pub sched_fifo: bool,
-    /// Memory locked.
+    /// Memory locked (mlockall): no page faults in the loop.
     pub mlockall: bool,
-    /// Pinned to a CPU.
+    /// The thread is pinned to the CPU asked for.
     pub pinned: bool,
     /// Warnings for what could not be obtained.
     pub warnings: Vec<String>,

@@ -12,6 +12,7 @@ use crate::bus::codec::RxStats;
 use crate::bus::mem_bus::{End, MemBus};
 use crate::bus::port::TransportStats;
 use crate::node::control_path::ControlPath;
+use crate::node::estimator::SensorSample;
 use crate::node::plant_node::PlantNode;
 
 use crate::error::GatewayError;
@@ -33,7 +34,7 @@ pub type Sample = FlightRecord;
 /// The outcome of one flight.
 #[derive(Debug, Clone)]
 pub struct FlightResult {
-    /// What was flown.
+    /// The run's definition (α_d, RCAC, fault, wind, seed).
     pub spec: RunSpec,
     /// Metrics (not yet normalised).
     pub metrics: RunMetrics,
@@ -41,7 +42,7 @@ pub struct FlightResult {
     pub samples: Vec<Sample>,
     /// Simulated seconds flown.
     pub sim_time: f64,
-    /// Bus counters.
+    /// Frames received and sent by each node on the in-memory bus.
     pub bus: BusReport,
     /// Every frame on the bus, if captured.
     pub frames: Vec<crate::bus::port::RxFrame>,
@@ -55,6 +56,23 @@ pub fn to_plant(a: &ActuatorCommands) -> SurfaceCommands {
         elevator: a.elevator,
         rudder: a.rudder,
         throttle: a.throttle,
+    }
+}
+
+/// The gateway's sensor sample from the simulator's sensors (the direct
+/// exchange); `fresh` holds the freshness bits gathered since the last
+/// control step.
+pub fn sensor_sample(s: &plant_sim::sensors::SensorOutputs, fresh: u8) -> SensorSample {
+    SensorSample {
+        attitude: s.ahrs.euler,
+        rates: s.ahrs.rates,
+        accel: s.imu.accel,
+        ias: s.air.ias,
+        tas: s.air.tas,
+        baro_altitude: s.baro_altitude,
+        gnss_pos: s.gnss.pos,
+        gnss_vel: s.gnss.vel,
+        gnss_fresh: fresh & plant_sim::sensors::fresh::GNSS != 0,
     }
 }
 
@@ -274,8 +292,7 @@ impl<'a> Lockstep<'a> {
                     .step_bus(&mut self.bus.port(End::A), now, self.dt_control);
             }
             Exchange::Direct => {
-                let mut sensors = *self.node.plant().sensors();
-                sensors.fresh = self.fresh;
+                let sensors = sensor_sample(self.node.plant().sensors(), self.fresh);
                 self.fresh = 0;
                 let act = self.ctl.step_with_sensors(&sensors, self.dt_control);
                 self.node.plant_mut().set_commands(&to_plant(&act));

@@ -12,13 +12,50 @@ use crate::sim::smoothness::{
     Smoothness, SmoothnessAccumulator, SmoothnessNorm, SmoothnessSummary,
 };
 
-/// Running sums over the evaluation window.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct MetricAccumulator {
+/// The paper's tracking errors as running sums: J_Φ, J_Θ and J_traj are
+/// the RMS of the bank and elevation setpoint errors and of the distance
+/// to the path over the samples added. The lockstep runner, the gateway
+/// and `hil replay` all compute their J's with it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TrackingErrors {
     n: u64,
     s_phi: f64,
     s_theta: f64,
     s_traj: f64,
+}
+
+impl TrackingErrors {
+    /// Adds one sample: bank and elevation setpoint errors (rad) and the
+    /// distance to the path (m).
+    pub fn add(&mut self, e_roll: f64, e_pitch: f64, path_error: f64) {
+        self.n += 1;
+        self.s_phi += e_roll.powi(2);
+        self.s_theta += e_pitch.powi(2);
+        self.s_traj += path_error * path_error;
+    }
+
+    /// Samples added.
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+
+    /// (J_Φ, J_Θ, J_traj); NaN without samples.
+    pub fn rms(&self) -> (f64, f64, f64) {
+        let rms = |s: f64| {
+            if self.n > 0 {
+                (s / self.n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
+        (rms(self.s_phi), rms(self.s_theta), rms(self.s_traj))
+    }
+}
+
+/// Running sums over the evaluation window.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MetricAccumulator {
+    errors: TrackingErrors,
     last: Telemetry,
     limits: [f64; 4],
     smooth: SmoothnessAccumulator,
@@ -63,10 +100,11 @@ impl MetricAccumulator {
         self.smooth
             .add(in_window, t.time, a.deflections(), self.limits, rates);
         if in_window {
-            self.n += 1;
-            self.s_phi += (t.roll_sp - attitude[0]).powi(2);
-            self.s_theta += (t.pitch_sp - attitude[1]).powi(2);
-            self.s_traj += path_error * path_error;
+            self.errors.add(
+                t.roll_sp - attitude[0],
+                t.pitch_sp - attitude[1],
+                path_error,
+            );
             self.last = *t;
         }
     }
@@ -79,13 +117,7 @@ impl MetricAccumulator {
         crash: Option<Crash>,
         sim_time: f64,
     ) -> RunMetrics {
-        let rms = |s: f64| {
-            if self.n > 0 {
-                (s / self.n as f64).sqrt()
-            } else {
-                f64::NAN
-            }
-        };
+        let (j_phi, j_theta, j_traj) = self.errors.rms();
         RunMetrics {
             label: spec.label(),
             alpha_d: spec.alpha_d,
@@ -97,10 +129,10 @@ impl MetricAccumulator {
             crash,
             sim_time,
             why_ended: String::new(),
-            window_samples: self.n,
-            j_phi: rms(self.s_phi),
-            j_theta: rms(self.s_theta),
-            j_traj: rms(self.s_traj),
+            window_samples: self.errors.samples(),
+            j_phi,
+            j_theta,
+            j_traj,
             j_phi_norm: None,
             j_theta_norm: None,
             j_traj_norm: None,
@@ -165,21 +197,21 @@ impl RcacGuards {
 /// One run of the matrix (the "run object").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunMetrics {
-    /// Short label.
+    /// The run's label, e.g. `a0.50-adaptive-left_aileron:stuck:10`.
     pub label: String,
-    /// Degradation factor.
+    /// Degradation factor α_d applied to every fixed gain (1 nominal, 0 cold start).
     pub alpha_d: f64,
-    /// RCAC on.
+    /// Whether the RCAC augmentation (u_Θ, u_Φ, u_ω) flew.
     pub adaptive: bool,
-    /// Fault spec or null.
+    /// The fault injected, in the `--fault` grammar; null when healthy.
     pub fault: Option<String>,
-    /// Seed.
+    /// Seed of the plant's random processes (sensor noise, turbulence).
     pub seed: u64,
     /// Flown to touch-down and stopped.
     pub completed: bool,
-    /// Crashed.
+    /// The plant judged a ground contact a crash.
     pub crashed: bool,
-    /// Crash cause.
+    /// How it crashed (sink rate, bank or pitch at touch-down, divergence).
     pub crash: Option<Crash>,
     /// Sim time at the end (s).
     pub sim_time: f64,
@@ -200,10 +232,10 @@ pub struct RunMetrics {
     /// J_Φ / J_Φ of the healthy nominal.
     #[serde(rename = "J_phi_norm")]
     pub j_phi_norm: Option<f64>,
-    /// J_Θ normalised.
+    /// J_Θ / J_Θ of the healthy nominal.
     #[serde(rename = "J_theta_norm")]
     pub j_theta_norm: Option<f64>,
-    /// J_traj normalised.
+    /// J_traj / J_traj of the healthy nominal.
     #[serde(rename = "J_traj_norm")]
     pub j_traj_norm: Option<f64>,
     /// Actuator activity and body-rate roughness over the window.

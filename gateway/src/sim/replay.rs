@@ -13,6 +13,7 @@ use crate::bus::candump::{LogLine, parse_line};
 use crate::bus::frames::{GatewaySetpoints, Layout, PlantStatus};
 use crate::bus::port::RxFrame;
 use crate::error::GatewayError;
+use crate::sim::metrics::TrackingErrors;
 use crate::sim::scenario::paper_mission_with_loiter;
 
 /// Metrics recomputed from a log.
@@ -75,7 +76,7 @@ pub struct Replayer<'a> {
     in_window: bool,
     att: (f64, f64),
     pos: Ne,
-    sums: [f64; 3],
+    errors: TrackingErrors,
 }
 
 impl<'a> Replayer<'a> {
@@ -123,7 +124,7 @@ impl<'a> Replayer<'a> {
             in_window: false,
             att: (f64::NAN, f64::NAN),
             pos: Ne::new(f64::NAN, f64::NAN),
-            sums: [0.0; 3],
+            errors: TrackingErrors::default(),
         })
     }
 
@@ -183,12 +184,12 @@ impl<'a> Replayer<'a> {
             }
             if self.in_window && self.att.0.is_finite() && self.pos.n.is_finite() {
                 self.m.window_samples += 1;
-                self.sums[0] += (sp.roll_sp - self.att.0).powi(2);
-                self.sums[1] += (sp.pitch_sp - self.att.1).powi(2);
-                self.sums[2] += self
-                    .mission
-                    .path_error(usize::from(sp.leg), self.pos)
-                    .powi(2);
+                let path_error = self.mission.path_error(usize::from(sp.leg), self.pos);
+                self.errors.add(
+                    sp.roll_sp - self.att.0,
+                    sp.pitch_sp - self.att.1,
+                    path_error,
+                );
             }
         }
     }
@@ -204,10 +205,7 @@ impl<'a> Replayer<'a> {
                 m.frames, m.unknown
             )));
         }
-        let n = m.window_samples as f64;
-        m.j_phi = (self.sums[0] / n).sqrt();
-        m.j_theta = (self.sums[1] / n).sqrt();
-        m.j_traj = (self.sums[2] / n).sqrt();
+        (m.j_phi, m.j_theta, m.j_traj) = self.errors.rms();
         m.smoothness = self.smooth.finish();
         Ok(self.m)
     }

@@ -65,11 +65,11 @@ pub fn paper_mission_with_loiter(
 pub struct RunSpec {
     /// Degradation factor α_d.
     pub alpha_d: f64,
-    /// RCAC on.
+    /// Fly with the RCAC augmentation.
     pub adaptive: bool,
-    /// Fault, if any.
+    /// The actuator fault injected, if any.
     pub fault: Option<Fault>,
-    /// Wind.
+    /// Steady wind and Dryden turbulence.
     pub wind: WindConfig,
     /// Seed of the plant's random processes.
     pub seed: u64,

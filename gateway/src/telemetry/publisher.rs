@@ -107,7 +107,7 @@ impl TelemetryPublisher {
                     e,
                     ": the address is already in use (is another flight, gateway or \
                      latency run publishing there?); choose another endpoint with \
-                     --zenoh-listen, e.g. tcp/127.0.0.1:7448",
+                     --zenoh-listen, e.g. tcp/127.0.0.1:7448; zenoh said",
                 )
             } else {
                 GatewayError::zenoh("open", e, "")

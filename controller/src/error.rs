@@ -18,6 +18,18 @@ pub enum ControllerError {
         /// What the valid range is.
         reason: &'static str,
     },
+    /// A parameter lies outside its range.
+    #[error("invalid parameter `{field}` = {value}: must be within [{lo}, {hi}]")]
+    OutOfRange {
+        /// Dotted path of the field, e.g. `alpha_d`.
+        field: String,
+        /// The offending value.
+        value: f64,
+        /// Smallest valid value.
+        lo: f64,
+        /// Largest valid value.
+        hi: f64,
+    },
     /// The parameter file is not valid TOML or has unknown/mistyped fields.
     #[error("{0}")]
     Toml(String),

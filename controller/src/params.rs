@@ -39,10 +39,11 @@ pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), C
     if (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err(ControllerError::InvalidParam {
+        Err(ControllerError::OutOfRange {
             field: field.to_string(),
             value: v,
-            reason: "out of range",
+            lo,
+            hi,
         })
     }
 }
@@ -771,9 +772,17 @@ mod tests {
 
     fn field_of(e: ControllerError) -> String {
         match e {
-            ControllerError::InvalidParam { field, .. } => field,
-            other => panic!("expected InvalidParam, got {other:?}"),
+            ControllerError::InvalidParam { field, .. }
+            | ControllerError::OutOfRange { field, .. } => field,
+            other => panic!("expected InvalidParam or OutOfRange, got {other:?}"),
         }
+    }
+
+    #[test]
+    fn an_out_of_range_value_names_its_range() {
+        let e = AutopilotParams::from_toml_str("alpha_d = 3\n").unwrap_err();
+        assert!(e.to_string().contains("must be within [0, 1]"), "{e}");
+        assert_eq!(field_of(e), "alpha_d");
     }
 
     #[test]

@@ -123,9 +123,14 @@ pub enum GatewayError {
         /// What is wrong with the line.
         message: String,
     },
-    /// The run was stopped (by the stop flag) before it had a result.
-    #[error("stopped before the end")]
-    Stopped,
+    /// A sweep was stopped (by its stop flag) before every run was flown.
+    #[error("stopped after {done} of {total} runs")]
+    Stopped {
+        /// Runs flown to their end.
+        done: usize,
+        /// Runs in the sweep.
+        total: usize,
+    },
     /// A candump log holds no flight to compute metrics from.
     #[error("replay: {0}")]
     NotAFlight(String),

@@ -161,9 +161,10 @@ pub fn encode(
 /// (a number or a value-table name). A value a float32 signal cannot hold
 /// is an error; so, with `strict`, is one outside the signal's range.
 fn assignment(m: &dbc::Message, a: &str, strict: bool) -> Result<(usize, f64), DbcError> {
-    let (name, val) = a.split_once('=').ok_or_else(|| DbcError::UnknownSignal {
-        message: m.name.clone(),
-        signal: format!("{a} (expected SIGNAL=VALUE)"),
+    let (name, val) = a.split_once('=').ok_or_else(|| DbcError::OutOfRange {
+        signal: a.to_string(),
+        value: f64::NAN,
+        reason: format!("`{a}` is not an assignment: write SIGNAL=VALUE, e.g. {a}=0"),
     })?;
     let i = m
         .signal_index(name)

@@ -46,10 +46,8 @@ enum DbcCmd {
 
 /// Runs `hil dbc`.
 pub fn run(a: DbcArgs) -> Result<()> {
-    let db = dbc_tool::open(a.dbc.as_deref()).with_context(|| match &a.dbc {
-        Some(p) => format!("loading {}", p.display()),
-        None => "loading the bench database".into(),
-    })?;
+    // A DBC error names its file; the bench database is embedded.
+    let db = dbc_tool::open(a.dbc.as_deref()).context("loading the CAN database")?;
     match a.cmd {
         DbcCmd::Show => print!("{}", dbc_tool::show(&db)),
         DbcCmd::Decode { frames } if frames.is_empty() => decode_stdin(&db)?,

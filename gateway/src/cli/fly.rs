@@ -88,12 +88,7 @@ fn open_telemetry(a: &FlyArgs, spec: &RunSpec) -> Result<Option<(TelemetryPublis
     if !a.realtime {
         return Ok(None);
     }
-    let tp = TelemetryPublisher::open(a.zenoh.telemetry()).context("zenoh telemetry")?;
-    let z = &a.zenoh;
-    eprintln!(
-        "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {} --zenoh-connect {}`",
-        z.vehicle, z.zenoh_listen, z.vehicle, z.zenoh_listen
-    );
+    let tp = TelemetryPublisher::open(a.zenoh.telemetry())?;
     let stats = StatsView {
         status: serde_json::json!({"armed": true, "failsafe": "none", "source": "lockstep"}),
         faults: serde_json::json!({"active": spec.fault.map(|f| f.to_string())}),
@@ -129,6 +124,13 @@ pub fn run(a: FlyArgs) -> Result<()> {
     // is touched or flown.
     let telemetry = open_telemetry(&a, &spec)?;
     let _out_lock = prepare_out_dir(&a.out)?;
+    if telemetry.is_some() {
+        let z = &a.zenoh;
+        eprintln!(
+            "publishing hil/{}/* on {} (congestion control: drop); watch with `hil monitor --vehicle {} --zenoh-connect {}`",
+            z.vehicle, z.zenoh_listen, z.vehicle, z.zenoh_listen
+        );
+    }
     let frames = exchange == Exchange::Frames;
     let logs = FlightLogs::create(&a.out, "hil-lockstep", frames.then_some("vcan0"))?;
     let stop = super::signals::stop_flag();
@@ -160,7 +162,8 @@ pub fn run(a: FlyArgs) -> Result<()> {
         println!("{}", report::metrics_line(&metrics));
         println!("wrote {} (interrupted)", a.out.display());
         bail!(
-            "interrupted by signal {sig}: the flight was stopped, its logs and run object written (completed: false)"
+            "interrupted by {}: the flight was stopped, its logs and run object written (completed: false)",
+            super::signals::name(sig)
         );
     }
     // Normalised by the healthy nominal with the same seed and wind.

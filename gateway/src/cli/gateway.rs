@@ -11,14 +11,14 @@ use super::{AdaptArgs, ParamsArg, ZenohArgs};
 #[derive(clap::Args, Debug)]
 pub struct GatewayArgs {
     /// CAN interface (e.g. vcan0, can0).
-    #[arg(long)]
+    #[arg(long, value_parser = super::parse_iface)]
     can: String,
     #[command(flatten)]
     params: ParamsArg,
     #[command(flatten)]
     adapt: AdaptArgs,
     /// Loiter time in seconds (the paper's 60; shorter for bench tests).
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = super::parse_seconds)]
     loiter_seconds: f64,
     /// Control rate (Hz, 10..2000).
     #[arg(long, default_value_t = 250.0)]
@@ -30,10 +30,10 @@ pub struct GatewayArgs {
     #[arg(long, value_parser = super::parse_cpu)]
     cpu: Option<usize>,
     /// Give up after this many seconds.
-    #[arg(long, default_value_t = 600.0)]
+    #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
     max_time: f64,
     /// Give up if the actuator path is not live after this many seconds.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::parse_seconds)]
     arm_timeout: f64,
     /// Output directory (metrics.json, gateway.json, timeseries.csv).
     #[arg(long, default_value = "out/gateway")]

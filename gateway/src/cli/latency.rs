@@ -11,10 +11,10 @@ pub struct LatencyArgs {
     /// Duration (s).
     #[arg(long, default_value_t = 30.0)]
     seconds: f64,
-    /// Loop rate (Hz).
+    /// Loop rate (Hz, 10..10000).
     #[arg(long, default_value_t = 250.0)]
     rate: f64,
-    /// SCHED_FIFO priority.
+    /// SCHED_FIFO priority (1..99).
     #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
     priority: i32,
     /// Pin to this CPU.
@@ -47,6 +47,13 @@ pub fn run(a: LatencyArgs) -> Result<()> {
         stop: super::signals::stop_flag(),
     };
     let (setup, r) = run_latency(&o).context("latency loop")?;
+    if let Some(sig) = super::signals::stop_signal() {
+        eprintln!(
+            "stopped by {} after {} cycles",
+            super::signals::name(sig),
+            r.wake.n
+        );
+    }
     for w in &setup.warnings {
         eprintln!("warning: {w}");
     }

@@ -148,6 +148,28 @@ pub fn parse_alpha(s: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// A duration in seconds: finite and ≥ 0 (a NaN limit would never end a
+/// run).
+pub fn parse_seconds(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t >= 0.0 => Ok(t),
+        Ok(t) => Err(format!("must be a finite number of seconds ≥ 0, got {t}")),
+        Err(_) => Err(format!("`{s}` is not a number of seconds")),
+    }
+}
+
+/// `--can`: a network interface name (1 to 15 characters, no spaces or
+/// slashes, as Linux allows).
+pub fn parse_iface(s: &str) -> std::result::Result<String, String> {
+    if s.is_empty() || s.len() > 15 || s.contains(|c: char| c.is_whitespace() || c == '/') {
+        Err(format!(
+            "`{s}` is not a network interface name (1 to 15 characters, e.g. vcan0 or can0)"
+        ))
+    } else {
+        Ok(s.to_string())
+    }
+}
+
 /// `--cpu`: a CPU of this machine.
 pub fn parse_cpu(s: &str) -> std::result::Result<usize, String> {
     let c: usize = s

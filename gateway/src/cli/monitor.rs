@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 /// `hil monitor` options.
 #[derive(clap::Args, Debug)]
@@ -21,13 +21,16 @@ pub struct MonitorArgs {
     zenoh_config: Option<PathBuf>,
 }
 
-/// Runs the dashboard until `q` or Ctrl-C.
+/// Runs the dashboard until `q`, Ctrl-C, SIGINT, SIGTERM or SIGHUP (the
+/// terminal is restored in every case).
 pub fn run(a: MonitorArgs) -> Result<()> {
+    let stop = super::signals::stop_flag();
     gateway::telemetry::monitor::run(
         &a.vehicle,
         &a.zenoh_connect,
         a.zenoh_listen.as_slice(),
         a.zenoh_config.as_deref(),
-    )
-    .context("monitor")
+        &stop,
+    )?;
+    Ok(())
 }

@@ -7,8 +7,8 @@ use plant_sim::{Fault, WindConfig};
 /// `hil plant` options.
 #[derive(clap::Args, Debug)]
 pub struct PlantArgs {
-    /// CAN interface.
-    #[arg(long)]
+    /// CAN interface (e.g. vcan0).
+    #[arg(long, value_parser = super::parse_iface)]
     can: String,
     /// Fault spec (repeatable), CHANNEL:KIND[:VALUE][@T]; more can be typed on stdin as `fault SPEC`.
     #[arg(long)]
@@ -20,7 +20,7 @@ pub struct PlantArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Stop after this many seconds.
-    #[arg(long, default_value_t = 600.0)]
+    #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
     duration: f64,
     /// SCHED_FIFO priority (1..99).
     #[arg(long, default_value_t = 70, value_parser = clap::value_parser!(i32).range(1..=99))]

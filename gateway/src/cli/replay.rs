@@ -13,8 +13,10 @@ pub struct ReplayArgs {
     /// DBC file (default: the bench database).
     #[arg(long)]
     dbc: Option<PathBuf>,
-    /// Loiter time of the mission flown (s).
-    #[arg(long, default_value_t = 60.0)]
+    /// Loiter time of the mission flown (s). The metrics do not depend on
+    /// it (the window comes from the logged phase, the path from the
+    /// mission's geometry); accepted so a gateway's options can be reused.
+    #[arg(long, default_value_t = 60.0, value_parser = super::parse_seconds)]
     loiter_seconds: f64,
 }
 

@@ -48,6 +48,16 @@ pub fn stop_signal() -> Option<i32> {
     }
 }
 
+/// The conventional name of a stop signal, e.g. `SIGINT`.
+pub fn name(sig: i32) -> &'static str {
+    match sig {
+        libc::SIGINT => "SIGINT",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGHUP => "SIGHUP",
+        _ => "a signal",
+    }
+}
+
 /// A closed pipe (`hil … | head`) ends the process quietly, as for any
 /// Unix filter, instead of a panic in `println!`.
 pub fn restore_sigpipe() {

@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Result, bail};
+use gateway::GatewayError;
 use gateway::out::report;
 use gateway::sim::sweep::{self, SweepOptions};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -31,6 +32,8 @@ pub struct SweepArgs {
 /// Runs `hil sweep`.
 pub fn run(a: SweepArgs) -> Result<()> {
     let base = a.params.load()?;
+    // --out is checked (and locked against a second run) before flying.
+    let _out_lock = gateway::out::flight_logs::prepare_out_dir(&a.out)?;
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -54,8 +57,13 @@ pub fn run(a: SweepArgs) -> Result<()> {
     };
     let results = sweep::run(&base, a.seed, opts);
     bar.finish_and_clear();
-    let results = results?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let results = match results {
+        Err(GatewayError::Stopped { done, total }) => bail!(
+            "interrupted by {} after {done} of {total} runs: nothing written (a sweep is normalised as a whole)",
+            super::signals::stop_signal().map_or("a signal", super::signals::name),
+        ),
+        r => r?,
+    };
     report::write_json(&a.out.join("results.json"), &results.runs)?;
     report::write_sweep_report(&a.out, &results, &base)?;
     println!("{}", report::table(&results.runs));

@@ -50,6 +50,13 @@ pub struct OutDirLock {
 /// lock for as long as the run writes into `dir`.
 pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
     use std::os::fd::AsRawFd;
+    if std::fs::metadata(dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(err(
+            dir,
+            "exists and is not a directory",
+            std::io::Error::other("choose a directory for --out"),
+        ));
+    }
     std::fs::create_dir_all(dir).map_err(|e| err(dir, "cannot create it", e))?;
     let lock_path = dir.join(".hil.lock");
     let file = OpenOptions::new()
@@ -80,7 +87,7 @@ pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
                 return Err(err(
                     &p,
                     "is a directory where an output file belongs",
-                    std::io::ErrorKind::IsADirectory.into(),
+                    std::io::Error::other("move it away or choose another --out"),
                 ));
             }
             std::fs::remove_file(&p).map_err(|e| err(&p, "cannot remove this stale output", e))?;

@@ -57,11 +57,14 @@ impl Histogram {
 
     /// p50, p99 and maximum of what was recorded.
     pub fn percentiles(&self) -> Percentiles {
+        // A quantile is its bucket's upper edge, which can pass the exact
+        // maximum by the histogram's resolution: capped at the maximum.
+        let max_us = self.max_ns as f64 / 1e3;
         Percentiles {
             n: self.h.len(),
-            p50_us: self.quantile_us(0.5),
-            p99_us: self.quantile_us(0.99),
-            max_us: self.max_ns as f64 / 1e3,
+            p50_us: self.quantile_us(0.5).min(max_us),
+            p99_us: self.quantile_us(0.99).min(max_us),
+            max_us,
         }
     }
 }

@@ -20,6 +20,9 @@ use crate::record::{FlightRecord, StateView};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::{RunSpec, paper_mission};
 
+/// `why_ended` of a flight the stop flag ended.
+pub const INTERRUPTED: &str = "interrupted by a signal";
+
 /// Control rate (Hz): PX4's 250 Hz lockstep.
 pub const CONTROL_HZ: f64 = 250.0;
 
@@ -338,7 +341,7 @@ impl<'a> Lockstep<'a> {
             .stop
             .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
         {
-            Some("interrupted by a signal".into())
+            Some(INTERRUPTED.into())
         } else if let Some(c) = plant.status().crash {
             Some(format!("crashed: it {c}"))
         } else if plant.time() >= max_time {

@@ -236,8 +236,9 @@ pub fn replay_file(
 ) -> Result<ReplayMetrics, GatewayError> {
     use std::io::BufRead;
     let name = path.display().to_string();
-    let ioerr = |e: std::io::Error| GatewayError::io(path, "read", e);
-    let file = std::fs::File::open(path).map_err(ioerr)?;
+    let ioerr = |e: std::io::Error| GatewayError::io(path, "cannot read it", e);
+    let file =
+        std::fs::File::open(path).map_err(|e| GatewayError::io(path, "cannot open it", e))?;
     let mut reader = std::io::BufReader::new(file);
     let mut r = Replayer::new(db, loiter_seconds)?;
     let mut line = String::new();

@@ -10,7 +10,7 @@ use controller::AutopilotParams;
 use plant_sim::{Channel, Fault, FaultKind};
 
 use crate::error::GatewayError;
-use crate::sim::lockstep::{Exchange, FlightResult, RunnerOptions, fly};
+use crate::sim::lockstep::{Exchange, FlightResult, INTERRUPTED, RunnerOptions, fly};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::scenario::RunSpec;
 
@@ -144,10 +144,20 @@ pub fn run_specs(
             thread: "sweep worker",
             message: "a run panicked".into(),
         })?;
-    if opts.stop.is_some_and(|f| f.load(Ordering::Relaxed)) {
-        return Err(GatewayError::Stopped);
+    // Stopped: runs that never started or were cut short. (A stop that
+    // came after the last run ended loses nothing.)
+    let total = slots.len();
+    let complete = slots
+        .iter()
+        .filter(|s| matches!(s, Some(Ok(f)) if f.metrics.why_ended != INTERRUPTED))
+        .count();
+    if opts.stop.is_some_and(|f| f.load(Ordering::Relaxed)) && complete < total {
+        return Err(GatewayError::Stopped {
+            done: complete,
+            total,
+        });
     }
-    let mut flights = Vec::with_capacity(slots.len());
+    let mut flights = Vec::with_capacity(total);
     for s in slots {
         match s {
             Some(r) => flights.push(r?),
@@ -171,4 +181,28 @@ pub fn run_specs(
         flights,
         wall_seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stop before the first run loses nothing silently: the sweep says
+    /// how far it got instead of returning partial results.
+    #[test]
+    fn a_stopped_sweep_says_how_many_runs_it_flew() {
+        let stop = AtomicBool::new(true);
+        let opts = SweepOptions {
+            jobs: 2,
+            stop: Some(&stop),
+            ..SweepOptions::default()
+        };
+        match run_specs(&AutopilotParams::default(), matrix(1), opts) {
+            Err(GatewayError::Stopped { done, total }) => {
+                assert_eq!((done, total), (0, matrix(1).len()));
+            }
+            Err(e) => panic!("expected Stopped, got {e}"),
+            Ok(_) => panic!("a stopped sweep returned results"),
+        }
+    }
 }

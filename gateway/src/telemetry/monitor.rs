@@ -367,6 +367,7 @@ pub fn run(
     connect: &[String],
     listen: &[String],
     config_file: Option<&std::path::Path>,
+    stop: &std::sync::atomic::AtomicBool,
 ) -> Result<(), GatewayError> {
     let connect = if connect.is_empty() {
         vec![super::DEFAULT_ENDPOINT.to_string()]
@@ -410,6 +411,9 @@ pub fn run(
                         && k.modifiers
                             .contains(ratatui::crossterm::event::KeyModifiers::CONTROL)))
             {
+                return Ok(());
+            }
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
                 return Ok(());
             }
         }

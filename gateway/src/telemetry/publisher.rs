@@ -103,11 +103,10 @@ impl TelemetryPublisher {
             let text = e.to_string();
             if text.contains("in use") || text.contains("os error 98") {
                 GatewayError::zenoh(
-                    format!("listen {}", cfg.listen.join(", ")),
+                    format!("listen on {}", cfg.listen.join(", ")),
                     e,
-                    ": the address is already in use (is another flight, gateway or \
-                     latency run publishing there?); choose another endpoint with \
-                     --zenoh-listen, e.g. tcp/127.0.0.1:7448; zenoh said",
+                    " (the endpoint is taken: is another flight, gateway or latency \
+                     run publishing there? choose another with --zenoh-listen)",
                 )
             } else {
                 GatewayError::zenoh("open", e, "")

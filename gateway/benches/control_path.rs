@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 
 use controller::{Autopilot, AutopilotParams};
 use criterion::{Criterion, criterion_group, criterion_main};
+use gateway::bus::bench_bus;
 use gateway::bus::mem_bus::{End, MemBus};
 use gateway::node::control_path::ControlPath;
 use gateway::node::plant_node::PlantNode;
-use gateway::sim::lockstep::bench_bus;
 use gateway::sim::scenario::paper_mission;
 use plant_sim::{Plant, PlantConfig};
 

@@ -7,10 +7,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use controller::{Autopilot, AutopilotParams};
+use gateway::bus::bench_bus;
 use gateway::bus::mem_bus::{End, MemBus};
 use gateway::node::control_path::ControlPath;
 use gateway::node::plant_node::PlantNode;
-use gateway::sim::lockstep::bench_bus;
 use gateway::sim::scenario::paper_mission;
 use plant_sim::{Plant, PlantConfig};
 

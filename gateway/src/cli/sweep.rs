@@ -65,7 +65,8 @@ pub fn run(a: SweepArgs) -> Result<()> {
         r => r?,
     };
     report::write_json(&a.out.join("results.json"), &results.runs)?;
-    report::write_sweep_report(&a.out, &results, &base)?;
+    gateway::out::plots::sweep_plots(&a.out, &results, &base)?;
+    report::write_sweep_report(&a.out, &results)?;
     println!("{}", report::table(&results.runs));
     println!(
         "wrote {}/results.json, report.md and plots in {:.1} s",

@@ -49,7 +49,6 @@ pub struct OutDirLock {
 /// stale outputs of an earlier run, before any flying. Keep the returned
 /// lock for as long as the run writes into `dir`.
 pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
-    use std::os::fd::AsRawFd;
     if std::fs::metadata(dir).is_ok_and(|m| !m.is_dir()) {
         return Err(err(
             dir,
@@ -65,11 +64,15 @@ pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
         .truncate(false)
         .open(&lock_path)
         .map_err(|e| err(dir, "not writable", e))?;
-    // SAFETY: flock on a file descriptor we own; LOCK_NB never blocks.
-    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-        return Err(GatewayError::OutDirBusy {
-            path: dir.to_path_buf(),
-        });
+    // std's try_lock is flock(LOCK_EX | LOCK_NB) on Linux: never blocks.
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(GatewayError::OutDirBusy {
+                path: dir.to_path_buf(),
+            });
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(err(dir, "cannot lock it", e)),
     }
     let probe = dir.join(format!(".hil-write-test-{}", std::process::id()));
     match OpenOptions::new().write(true).create_new(true).open(&probe) {

@@ -4,7 +4,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use controller::AutopilotParams;
 use serde::Serialize;
 
 use crate::error::GatewayError;
@@ -169,13 +168,9 @@ pub fn table(runs: &[RunMetrics]) -> String {
     s
 }
 
-/// `report.md` with the table and the plots of the sweep.
-pub fn write_sweep_report(
-    dir: &Path,
-    r: &SweepResults,
-    base: &AutopilotParams,
-) -> Result<(), GatewayError> {
-    crate::out::plots::sweep_plots(dir, r, base)?;
+/// `report.md`: the table of the sweep, linking the plots that
+/// [`crate::out::plots::sweep_plots`] draws into the same directory.
+pub fn write_sweep_report(dir: &Path, r: &SweepResults) -> Result<(), GatewayError> {
     let mut s = String::new();
     s.push_str("# Sweep report\n\n");
     let _ = writeln!(

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use super::logger::{LoggerEnd, LoggerInput};
 use super::{SetOnDrop, open_can};
+use crate::bus::bench_bus;
 use crate::bus::codec::RxStats;
 use crate::bus::port::{CanPort, RxFrame, TransportStats};
 use crate::bus::socketcan::{BusErrors, BusState, SocketCanPort};
@@ -29,7 +30,6 @@ use crate::rt::cycle::{self, LoopEnd};
 use crate::rt::histogram::{LoopReport, LoopStats};
 use crate::rt::record_queue::{RecordSink, record_queue};
 use crate::rt::sched::{RtSetup, setup_current_thread};
-use crate::sim::lockstep::bench_bus;
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::{RunSpec, paper_mission_with_loiter};
 

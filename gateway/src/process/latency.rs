@@ -12,6 +12,7 @@ use std::time::Duration;
 use controller::AutopilotParams;
 use plant_sim::{Plant, PlantConfig};
 
+use crate::bus::bench_bus;
 use crate::bus::mem_bus::{End, MemBus};
 use crate::error::GatewayError;
 use crate::node::control_path::ControlPath;
@@ -21,7 +22,6 @@ use crate::rt::cycle;
 use crate::rt::histogram::LoopReport;
 use crate::rt::record_queue::record_queue;
 use crate::rt::sched::{RtSetup, setup_current_thread};
-use crate::sim::lockstep::bench_bus;
 use crate::telemetry::publisher::{StatsView, TelemetryConfig, TelemetryPublisher};
 
 /// `hil latency` options.

@@ -12,12 +12,12 @@ use plant_sim::{Fault, Plant, PlantConfig, WindConfig};
 use serde::Serialize;
 
 use super::open_can;
+use crate::bus::bench_bus;
 use crate::bus::codec::RxStats;
 use crate::error::GatewayError;
 use crate::node::plant_node::PlantNode;
 use crate::rt::cycle::{self, LoopEnd};
 use crate::rt::sched::{RtSetup, setup_current_thread};
-use crate::sim::lockstep::bench_bus;
 
 /// Most physics steps one cycle catches up after a late wake-up.
 const MAX_CATCH_UP: u64 = 50;

@@ -139,14 +139,6 @@ impl Default for RunnerOptions<'_> {
     }
 }
 
-/// The bench database and bus map (embedded copies of `dbc/hil.dbc` and
-/// `dbc/busmap.toml`).
-pub fn bench_bus() -> Result<(dbc::Database, dbc::BusMap), GatewayError> {
-    let db = dbc::bench_database()?;
-    let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "dbc/busmap.toml", &db)?;
-    Ok((db, map))
-}
-
 /// Flies `spec` with the autopilot parameters `base` in lockstep.
 pub fn fly(
     spec: &RunSpec,
@@ -253,7 +245,7 @@ impl<'a> Lockstep<'a> {
         let cfg = spec.plant_config();
         let gnss_delay = cfg.sensors.gnss_delay;
         let plant = Plant::new(cfg)?;
-        let (db, map) = bench_bus()?;
+        let (db, map) = crate::bus::bench_bus()?;
         let ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map)?;
         let node = PlantNode::new(plant, db, &map);
         let mut bus = MemBus::new(256);

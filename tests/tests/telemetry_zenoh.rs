@@ -58,7 +58,7 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
             record_hz: 0.0,
             ..RunnerOptions::default()
         },
-        |s: &gateway::sim::lockstep::Sample| {
+        |s: &gateway::record::FlightRecord| {
             publisher.publish(s, &stats);
             // pace a little so the loopback link keeps up (drop is allowed, gaps are counted)
             if s.t < 3.0 {

@@ -6,8 +6,9 @@ use anyhow::{Context, Result, bail};
 use gateway::bus::port::RxFrame;
 use gateway::out::flight_logs::{FlightLogs, prepare_out_dir};
 use gateway::out::report;
+use gateway::record::FlightRecord;
 use gateway::sim::lockstep::{
-    CONTROL_HZ, Exchange, FlightSink, RunnerOptions, Sample, fly_with, normalise_by_reference,
+    CONTROL_HZ, Exchange, FlightSink, RunnerOptions, fly_with, normalise_by_reference,
 };
 use gateway::sim::scenario::RunSpec;
 use gateway::telemetry::publisher::{StatsView, TelemetryPublisher};
@@ -61,7 +62,7 @@ struct FlySink {
 }
 
 impl FlightSink for &mut FlySink {
-    fn sample(&mut self, s: &Sample) {
+    fn sample(&mut self, s: &FlightRecord) {
         if let Some((tp, stats)) = self.telemetry.as_mut() {
             tp.publish(s, stats);
         }

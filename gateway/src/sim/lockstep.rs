@@ -30,10 +30,6 @@ pub const CONTROL_HZ: f64 = 250.0;
 /// to be armed (every servo's feedback live) before it gives up.
 pub const ARM_TIMEOUT: f64 = 10.0;
 
-/// One row of the recorded time series (kept as an alias: a flight's
-/// samples are [`FlightRecord`]s).
-pub type Sample = FlightRecord;
-
 /// The outcome of one flight.
 #[derive(Debug, Clone)]
 pub struct FlightResult {
@@ -42,7 +38,7 @@ pub struct FlightResult {
     /// Metrics (not yet normalised).
     pub metrics: RunMetrics,
     /// Time series at `record_hz`.
-    pub samples: Vec<Sample>,
+    pub samples: Vec<FlightRecord>,
     /// Simulated seconds flown.
     pub sim_time: f64,
     /// Frames received and sent by each node on the in-memory bus.
@@ -93,16 +89,16 @@ pub enum Exchange {
 
 /// What a flight hands out while it flies: every control step's sample,
 /// and (with [`RunnerOptions::stream_frames`]) the bus frames as they pass.
-/// A closure `|s: &Sample| …` is a sink that takes the samples only.
+/// A closure `|s: &FlightRecord| …` is a sink that takes the samples only.
 pub trait FlightSink {
     /// One control step.
-    fn sample(&mut self, s: &Sample);
+    fn sample(&mut self, s: &FlightRecord);
     /// Frames that crossed the bus since the last call.
     fn frames(&mut self, _frames: &[crate::bus::port::RxFrame]) {}
 }
 
-impl<F: FnMut(&Sample)> FlightSink for F {
-    fn sample(&mut self, s: &Sample) {
+impl<F: FnMut(&FlightRecord)> FlightSink for F {
+    fn sample(&mut self, s: &FlightRecord) {
         self(s)
     }
 }
@@ -145,7 +141,7 @@ pub fn fly(
     base: &AutopilotParams,
     opts: RunnerOptions<'_>,
 ) -> Result<FlightResult, GatewayError> {
-    fly_with(spec, base, opts, |_: &Sample| {})
+    fly_with(spec, base, opts, |_: &FlightRecord| {})
 }
 
 /// Normalises `metrics` of a flight of `spec` by its reference flight
@@ -228,7 +224,7 @@ struct Lockstep<'a> {
     /// Record one sample every this many control steps.
     record_every: u64,
     metrics: MetricAccumulator,
-    samples: Vec<Sample>,
+    samples: Vec<FlightRecord>,
     /// Sensor-freshness bits gathered since the last direct exchange.
     fresh: u8,
     wall0: std::time::Instant,

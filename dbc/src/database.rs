@@ -295,6 +295,16 @@ impl Database {
         self.messages.iter().find(|m| m.name == name)
     }
 
+    /// The largest number of signals in one message: the size of a value
+    /// buffer that fits every message (0 for an empty database).
+    pub fn widest_message(&self) -> usize {
+        self.messages
+            .iter()
+            .map(|m| m.signals.len())
+            .max()
+            .unwrap_or(0)
+    }
+
     /// Index of the message with this name.
     pub fn index_of_name(&self, name: &str) -> Option<usize> {
         self.messages.iter().position(|m| m.name == name)

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use gateway::process::gateway::{GatewayOptions, GatewayOutcome, run_gateway};
 
-use super::{AdaptArgs, ParamsArg, ZenohArgs};
+use super::{AdaptArgs, ParamsArg, RtArgs, ZenohArgs};
 
 /// `hil gateway` options.
 #[derive(clap::Args, Debug)]
@@ -23,12 +23,8 @@ pub struct GatewayArgs {
     /// Control rate (Hz, 10..2000).
     #[arg(long, default_value_t = 250.0)]
     rate: f64,
-    /// SCHED_FIFO priority of the control thread (1..99).
-    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
-    priority: i32,
-    /// Pin the control thread to this CPU.
-    #[arg(long, value_parser = super::parse_cpu)]
-    cpu: Option<usize>,
+    #[command(flatten)]
+    rt: RtArgs,
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
     max_time: f64,
@@ -58,8 +54,8 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         params: a.adapt.apply(a.params.load()?),
         loiter_seconds: a.loiter_seconds,
         rate_hz: a.rate,
-        priority: a.priority,
-        cpu: a.cpu,
+        priority: a.rt.priority,
+        cpu: a.rt.cpu,
         max_time: a.max_time,
         arm_timeout: a.arm_timeout,
         out: a.out.clone(),

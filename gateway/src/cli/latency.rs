@@ -3,7 +3,7 @@
 use anyhow::{Context, Result, bail};
 use gateway::process::latency::{LatencyOptions, run_latency};
 
-use super::ZenohArgs;
+use super::{RtArgs, ZenohArgs};
 
 /// `hil latency` options.
 #[derive(clap::Args, Debug)]
@@ -14,12 +14,8 @@ pub struct LatencyArgs {
     /// Loop rate (Hz, 10..10000).
     #[arg(long, default_value_t = 250.0)]
     rate: f64,
-    /// SCHED_FIFO priority (1..99).
-    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
-    priority: i32,
-    /// Pin to this CPU.
-    #[arg(long, value_parser = super::parse_cpu)]
-    cpu: Option<usize>,
+    #[command(flatten)]
+    rt: RtArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -41,8 +37,8 @@ pub fn run(a: LatencyArgs) -> Result<()> {
     let o = LatencyOptions {
         seconds: a.seconds,
         rate_hz: a.rate,
-        priority: a.priority,
-        cpu: a.cpu,
+        priority: a.rt.priority,
+        cpu: a.rt.cpu,
         telemetry: a.telemetry.then(|| a.zenoh.telemetry()),
         stop: super::signals::stop_flag(),
     };

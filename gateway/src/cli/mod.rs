@@ -58,6 +58,18 @@ impl AdaptArgs {
     }
 }
 
+/// Real-time scheduling of the loop thread, shared by `gateway` and
+/// `latency` (so a latency run measures the gateway's set-up).
+#[derive(clap::Args, Clone, Debug)]
+pub struct RtArgs {
+    /// SCHED_FIFO priority of the real-time thread (1..99).
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub priority: i32,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long, value_parser = parse_cpu)]
+    pub cpu: Option<usize>,
+}
+
 /// How controller and plant exchange values (`--exchange`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ExchangeArg {

@@ -16,21 +16,6 @@ use crate::node::supervisor::{
     FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, watched_cycle_times,
 };
 
-/// What the gateway learns from the plant's status frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
-pub struct PlantReport {
-    /// Plant sim time (s).
-    pub sim_time: f64,
-    /// Channels with an active fault (bits).
-    pub active_faults: u8,
-    /// The plant reports a crash.
-    pub crashed: bool,
-    /// In ground contact.
-    pub on_ground: bool,
-    /// When the last status frame arrived (node clock, s).
-    pub received_at: f64,
-}
-
 /// The gateway's side of the loop.
 pub struct ControlPath {
     ap: Autopilot,
@@ -42,13 +27,13 @@ pub struct ControlPath {
     last_gnss: f64,
     sup: Supervisor,
     resume_mode: Mode,
-    gw_status: Option<Layout<8>>,
-    gw_setpoints: Option<Layout<4>>,
-    plant_status: Option<Layout<5>>,
+    gw_status_layout: Option<Layout<8>>,
+    gw_setpoints_layout: Option<Layout<4>>,
+    plant_status_layout: Option<Layout<5>>,
     scratch: Vec<f64>,
     cycles: u64,
     loop_overruns: u64,
-    plant: PlantReport,
+    plant: PlantStatus,
     measured: Measurements,
 }
 
@@ -91,15 +76,10 @@ impl ControlPath {
         sup: SupervisorConfig,
     ) -> Result<Self, dbc::DbcError> {
         let cycle_times = watched_cycle_times(&db, map)?;
-        let gw_status = GatewayStatus::layout(&db).ok();
-        let gw_setpoints = GatewaySetpoints::layout(&db).ok();
-        let plant_status = PlantStatus::layout(&db).ok();
-        let longest = db
-            .messages
-            .iter()
-            .map(|m| m.signals.len())
-            .max()
-            .unwrap_or(0);
+        let gw_status_layout = GatewayStatus::layout(&db).ok();
+        let gw_setpoints_layout = GatewaySetpoints::layout(&db).ok();
+        let plant_status_layout = PlantStatus::layout(&db).ok();
+        let longest = db.widest_message();
         let codec = BusCodec::new(db, map, |c| !is_command(c));
         let cmd_msgs = codec.messages_with(is_command);
         Ok(Self {
@@ -112,13 +92,13 @@ impl ControlPath {
             last_gnss: f64::NEG_INFINITY,
             sup: Supervisor::new(sup, cycle_times),
             resume_mode: Mode::Mission,
-            gw_status,
-            gw_setpoints,
-            plant_status,
+            gw_status_layout,
+            gw_setpoints_layout,
+            plant_status_layout,
             scratch: vec![0.0; longest],
             cycles: 0,
             loop_overruns: 0,
-            plant: PlantReport::default(),
+            plant: PlantStatus::default(),
             measured: Measurements::default(),
         })
     }
@@ -128,8 +108,8 @@ impl ControlPath {
         self.sup.state()
     }
 
-    /// What the plant last reported.
-    pub fn plant_report(&self) -> &PlantReport {
+    /// What the plant last reported in its status frame.
+    pub fn plant_status(&self) -> &PlantStatus {
         &self.plant
     }
 
@@ -209,18 +189,11 @@ impl ControlPath {
             }
             let Some(f) = port.recv() else { break };
             if let RxOutcome::Ignored(i) = self.codec.receive(&f, &mut self.rx)
-                && let Some(ps) = self.plant_status
+                && let Some(ps) = self.plant_status_layout
                 && i == ps.message
                 && self.codec.decode_values(&f, &mut self.scratch).is_some()
             {
-                let st = PlantStatus::from_values(ps.read(&self.scratch));
-                self.plant = PlantReport {
-                    sim_time: st.sim_time,
-                    active_faults: st.active_faults,
-                    crashed: st.crashed,
-                    on_ground: st.on_ground,
-                    received_at: now,
-                };
+                self.plant = PlantStatus::from_values(ps.read(&self.scratch));
             }
         }
         self.cycles += 1;
@@ -255,7 +228,7 @@ impl ControlPath {
     }
 
     fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
-        let Some(layout) = self.gw_setpoints else {
+        let Some(layout) = self.gw_setpoints_layout else {
             return;
         };
         let t = self.ap.telemetry();
@@ -272,7 +245,7 @@ impl ControlPath {
     }
 
     fn send_status(&mut self, port: &mut impl CanPort, now: f64) {
-        let Some(layout) = self.gw_status else {
+        let Some(layout) = self.gw_status_layout else {
             return;
         };
         let st = *self.sup.state();

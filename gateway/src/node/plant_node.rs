@@ -20,6 +20,13 @@ struct TxSlot {
     phase: u64,
 }
 
+impl TxSlot {
+    /// Whether the message is sent at physics tick `tick`.
+    fn due(&self, tick: u64) -> bool {
+        tick % self.period_ticks == self.phase
+    }
+}
+
 /// The plant behind its CAN interface.
 pub struct PlantNode {
     plant: Plant,
@@ -71,13 +78,7 @@ impl PlantNode {
             });
         }
         let status = PlantStatus::layout(codec.database()).ok();
-        let longest = codec
-            .database()
-            .messages
-            .iter()
-            .map(|m| m.signals.len())
-            .max()
-            .unwrap_or(0);
+        let longest = codec.database().widest_message();
         Self {
             plant,
             codec,
@@ -162,8 +163,7 @@ impl PlantNode {
             let st = *self.plant.status();
             let status = PlantStatus {
                 sim_time: self.plant.time(),
-                active_faults: (st.active_faults.bits.count_ones() > 0) as u8
-                    * faults_mask(&st.active_faults),
+                active_faults: faults_mask(&st.active_faults),
                 crashed: st.crash.is_some(),
                 on_ground: st.on_ground,
                 standby: st.standby,
@@ -177,19 +177,13 @@ impl PlantNode {
     }
 
     fn publish(&mut self, port: &mut impl CanPort, now: f64) {
-        let due_any = self
-            .tx
-            .iter()
-            .any(|s| self.tick % s.period_ticks == s.phase);
-        if !due_any {
+        let tick = self.tick;
+        if !self.tx.iter().any(|s| s.due(tick)) {
             return;
         }
         self.fill_sensors(now);
         // servo feedback draws noise: sample it only when a feedback frame is due
-        let fb_due = self
-            .tx
-            .iter()
-            .any(|s| s.servo.is_some() && self.tick % s.period_ticks == s.phase);
+        let fb_due = self.tx.iter().any(|s| s.servo.is_some() && s.due(tick));
         let fb = if fb_due {
             self.plant.servo_feedback()
         } else {
@@ -197,7 +191,7 @@ impl PlantNode {
         };
         for k in 0..self.tx.len() {
             let s = self.tx[k];
-            if self.tick % s.period_ticks != s.phase {
+            if !s.due(tick) {
                 continue;
             }
             if let Some(surface) = s.servo {

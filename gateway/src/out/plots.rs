@@ -137,8 +137,8 @@ fn panel(
     title: &str,
     unit: &str,
     s: &[FlightRecord],
-    meas: fn(&FlightRecord) -> f64,
-    sp: fn(&FlightRecord) -> f64,
+    meas: impl Fn(&FlightRecord) -> f64,
+    sp: impl Fn(&FlightRecord) -> f64,
 ) -> PlotResult {
     let (t0, t1) = range(s.iter().map(|x| x.t));
     let (y0, y1) = range(s.iter().flat_map(|x| [meas(x), sp(x)]));
@@ -197,39 +197,24 @@ fn attitude(path: &Path, s: &[FlightRecord]) -> PlotResult {
 fn surfaces(path: &Path, s: &[FlightRecord]) -> PlotResult {
     let root = BitMapBackend::new(path, (1100, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
-    let a = root.split_evenly((4, 1));
-    panel(
-        &a[0],
+    let areas = root.split_evenly((4, 1));
+    let titles = [
         "Left aileron: measured vs commanded",
-        "deg",
-        s,
-        |x| x.state().surfaces[0].to_degrees(),
-        |x| x.telemetry.actuators.left_aileron.to_degrees(),
-    )?;
-    panel(
-        &a[1],
         "Right aileron",
-        "deg",
-        s,
-        |x| x.state().surfaces[1].to_degrees(),
-        |x| x.telemetry.actuators.right_aileron.to_degrees(),
-    )?;
-    panel(
-        &a[2],
         "Elevator",
-        "deg",
-        s,
-        |x| x.state().surfaces[2].to_degrees(),
-        |x| x.telemetry.actuators.elevator.to_degrees(),
-    )?;
-    panel(
-        &a[3],
         "Rudder",
-        "deg",
-        s,
-        |x| x.state().surfaces[3].to_degrees(),
-        |x| x.telemetry.actuators.rudder.to_degrees(),
-    )?;
+    ];
+    for ((area, title), surface) in areas.iter().zip(titles).zip(dbc::Surface::ALL) {
+        let i = surface.index();
+        panel(
+            area,
+            title,
+            "deg",
+            s,
+            |x| x.state().surfaces[i].to_degrees(),
+            |x| x.telemetry.actuators.deflections()[i].to_degrees(),
+        )?;
+    }
     root.present()?;
     Ok(())
 }

@@ -18,11 +18,12 @@ use super::logger::{LoggerEnd, LoggerInput};
 use super::{SetOnDrop, open_can};
 use crate::bus::bench_bus;
 use crate::bus::codec::RxStats;
+use crate::bus::frames::PlantStatus;
 use crate::bus::port::{CanPort, RxFrame, TransportStats};
 use crate::bus::socketcan::{BusErrors, BusState, SocketCanPort};
 use crate::bus::tee::TeePort;
 use crate::error::{GatewayError, panic_message};
-use crate::node::control_path::{ControlPath, PlantReport};
+use crate::node::control_path::ControlPath;
 use crate::node::supervisor::{SupervisorState, not_armed_reason};
 use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
 use crate::record::StateView;
@@ -76,7 +77,7 @@ pub struct CycleRecord {
     /// The supervisor's state.
     pub sup: SupervisorState,
     /// What the plant reports about itself (sim time, crash, faults).
-    pub plant: PlantReport,
+    pub plant: PlantStatus,
     /// The CAN controller's state.
     pub bus: BusState,
 }
@@ -134,6 +135,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let mut port = TeePort::new(socket, frame_sink);
     let (mut record_sink, records) = record_queue::<CycleRecord>(8192);
     let done = AtomicBool::new(false);
+    let mission = *ctl.autopilot().mission();
     let (control, logged) = std::thread::scope(|s| {
         let logger = s.spawn(|| {
             super::logger::run(LoggerInput {
@@ -141,6 +143,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 frames,
                 records,
                 opts: o,
+                mission,
                 done: &done,
             })
         });
@@ -265,7 +268,7 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
         tel: *ctl.autopilot().telemetry(),
         measured: ctl.measured_state(),
         sup: *ctl.supervisor(),
-        plant: *ctl.plant_report(),
+        plant: *ctl.plant_status(),
         bus: port.inner().bus_state(),
     }
 }
@@ -275,7 +278,7 @@ fn end_of_run(ctl: &ControlPath, elapsed: f64, o: &GatewayOptions) -> ControlFlo
     let sup = ctl.supervisor();
     if ctl.autopilot().mission_complete() {
         ControlFlow::Break((true, "mission complete: landed and stopped".into()))
-    } else if ctl.plant_report().crashed {
+    } else if ctl.plant_status().crashed {
         ControlFlow::Break((false, "the plant reports a crash".into()))
     } else if !sup.armed && elapsed > o.arm_timeout {
         ControlFlow::Break((false, not_armed_reason(sup.missing_feedback, o.arm_timeout)))

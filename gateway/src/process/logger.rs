@@ -28,6 +28,8 @@ pub struct LoggerInput<'a> {
     pub records: rtrb::Consumer<CycleRecord>,
     /// The run's options.
     pub opts: &'a GatewayOptions,
+    /// The mission flown (a copy of the autopilot's), for the path error.
+    pub mission: controller::Mission,
     /// Set when the control thread has ended: drain, then stop.
     pub done: &'a AtomicBool,
 }
@@ -47,7 +49,7 @@ struct Logger<'a> {
     opts: &'a GatewayOptions,
     logs: FlightLogs,
     telemetry: Option<TelemetryPublisher>,
-    path_mission: Option<controller::Mission>,
+    mission: controller::Mission,
     metrics: MetricAccumulator,
     last_t: f64,
     last_print: f64,
@@ -74,8 +76,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         opts,
         logs: input.logs,
         telemetry,
-        // the mission flown, built once for the path-error metric
-        path_mission: crate::sim::scenario::paper_mission_with_loiter(opts.loiter_seconds).ok(),
+        mission: input.mission,
         metrics: MetricAccumulator::new(MetricAccumulator::limits_of(&opts.params)),
         last_t: 0.0,
         last_print: 0.0,
@@ -117,10 +118,7 @@ impl Logger<'_> {
 
     fn record(&mut self, r: &CycleRecord) {
         let pos = controller::Ne::new(r.measured.pos[0], r.measured.pos[1]);
-        let path_error = self
-            .path_mission
-            .as_ref()
-            .map_or(f64::NAN, |m| m.path_error(r.tel.leg as usize, pos));
+        let path_error = self.mission.path_error(r.tel.leg as usize, pos);
         self.metrics.add(
             &r.tel,
             [r.tel.roll, r.tel.pitch],

@@ -155,9 +155,7 @@ fn read_fault_commands(mut sink: crate::rt::record_queue::RecordSink<Fault>) {
         if let Some(spec) = l.strip_prefix("fault ") {
             match spec.parse::<Fault>() {
                 Ok(f) => {
-                    let before = sink.dropped();
-                    sink.push(f);
-                    if sink.dropped() == before {
+                    if sink.push(f) {
                         eprintln!("plant: fault {f} queued");
                     }
                 }

@@ -60,7 +60,7 @@ pub fn run<R>(
         let start = now_ns();
         stats.wake.record(latency);
         stats.overruns += missed;
-        let now = monotonic();
+        let now = start as f64 * 1e-9;
         let mut tick = Tick {
             now,
             elapsed: now - t0,

@@ -24,11 +24,14 @@ pub fn record_queue<T>(capacity: usize) -> (RecordSink<T>, rtrb::Consumer<T>) {
 
 impl<T> RecordSink<T> {
     /// Hands a record over, or drops and counts it when the queue is full.
+    /// Returns whether it was handed over.
     #[inline]
-    pub fn push(&mut self, record: T) {
-        if self.producer.push(record).is_err() {
+    pub fn push(&mut self, record: T) -> bool {
+        let accepted = self.producer.push(record).is_ok();
+        if !accepted {
             self.dropped += 1;
         }
+        accepted
     }
 
     /// Records dropped because the queue was full.
@@ -44,9 +47,8 @@ mod tests {
     #[test]
     fn a_full_queue_drops_and_counts() {
         let (mut sink, mut rx) = record_queue::<u32>(2);
-        for i in 0..3 {
-            sink.push(i);
-        }
+        let accepted: Vec<bool> = (0..3).map(|i| sink.push(i)).collect();
+        assert_eq!(accepted, [true, true, false]);
         assert_eq!(sink.dropped(), 1);
         assert_eq!(rx.pop().ok(), Some(0));
         assert_eq!(rx.pop().ok(), Some(1));

@@ -99,12 +99,7 @@ impl<'a> Replayer<'a> {
                 .min(sig.min.unwrap_or(-30.0).abs())
                 .to_radians()
         });
-        let width = db
-            .messages
-            .iter()
-            .map(|m| m.signals.len())
-            .max()
-            .unwrap_or(0);
+        let width = db.widest_message();
         Ok(Self {
             db,
             mission,

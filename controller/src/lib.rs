@@ -8,6 +8,7 @@
 //! | module | box of the cascade |
 //! |---|---|
 //! | [`mission`] | mission planner and navigator |
+//! | [`geo`] | latitude/longitude ↔ local north/east (PX4's projection) |
 //! | [`l1_guidance`] | L1 lateral guidance → bank setpoint |
 //! | [`tecs`] | TECS → elevation setpoint and throttle |
 //! | [`attitude`] | attitude P loops, coordinated turn, Euler→body, clamps |
@@ -23,6 +24,7 @@ pub mod allocation;
 pub mod attitude;
 pub mod autopilot;
 pub mod error;
+pub mod geo;
 pub mod l1_guidance;
 pub mod limit;
 pub mod low_pass;
@@ -38,6 +40,7 @@ pub use allocation::{ActuatorCommands, AxisCommands};
 pub use attitude::BodyRates;
 pub use autopilot::{Autopilot, Measurements, Mode};
 pub use error::ControllerError;
+pub use geo::{GeoPoint, MapProjection};
 pub use l1_guidance::Ne;
 pub use mission::{FlightPhase, Leg, Mission};
 pub use params::AutopilotParams;

@@ -117,6 +117,8 @@ channels! {
     FbRudderStatus = "fb.rudder.status", Count, false;
     EscRpm = "esc.rpm", Rotation, false;
     EscCurrent = "esc.current", Current, false;
+    EscStatus = "esc.status", Count, false;
+    SafetySwitch = "safety.switch", Count, false;
     GyroP = "imu.p", AngularRate, true;
     GyroQ = "imu.q", AngularRate, true;
     GyroR = "imu.r", AngularRate, true;
@@ -129,9 +131,12 @@ channels! {
     AirIas = "air.ias", Speed, true;
     AirTas = "air.tas", Speed, true;
     BaroAlt = "air.baro_alt", Length, true;
-    GnssNorth = "gnss.north", Length, true;
-    GnssEast = "gnss.east", Length, true;
-    GnssDown = "gnss.down", Length, true;
+    GnssLat = "gnss.lat", Angle, false;
+    GnssLon = "gnss.lon", Angle, false;
+    GnssAltAmsl = "gnss.alt_amsl", Length, false;
+    GnssNorth = "gnss.north", Length, false;
+    GnssEast = "gnss.east", Length, false;
+    GnssDown = "gnss.down", Length, false;
     GnssVelN = "gnss.vn", Speed, true;
     GnssVelE = "gnss.ve", Speed, true;
     GnssVelD = "gnss.vd", Speed, true;
@@ -183,10 +188,60 @@ impl Route {
     }
 }
 
+/// How the GNSS position travels on the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum GnssLayout {
+    /// Latitude, longitude (1e-7 deg) and altitude AMSL, as PX4 and
+    /// DroneCAN carry them (bench DBC 2.0).
+    Geodetic,
+    /// North, east, down of the field origin in metres (bench DBC 1.0).
+    Local,
+}
+
 /// A bus map validated against a database.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BusMap {
     routes: BTreeMap<Channel, Route>,
+}
+
+/// Validates one route of channel `ch` against `db`.
+fn route_of(ch: Channel, r: &RouteSpec, db: &Database) -> Result<Route, String> {
+    let name = ch.name();
+    let mi = db
+        .index_of_name(&r.message)
+        .ok_or_else(|| format!("channel {name}: unknown message `{}`", r.message))?;
+    let m = &db.messages[mi];
+    let si = m.signal_index(&r.signal).ok_or_else(|| {
+        format!(
+            "channel {name}: message {} has no signal `{}`",
+            r.message, r.signal
+        )
+    })?;
+    let dbc_unit = m.signals[si].unit.as_str();
+    if !dbc_unit.is_empty() && dbc_unit != r.unit {
+        return Err(format!(
+            "channel {name}: unit mismatch: the bus map says `{}`, the DBC signal {}.{} is in `{dbc_unit}`",
+            r.unit, r.message, r.signal
+        ));
+    }
+    let (q, scale, offset) =
+        unit_info(&r.unit).ok_or_else(|| format!("channel {name}: unknown unit `{}`", r.unit))?;
+    let want = ch.quantity();
+    let compatible = q == want
+        || (want == Quantity::Fraction && q == Quantity::Count)
+        || (want == Quantity::Count && q == Quantity::Fraction);
+    if !compatible {
+        return Err(format!(
+            "channel {name}: unit `{}` is a {q:?}, the channel needs a {want:?}",
+            r.unit
+        ));
+    }
+    Ok(Route {
+        message: mi,
+        signal: si,
+        scale,
+        offset,
+    })
 }
 
 /// The bench's default bus map (for `dbc/hil.dbc`).
@@ -204,51 +259,23 @@ impl BusMap {
         for (name, r) in &spec.channels {
             let ch =
                 Channel::from_name(name).ok_or_else(|| err(format!("unknown channel `{name}`")))?;
-            let mi = db
-                .index_of_name(&r.message)
-                .ok_or_else(|| err(format!("channel {name}: unknown message `{}`", r.message)))?;
-            let m = &db.messages[mi];
-            let si = m.signal_index(&r.signal).ok_or_else(|| {
-                err(format!(
-                    "channel {name}: message {} has no signal `{}`",
-                    r.message, r.signal
-                ))
-            })?;
-            let dbc_unit = m.signals[si].unit.as_str();
-            if !dbc_unit.is_empty() && dbc_unit != r.unit {
-                return Err(err(format!(
-                    "channel {name}: unit mismatch: the bus map says `{}`, the DBC signal {}.{} is in `{dbc_unit}`",
-                    r.unit, r.message, r.signal
-                )));
-            }
-            let (q, scale, offset) = unit_info(&r.unit)
-                .ok_or_else(|| err(format!("channel {name}: unknown unit `{}`", r.unit)))?;
-            let want = ch.quantity();
-            let compatible = q == want
-                || (want == Quantity::Fraction && q == Quantity::Count)
-                || (want == Quantity::Count && q == Quantity::Fraction);
-            if !compatible {
-                return Err(err(format!(
-                    "channel {name}: unit `{}` is a {q:?}, the channel needs a {want:?}",
-                    r.unit
-                )));
-            }
-            routes.insert(
-                ch,
-                Route {
-                    message: mi,
-                    signal: si,
-                    scale,
-                    offset,
-                },
-            );
+            routes.insert(ch, route_of(ch, r, db).map_err(err)?);
         }
         for ch in Channel::ALL {
             if ch.required() && !routes.contains_key(ch) {
                 return Err(err(format!("missing channel `{}`", ch.name())));
             }
         }
-        Ok(Self { routes })
+        let map = Self { routes };
+        if map.gnss_layout().is_none() {
+            return Err(err(
+                "the GNSS position needs either `gnss.lat`, `gnss.lon` and `gnss.alt_amsl` \
+                 (geodetic, bench DBC 2.0) or `gnss.north`, `gnss.east` and `gnss.down` \
+                 (local, bench DBC 1.0)"
+                    .into(),
+            ));
+        }
+        Ok(map)
     }
 
     /// Loads and validates a bus-map file.
@@ -263,6 +290,38 @@ impl BusMap {
     /// The route of a channel, if mapped.
     pub fn route(&self, ch: Channel) -> Option<&Route> {
         self.routes.get(&ch)
+    }
+
+    /// How this map carries the GNSS position: geodetic if it routes
+    /// latitude, longitude and altitude, local if it routes north, east and
+    /// down, `None` if neither set is complete.
+    pub fn gnss_layout(&self) -> Option<GnssLayout> {
+        use Channel::*;
+        let all = |cs: [Channel; 3]| cs.iter().all(|c| self.routes.contains_key(c));
+        if all([GnssLat, GnssLon, GnssAltAmsl]) {
+            Some(GnssLayout::Geodetic)
+        } else if all([GnssNorth, GnssEast, GnssDown]) {
+            Some(GnssLayout::Local)
+        } else {
+            None
+        }
+    }
+
+    /// Adds a route for `ch` (checked as a bus-map entry), e.g. the safety
+    /// switch a profile names; `file` names the source in errors.
+    pub fn add_route(
+        &mut self,
+        ch: Channel,
+        spec: &RouteSpec,
+        file: &str,
+        db: &Database,
+    ) -> Result<(), DbcError> {
+        let route = route_of(ch, spec, db).map_err(|m| DbcError::BusMap {
+            file: file.into(),
+            message: m,
+        })?;
+        self.routes.insert(ch, route);
+        Ok(())
     }
 
     /// Every mapped channel.

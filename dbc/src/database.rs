@@ -184,6 +184,8 @@ pub struct Database {
     pub messages: Vec<Message>,
     /// Database comment.
     pub comment: String,
+    /// The `VERSION` string (may be empty).
+    pub version: String,
     #[serde(skip)]
     by_id: HashMap<(u32, bool), usize>,
 }
@@ -276,6 +278,7 @@ impl Database {
         Ok(Self {
             messages,
             comment,
+            version: dbc.version.0.clone(),
             by_id,
         })
     }

@@ -22,7 +22,7 @@ pub mod frame;
 pub mod signal;
 pub mod surface;
 
-pub use busmap::{BusMap, Channel};
+pub use busmap::{BusMap, Channel, GnssLayout};
 pub use database::{Database, EncodeReport, Message};
 pub use e2e::{Crc8Variant, E2eChecker, E2eStatus};
 pub use error::DbcError;
@@ -31,6 +31,11 @@ pub use surface::Surface;
 
 /// The bench database `dbc/hil.dbc`, embedded.
 pub const BENCH_DBC: &str = include_str!("../hil.dbc");
+
+/// Version 1.0 of the bench database (`dbc/hil-v1.dbc`, GNSS position in
+/// local metres as `GNSS_POS` 0x140), kept so that logs of that layout
+/// can still be replayed.
+pub const BENCH_DBC_V1: &str = include_str!("../hil-v1.dbc");
 
 /// The embedded bench database, compiled.
 pub fn bench_database() -> Result<Database, DbcError> {

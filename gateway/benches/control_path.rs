@@ -9,23 +9,21 @@ use std::time::{Duration, Instant};
 
 use controller::{Autopilot, AutopilotParams};
 use criterion::{Criterion, criterion_group, criterion_main};
-use gateway::bus::bench_bus;
 use gateway::bus::mem_bus::{End, MemBus};
 use gateway::node::control_path::ControlPath;
 use gateway::node::plant_node::PlantNode;
-use gateway::sim::scenario::paper_mission;
+use gateway::profile::Profile;
 use plant_sim::{Plant, PlantConfig};
 
 fn bench(c: &mut Criterion) {
-    let (db, map) = bench_bus().expect("bench bus");
+    let profile = Profile::bench().expect("bench profile");
     let mut params = AutopilotParams::default();
     params.adaptive.enabled = true;
-    let ap = Autopilot::new(params, paper_mission().expect("mission")).expect("autopilot");
-    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map).expect("control path");
+    let ap = Autopilot::new(params, profile.mission).expect("autopilot");
+    let mut ctl = ControlPath::new(ap, &profile).expect("control path");
     let mut node = PlantNode::new(
         Plant::new(PlantConfig::aerosonde(5)).expect("plant"),
-        db,
-        &map,
+        &profile,
     );
     let mut bus = MemBus::new(256);
     for _ in 0..3000 {

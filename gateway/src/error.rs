@@ -17,6 +17,13 @@ pub enum GatewayError {
     /// The CAN database or bus map could not be loaded or used.
     #[error(transparent)]
     Dbc(#[from] dbc::DbcError),
+    /// A command refused to act, and why (e.g. an actuator test with the
+    /// ESC armed).
+    #[error("refused: {0}")]
+    Refused(String),
+    /// An airframe profile or mission file was refused.
+    #[error(transparent)]
+    Profile(#[from] crate::profile::ProfileError),
     /// A ULog file could not be read.
     #[error(transparent)]
     Ulog(#[from] crate::out::ulog::UlogError),

@@ -18,11 +18,18 @@ fn bench_db() -> Option<&'static dbc::Database> {
     DB.get_or_init(|| dbc::bench_database().ok()).as_ref()
 }
 
+/// The bench profile, loaded once per process.
+fn bench_profile() -> Option<&'static crate::profile::Profile> {
+    static P: OnceLock<Option<crate::profile::Profile>> = OnceLock::new();
+    P.get_or_init(|| crate::profile::Profile::bench().ok())
+        .as_ref()
+}
+
 /// candump lines through the line parser and the replay.
 pub fn candump_replay(data: &[u8]) {
-    let Some(db) = bench_db() else { return };
+    let Some(p) = bench_profile() else { return };
     let text = String::from_utf8_lossy(data);
-    let Ok(mut r) = Replayer::new(db, 60.0) else {
+    let Ok(mut r) = Replayer::new(p) else {
         return;
     };
     for (n, line) in text.lines().enumerate() {

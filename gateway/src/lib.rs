@@ -3,6 +3,7 @@
 //! | layer | what it holds |
 //! |---|---|
 //! | [`bus`] | the `CanPort` transport trait, the in-memory bus, the SocketCAN port, the DBC codec with E2E, candump logs, `hil dbc` |
+//! | [`profile`] | the airframe profile (DBC, bus map, surface calibration, arming, home, mission) and mission files |
 //! | [`node`] | the two CAN nodes' logic: the control path (frames → estimate → autopilot → frames) with its estimator and supervisor, and the plant node |
 //! | [`rt`] | real-time scheduling, the periodic timer and clock, latency histograms, the one periodic loop |
 //! | [`process`] | the real-time processes built on `rt`: `hil gateway`, `hil plant`, `hil latency` |
@@ -22,6 +23,7 @@ pub mod fuzz_harness;
 pub mod node;
 pub mod out;
 pub mod process;
+pub mod profile;
 pub mod record;
 pub mod rt;
 pub mod sim;

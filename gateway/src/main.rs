@@ -37,6 +37,12 @@ enum Cmd {
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
     Dbc(cli::dbc::DbcArgs),
+    /// Check an airframe profile: print it resolved, with the bus load.
+    Profile(cli::profile::ProfileCmd),
+    /// Print a mission file's legs and draw its plan.
+    Mission(cli::mission::MissionCmd),
+    /// Move each surface of a real airframe in slow ramps and report direction, range, lag and feedback.
+    ActuatorTest(cli::actuator_test::ActuatorTestArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -51,6 +57,9 @@ fn main() -> std::process::ExitCode {
         Cmd::Monitor(a) => cli::monitor::run(a),
         Cmd::Params => cli::params::run(),
         Cmd::Dbc(a) => cli::dbc::run(a),
+        Cmd::Profile(a) => cli::profile::run(a),
+        Cmd::Mission(a) => cli::mission::run(a),
+        Cmd::ActuatorTest(a) => cli::actuator_test::run(a),
     };
     // Stopped by a signal: 128 + the signal, as shells expect.
     let interrupted = cli::signals::stop_signal()

@@ -458,6 +458,27 @@ impl Plant {
         )
     }
 
+    /// One step of the servos alone while the aircraft waits on its
+    /// catapult (before launch): the servos follow their commands, as a
+    /// real airframe's do on the ground (an actuator test), and the sim
+    /// clock stays at zero. Does nothing once launched.
+    pub fn step_servos_on_catapult(&mut self) {
+        if !self.status.on_rail || self.status.has_flown || self.time > 0.0 {
+            return;
+        }
+        let dt = self.dt;
+        let cmds = [
+            self.cmd.left_aileron,
+            self.cmd.right_aileron,
+            self.cmd.elevator,
+            self.cmd.rudder,
+        ];
+        for (s, c) in self.servos.iter_mut().zip(cmds) {
+            s.set_standby(false);
+            s.step(c, dt);
+        }
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         if self.status.crash.is_some() {

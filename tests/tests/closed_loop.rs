@@ -213,7 +213,14 @@ fn smoothness_metrics_catch_the_old_chattering_defaults() {
     };
     m.normalise(find(1.0, false, None));
     let s = m.smoothness_summary;
-    assert!(traj(&m) < 1.0, "J_traj alone cannot see it: {}", traj(&m));
+    // The bench profile's 600 °/s rate limit (the servo's own) cuts the
+    // chattering's steps; J_traj still hardly shows it.
+    let cut: u64 = m.output_saturation.rate_limited.iter().sum();
+    assert!(
+        cut > 1000,
+        "the output stage's rate limit acted {cut} times"
+    );
+    assert!(traj(&m) < 1.1, "J_traj alone cannot see it: {}", traj(&m));
     assert!(s.at_limit_max > 0.2, "at limit {}", s.at_limit_max);
     assert!(s.rate_ratio_max.unwrap_or(0.0) > 10.0, "{s:?}");
     assert!(

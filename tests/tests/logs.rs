@@ -66,8 +66,8 @@ fn candump_log_round_trips_and_replays_to_the_flight_metrics() {
             .zip(&r.frames)
             .all(|(a, b)| a.frame == b.frame && (a.time - b.time).abs() < 1e-6)
     );
-    let db = dbc::bench_database().expect("db");
-    let m = gateway::sim::replay::replay(&db, &back, 60.0).expect("replay");
+    let profile = gateway::profile::Profile::bench().expect("bench profile");
+    let m = gateway::sim::replay::replay(&profile, &back).expect("replay");
     assert_eq!(m.unknown, 0);
     assert!(m.landed && !m.crashed);
     // the replay uses the logged (measured) attitude and GNSS position, the

@@ -10,13 +10,3 @@ pub mod mem_bus;
 pub mod port;
 pub mod socketcan;
 pub mod tee;
-
-use crate::error::GatewayError;
-
-/// The bench database and bus map (embedded copies of `dbc/hil.dbc` and
-/// `dbc/busmap.toml`).
-pub fn bench_bus() -> Result<(dbc::Database, dbc::BusMap), GatewayError> {
-    let db = dbc::bench_database()?;
-    let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "dbc/busmap.toml", &db)?;
-    Ok((db, map))
-}

@@ -14,7 +14,7 @@ use gateway::sim::scenario::RunSpec;
 use gateway::telemetry::publisher::{StatsView, TelemetryPublisher};
 use plant_sim::{Fault, WindConfig};
 
-use super::{AdaptArgs, ExchangeArg, ParamsArg, ZenohArgs};
+use super::{AdaptArgs, ExchangeArg, ParamsArg, ProfileArgs, ZenohArgs};
 
 /// `hil fly` options.
 #[derive(clap::Args, Debug)]
@@ -32,6 +32,11 @@ pub struct FlyArgs {
     seed: u64,
     #[command(flatten)]
     params: ParamsArg,
+    #[command(flatten)]
+    profile: ProfileArgs,
+    /// Loiter time on the circle (s) instead of the mission's.
+    #[arg(long, value_parser = super::parse_seconds)]
+    loiter_seconds: Option<f64>,
     /// Output directory (metrics.json, timeseries.csv, plots).
     #[arg(long, default_value = "out/fly")]
     out: PathBuf,
@@ -113,6 +118,10 @@ pub fn run(a: FlyArgs) -> Result<()> {
         .context("--fault")?;
     let wind: WindConfig = a.wind.parse().context("--wind")?;
     let base = a.adapt.apply(a.params.load()?);
+    let mut profile = a.profile.load()?;
+    if let Some(t) = a.loiter_seconds {
+        profile = profile.with_loiter_seconds(t)?;
+    }
     let exchange = Exchange::from(a.exchange);
     let spec = RunSpec {
         alpha_d: base.alpha_d,
@@ -141,6 +150,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
         record_hz: CONTROL_HZ / every,
         stream_frames: frames,
         stop: Some(&stop),
+        profile: Some(&profile),
         ..RunnerOptions::default()
     };
     let mut sink = FlySink {
@@ -168,7 +178,8 @@ pub fn run(a: FlyArgs) -> Result<()> {
         );
     }
     // Normalised by the healthy nominal with the same seed and wind.
-    normalise_by_reference(&mut metrics, &spec, &base, exchange).context("reference flight")?;
+    normalise_by_reference(&mut metrics, &spec, &base, exchange, Some(&profile))
+        .context("reference flight")?;
     report::write_json(&a.out.join("metrics.json"), &metrics)?;
     if !a.no_plots {
         gateway::out::plots::flight_plots(&a.out, &result, &base).context("plots")?;

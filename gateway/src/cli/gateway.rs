@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use gateway::process::gateway::{GatewayOptions, GatewayOutcome, run_gateway};
 
-use super::{AdaptArgs, ParamsArg, RtArgs, ZenohArgs};
+use super::{AdaptArgs, ParamsArg, ProfileArgs, RtArgs, ZenohArgs};
 
 /// `hil gateway` options.
 #[derive(clap::Args, Debug)]
@@ -17,9 +17,11 @@ pub struct GatewayArgs {
     params: ParamsArg,
     #[command(flatten)]
     adapt: AdaptArgs,
-    /// Loiter time in seconds (the paper's 60; shorter for bench tests).
-    #[arg(long, default_value_t = 60.0, value_parser = super::parse_seconds)]
-    loiter_seconds: f64,
+    #[command(flatten)]
+    profile: ProfileArgs,
+    /// Loiter time on the circle in seconds instead of the mission's (shorter for bench tests).
+    #[arg(long, value_parser = super::parse_seconds)]
+    loiter_seconds: Option<f64>,
     /// Control rate (Hz, 10..2000).
     #[arg(long, default_value_t = 250.0)]
     rate: f64,
@@ -28,9 +30,9 @@ pub struct GatewayArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
     max_time: f64,
-    /// Give up if the actuator path is not live after this many seconds.
-    #[arg(long, default_value_t = 10.0, value_parser = super::parse_seconds)]
-    arm_timeout: f64,
+    /// Give up if not armed after this many seconds [default: 10 with automatic arming, 600 with explicit arming].
+    #[arg(long, value_parser = super::parse_seconds)]
+    arm_timeout: Option<f64>,
     /// Output directory (metrics.json, gateway.json, timeseries.csv).
     #[arg(long, default_value = "out/gateway")]
     out: PathBuf,
@@ -49,15 +51,36 @@ pub fn run(a: GatewayArgs) -> Result<()> {
     if !(a.rate.is_finite() && (10.0..=2000.0).contains(&a.rate)) {
         bail!("--rate must be within 10..2000 Hz, got {}", a.rate);
     }
+    let mut profile = a.profile.load()?;
+    if let Some(t) = a.loiter_seconds {
+        profile = profile.with_loiter_seconds(t)?;
+    }
+    let explicit = profile.explicit_arming();
+    let arm_timeout = a.arm_timeout.unwrap_or(if explicit { 600.0 } else { 10.0 });
+    let arm_request = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if explicit {
+        let flag = arm_request.clone();
+        std::thread::spawn(move || read_arm_commands(&flag));
+        eprintln!(
+            "profile {}: explicit arming; surfaces stay still and the ESC at zero until every servo answers and `arm` is typed{}",
+            profile.spec.name,
+            if profile.safety_switch.is_some() {
+                " or the safety switch is pressed"
+            } else {
+                ""
+            }
+        );
+    }
     let o = GatewayOptions {
         can: a.can,
         params: a.adapt.apply(a.params.load()?),
-        loiter_seconds: a.loiter_seconds,
+        profile,
+        arm_request,
         rate_hz: a.rate,
         priority: a.rt.priority,
         cpu: a.rt.cpu,
         max_time: a.max_time,
-        arm_timeout: a.arm_timeout,
+        arm_timeout,
         out: a.out.clone(),
         progress: !a.quiet,
         telemetry: (!a.no_telemetry).then(|| a.zenoh.telemetry()),
@@ -65,11 +88,31 @@ pub fn run(a: GatewayArgs) -> Result<()> {
     };
     let r = run_gateway(&o).context("gateway")?;
     print_summary(&r);
-    println!("{} — wrote {}", r.reason, a.out.display());
+    println!("{}; {} — wrote {}", r.reason, r.disarm, a.out.display());
     if !r.completed {
         bail!("mission not completed: {}", r.reason);
     }
     Ok(())
+}
+
+/// Reads `arm` lines from standard input and raises the arm request; the
+/// control thread takes it (refused while a servo's feedback is not live).
+fn read_arm_commands(flag: &std::sync::atomic::AtomicBool) {
+    let mut line = String::new();
+    while std::io::stdin()
+        .read_line(&mut line)
+        .map(|n| n > 0)
+        .unwrap_or(false)
+    {
+        match line.trim() {
+            "arm" => flag.store(true, std::sync::atomic::Ordering::Relaxed),
+            "" => {}
+            other => {
+                eprintln!("unknown command `{other}` (expected: arm; Ctrl-C disarms and stops)")
+            }
+        }
+        line.clear();
+    }
 }
 
 fn print_summary(r: &GatewayOutcome) {
@@ -96,5 +139,10 @@ fn print_summary(r: &GatewayOutcome) {
         sup.failsafe_entries,
         sup.recoveries,
         sup.faulty
+    );
+    let s = &r.saturation;
+    println!(
+        "output: {} commanded cycles; at a deflection limit {:?}, rate-limited {:?} (cycles per surface: LA RA EL RU)",
+        s.cycles, s.at_limit, s.rate_limited
     );
 }

@@ -1,13 +1,16 @@
 //! The `hil` commands, one file each, and what they share: the parameter
 //! file, the α_d/RCAC switches, the zenoh options and the value parsers.
 
+pub mod actuator_test;
 pub mod dbc;
 pub mod fly;
 pub mod gateway;
 pub mod latency;
+pub mod mission;
 pub mod monitor;
 pub mod params;
 pub mod plant;
+pub mod profile;
 pub mod replay;
 pub mod signals;
 pub mod sweep;
@@ -31,6 +34,30 @@ impl ParamsArg {
     /// The parameters: the defaults, overlaid by the file if given.
     pub fn load(&self) -> Result<AutopilotParams> {
         load_params(self.params.as_deref())
+    }
+}
+
+/// The airframe profile and mission, shared by every command that flies
+/// or talks to an airframe.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ProfileArgs {
+    /// Airframe profile (TOML: DBC, bus map, calibration, arming, home, mission) [default: the built-in profiles/bench.toml]; `hil profile check FILE` validates one.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
+    /// Mission file (TOML) instead of the profile's; `hil mission show FILE` prints one.
+    #[arg(long)]
+    pub mission: Option<PathBuf>,
+}
+
+impl ProfileArgs {
+    /// The profile, validated, with `--mission` applied.
+    pub fn load(&self) -> Result<::gateway::profile::Profile> {
+        let what = match &self.profile {
+            Some(p) => format!("profile {}", p.display()),
+            None => "the built-in bench profile".to_string(),
+        };
+        ::gateway::profile::load_profile(self.profile.as_deref(), self.mission.as_deref())
+            .with_context(|| format!("loading {what}"))
     }
 }
 

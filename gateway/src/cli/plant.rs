@@ -4,12 +4,17 @@ use anyhow::{Context, Result, bail};
 use gateway::process::plant::{PlantOptions, run_plant};
 use plant_sim::{Fault, WindConfig};
 
+use super::ProfileArgs;
+
 /// `hil plant` options.
 #[derive(clap::Args, Debug)]
 pub struct PlantArgs {
     /// CAN interface (e.g. vcan0).
     #[arg(long, value_parser = super::parse_iface)]
     can: String,
+    /// The airframe to emulate (its DBC, bus map, servos, home, safety switch) [default: the bench].
+    #[arg(long)]
+    profile: Option<std::path::PathBuf>,
     /// Fault spec (repeatable), CHANNEL:KIND[:VALUE][@T]; more can be typed on stdin as `fault SPEC`.
     #[arg(long)]
     fault: Vec<String>,
@@ -25,7 +30,7 @@ pub struct PlantArgs {
     /// SCHED_FIFO priority (1..99).
     #[arg(long, default_value_t = 70, value_parser = clap::value_parser!(i32).range(1..=99))]
     priority: i32,
-    /// Do not read `fault SPEC` commands from standard input.
+    /// Do not read `fault SPEC` and `safety on|off` commands from standard input.
     #[arg(long)]
     no_stdin: bool,
 }
@@ -39,8 +44,14 @@ pub fn run(a: PlantArgs) -> Result<()> {
         .collect::<Result<Vec<_>, _>>()
         .context("--fault")?;
     let wind: WindConfig = a.wind.parse().context("--wind")?;
+    let profile = ProfileArgs {
+        profile: a.profile,
+        mission: None,
+    }
+    .load()?;
     let o = PlantOptions {
         can: a.can,
+        profile,
         faults,
         wind,
         seed: a.seed,

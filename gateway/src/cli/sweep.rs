@@ -8,7 +8,7 @@ use gateway::out::report;
 use gateway::sim::sweep::{self, SweepOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{ExchangeArg, ParamsArg};
+use super::{ExchangeArg, ParamsArg, ProfileArgs};
 
 /// `hil sweep` options.
 #[derive(clap::Args, Debug)]
@@ -24,6 +24,8 @@ pub struct SweepArgs {
     seed: u64,
     #[command(flatten)]
     params: ParamsArg,
+    #[command(flatten)]
+    profile: ProfileArgs,
     /// How controller and plant exchange values.
     #[arg(long, value_enum, default_value_t = ExchangeArg::Frames)]
     exchange: ExchangeArg,
@@ -32,6 +34,7 @@ pub struct SweepArgs {
 /// Runs `hil sweep`.
 pub fn run(a: SweepArgs) -> Result<()> {
     let base = a.params.load()?;
+    let profile = a.profile.load()?;
     // --out is checked (and locked against a second run) before flying.
     let _out_lock = gateway::out::flight_logs::prepare_out_dir(&a.out)?;
     let jobs = a
@@ -54,6 +57,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         exchange: a.exchange.into(),
         progress: &progress,
         stop: Some(&stop),
+        profile: Some(&profile),
     };
     let results = sweep::run(&base, a.seed, opts);
     bar.finish_and_clear();

@@ -3,18 +3,30 @@
 //! autopilot step → command frames. Only the clock and the transport
 //! differ between the two.
 
-use controller::{ActuatorCommands, Autopilot, Measurements};
-use dbc::{BusMap, Channel, Database, Surface};
-
-use controller::Mode;
+use controller::{ActuatorCommands, Autopilot, MapProjection, Measurements, Mode};
+use dbc::{Channel, GnssLayout, Surface};
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats, is_command};
 use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
+use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
 use crate::node::estimator::{Estimator, SensorSample};
 use crate::node::supervisor::{
-    FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, watched_cycle_times,
+    FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, SurfaceView, watched_channels,
+    watched_cycle_times,
 };
+use crate::profile::Profile;
+
+/// How the GNSS position arrives: geodetic (projected about home) or in
+/// local metres (bench DBC 1.0).
+#[derive(Debug, Clone, Copy)]
+enum GnssFrame {
+    Geodetic { proj: MapProjection, home_alt: f64 },
+    Local,
+}
+
+/// How long a safety-switch reading stays valid (s).
+const SWITCH_TIMEOUT: f64 = 0.5;
 
 /// The gateway's side of the loop.
 pub struct ControlPath {
@@ -35,46 +47,32 @@ pub struct ControlPath {
     loop_overruns: u64,
     plant: PlantStatus,
     measured: Measurements,
-}
-
-/// Sensor samples from the latest channel values (SI units).
-/// Sensor samples from the latest channel values (SI units); the GNSS
-/// freshness is decided by the caller.
-pub fn sensors_from_channels(v: &ChannelValues) -> SensorSample {
-    use Channel::*;
-    SensorSample {
-        attitude: [v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)],
-        rates: [v.get(GyroP), v.get(GyroQ), v.get(GyroR)],
-        accel: [v.get(AccelX), v.get(AccelY), v.get(AccelZ)],
-        ias: v.get(AirIas),
-        tas: v.get(AirTas),
-        baro_altitude: v.get(BaroAlt),
-        gnss_pos: [v.get(GnssNorth), v.get(GnssEast), v.get(GnssDown)],
-        gnss_vel: [v.get(GnssVelN), v.get(GnssVelE), v.get(GnssVelD)],
-        gnss_fresh: false,
-    }
+    output: ActuatorOutput,
+    gnss: GnssFrame,
+    safety_switch: Option<f64>,
+    switch_was_on: bool,
+    arm_requested: bool,
+    disarmed: bool,
+    dt: f64,
+    /// The deflections commanded last cycle (surface frame, after limits).
+    commanded: [f64; 4],
 }
 
 impl ControlPath {
-    /// The control path around `ap`, with GNSS latency `gnss_delay` (s).
+    /// The control path around `ap` for the airframe of `profile`: its
+    /// DBC and bus map, calibration, arming policy, home and GNSS latency.
     /// The supervisor's receive timeouts come from the DBC's cycle times.
-    pub fn new(
-        ap: Autopilot,
-        gnss_delay: f64,
-        db: Database,
-        map: &BusMap,
-    ) -> Result<Self, dbc::DbcError> {
-        Self::with_supervisor(ap, gnss_delay, db, map, SupervisorConfig::default())
+    pub fn new(ap: Autopilot, profile: &Profile) -> Result<Self, dbc::DbcError> {
+        Self::with_supervisor(ap, profile, SupervisorConfig::default())
     }
 
     /// As [`ControlPath::new`] with supervisor settings.
     pub fn with_supervisor(
         ap: Autopilot,
-        gnss_delay: f64,
-        db: Database,
-        map: &BusMap,
+        profile: &Profile,
         sup: SupervisorConfig,
     ) -> Result<Self, dbc::DbcError> {
+        let (db, map) = (profile.db.clone(), &profile.map);
         let cycle_times = watched_cycle_times(&db, map)?;
         let gw_status_layout = GatewayStatus::layout(&db).ok();
         let gw_setpoints_layout = GatewaySetpoints::layout(&db).ok();
@@ -82,15 +80,27 @@ impl ControlPath {
         let longest = db.widest_message();
         let codec = BusCodec::new(db, map, |c| !is_command(c));
         let cmd_msgs = codec.messages_with(is_command);
+        let gnss = match map.gnss_layout() {
+            Some(GnssLayout::Local) => GnssFrame::Local,
+            _ => GnssFrame::Geodetic {
+                proj: MapProjection::new(profile.home.lat, profile.home.lon),
+                home_alt: profile.home.alt_amsl,
+            },
+        };
         Ok(Self {
             ap,
-            est: Estimator::new(gnss_delay),
+            est: Estimator::new(profile.gnss_delay()),
             codec,
             rx: ChannelValues::default(),
             tx: ChannelValues::default(),
             cmd_msgs,
             last_gnss: f64::NEG_INFINITY,
-            sup: Supervisor::new(sup, cycle_times),
+            sup: Supervisor::new(
+                sup,
+                watched_channels(map),
+                cycle_times,
+                profile.explicit_arming(),
+            ),
             resume_mode: Mode::Mission,
             gw_status_layout,
             gw_setpoints_layout,
@@ -100,7 +110,94 @@ impl ControlPath {
             loop_overruns: 0,
             plant: PlantStatus::default(),
             measured: Measurements::default(),
+            output: ActuatorOutput::new(profile.calibration, profile.spec.esc.max_throttle),
+            gnss,
+            safety_switch: profile.safety_switch,
+            switch_was_on: false,
+            arm_requested: false,
+            disarmed: false,
+            dt: 0.004,
+            commanded: [0.0; 4],
         })
+    }
+
+    /// Sensor samples from the latest channel values (SI units); the GNSS
+    /// freshness is decided by the caller.
+    pub fn sensors(&self) -> SensorSample {
+        use Channel::*;
+        let v = &self.rx;
+        SensorSample {
+            attitude: [v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)],
+            rates: [v.get(GyroP), v.get(GyroQ), v.get(GyroR)],
+            accel: [v.get(AccelX), v.get(AccelY), v.get(AccelZ)],
+            ias: v.get(AirIas),
+            tas: v.get(AirTas),
+            baro_altitude: v.get(BaroAlt),
+            gnss_pos: self.gnss_position(),
+            gnss_vel: [v.get(GnssVelN), v.get(GnssVelE), v.get(GnssVelD)],
+            gnss_fresh: false,
+        }
+    }
+
+    /// The received GNSS position, north, east, down of home (m).
+    fn gnss_position(&self) -> [f64; 3] {
+        use Channel::*;
+        let v = &self.rx;
+        match self.gnss {
+            GnssFrame::Geodetic { proj, home_alt } => {
+                let p = proj.project(v.get(GnssLat).to_degrees(), v.get(GnssLon).to_degrees());
+                [p.n, p.e, home_alt - v.get(GnssAltAmsl)]
+            }
+            GnssFrame::Local => [v.get(GnssNorth), v.get(GnssEast), v.get(GnssDown)],
+        }
+    }
+
+    /// When the latest complete GNSS fix arrived (both halves of a
+    /// geodetic one).
+    fn gnss_time(&self) -> f64 {
+        match self.gnss {
+            GnssFrame::Geodetic { .. } => self
+                .rx
+                .time(Channel::GnssLat)
+                .min(self.rx.time(Channel::GnssLon)),
+            GnssFrame::Local => self.rx.time(Channel::GnssNorth),
+        }
+    }
+
+    /// Each surface's deflection as its servo's feedback reports it (rad,
+    /// surface frame, calibration applied).
+    pub fn surface_feedback(&self) -> [f64; 4] {
+        let cal = self.output.calibration();
+        Surface::ALL.map(|s| cal[s.index()].surface_of_feedback(self.rx.get(s.position())))
+    }
+
+    /// Asks to arm (the `arm` command; the safety switch asks by itself).
+    /// Refused and counted if a servo's feedback is not live.
+    pub fn request_arm(&mut self) {
+        self.arm_requested = true;
+    }
+
+    /// Whether the gateway has disarmed (after [`ControlPath::disarm`]).
+    pub fn disarmed(&self) -> bool {
+        self.disarmed
+    }
+
+    /// How often the output stage's limits acted.
+    pub fn output_saturation(&self) -> &OutputSaturation {
+        self.output.saturation()
+    }
+
+    /// Disarms: surfaces to trim and the ESC to zero and disarmed, sent
+    /// once if the path was armed; from then on nothing is commanded.
+    /// Returns whether the disarm frames were sent.
+    pub fn disarm(&mut self, port: &mut impl CanPort, now: f64) -> bool {
+        let was_armed = self.sup.state().armed && !self.disarmed;
+        self.disarmed = true;
+        if was_armed {
+            let neutral = self.output.neutral();
+            self.send_servo(port, &neutral, 0.0, now);
+        }
+        was_armed
     }
 
     /// The supervisor's latest decision.
@@ -138,10 +235,26 @@ impl ControlPath {
         &self.rx
     }
 
-    /// The estimator and the autopilot on given sensor samples.
+    /// The estimator and the autopilot on given sensor samples (the direct
+    /// exchange; the output stage is not involved).
     pub fn step_with_sensors(&mut self, s: &SensorSample, dt: f64) -> ActuatorCommands {
         self.measured = self.est.update(s, dt);
         self.ap.step(&self.measured, dt)
+    }
+
+    /// The output stage alone (the direct exchange): the profile's limits
+    /// and rate limits applied to `act`, in the surface frame.
+    pub fn limit_outputs(&mut self, act: &ActuatorCommands, dt: f64) -> ActuatorCommands {
+        let out = self.output.apply(act, dt);
+        self.commanded = out.deflections;
+        let [left_aileron, right_aileron, elevator, rudder] = out.deflections;
+        ActuatorCommands {
+            left_aileron,
+            right_aileron,
+            elevator,
+            rudder,
+            throttle: out.throttle,
+        }
     }
 
     /// The state estimate of the last step (what the autopilot flew on).
@@ -163,13 +276,26 @@ impl ControlPath {
             }
         };
         let m = &self.measured;
+        let gnss = self.gnss_position();
+        let pos = if self.gnss_time() == f64::NEG_INFINITY {
+            [f64::NAN; 2]
+        } else {
+            [gnss[0], gnss[1]]
+        };
+        let fb = self.surface_feedback();
         crate::record::StateView {
-            pos: [rx(GnssNorth), rx(GnssEast), rx(BaroAlt)],
+            pos: [pos[0], pos[1], rx(BaroAlt)],
             airspeed: rx(AirTas),
             roll: m.roll,
             pitch: m.pitch,
             rates: [m.rates.p, m.rates.q, m.rates.r],
-            surfaces: Surface::ALL.map(|s| rx(s.position())),
+            surfaces: Surface::ALL.map(|s| {
+                if self.rx.time(s.position()) == f64::NEG_INFINITY {
+                    f64::NAN
+                } else {
+                    fb[s.index()]
+                }
+            }),
         }
     }
 
@@ -197,11 +323,17 @@ impl ControlPath {
             }
         }
         self.cycles += 1;
-        let st = *self.sup.update(now, dt, &self.rx, &self.tx);
+        self.dt = dt;
+        let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
+        let view = SurfaceView {
+            commanded: self.commanded,
+            measured: self.surface_feedback(),
+        };
+        let st = *self.sup.update(now, dt, &self.rx, &view, request);
         if self.cycles.is_multiple_of(25) {
             self.send_status(port, now);
         }
-        if !st.armed {
+        if !st.armed || self.disarmed {
             return None;
         }
         match (st.failsafe, self.ap.mode()) {
@@ -213,8 +345,8 @@ impl ControlPath {
             }
             (FailsafeCause::None, Mode::Failsafe) => self.ap.set_mode(self.resume_mode),
         }
-        let mut s = sensors_from_channels(&self.rx);
-        let g = self.rx.time(Channel::GnssNorth);
+        let mut s = self.sensors();
+        let g = self.gnss_time();
         if g > self.last_gnss {
             s.gnss_fresh = true;
             self.last_gnss = g;
@@ -225,6 +357,19 @@ impl ControlPath {
             self.send_setpoints(port, now);
         }
         Some(act)
+    }
+
+    /// Whether the safety switch was just pressed (its reading fresh and at
+    /// the "arm" value, and not so the cycle before).
+    fn switch_pressed(&mut self, now: f64) -> bool {
+        let Some(armed_value) = self.safety_switch else {
+            return false;
+        };
+        let on = now - self.rx.time(Channel::SafetySwitch) < SWITCH_TIMEOUT
+            && (self.rx.get(Channel::SafetySwitch) - armed_value).abs() < 0.5;
+        let pressed = on && !self.switch_was_on;
+        self.switch_was_on = on;
+        pressed
     }
 
     fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
@@ -266,7 +411,7 @@ impl ControlPath {
                 Mode::Stabilized => 1,
                 Mode::Failsafe => 2,
             },
-            armed: st.armed,
+            armed: st.armed && !self.disarmed,
             failsafe_cause: st.failsafe as u8,
             rcac_enabled: rcac,
             phase: t.phase as u8,
@@ -280,14 +425,20 @@ impl ControlPath {
         }
     }
 
-    /// Encodes and sends the actuator commands.
+    /// Limits, calibrates, encodes and sends the actuator commands.
     pub fn send_commands(&mut self, port: &mut impl CanPort, act: &ActuatorCommands, now: f64) {
+        let out = self.output.apply(act, self.dt);
+        self.commanded = out.deflections;
+        self.send_servo(port, &out, 1.0, now);
+    }
+
+    fn send_servo(&mut self, port: &mut impl CanPort, out: &ServoCommands, arm: f64, now: f64) {
         let t = &mut self.tx;
-        for (s, v) in Surface::ALL.into_iter().zip(act.deflections()) {
+        for (s, v) in Surface::ALL.into_iter().zip(out.servo) {
             t.set(s.command(), v, now);
         }
-        t.set(Channel::CmdThrottle, act.throttle, now);
-        t.set(Channel::CmdEscArm, 1.0, now);
+        t.set(Channel::CmdThrottle, out.throttle, now);
+        t.set(Channel::CmdEscArm, arm, now);
         for k in 0..self.cmd_msgs.len() {
             if let Some(f) = self.codec.encode(self.cmd_msgs[k], &self.tx) {
                 port.send(&f, now);

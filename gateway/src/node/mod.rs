@@ -2,6 +2,7 @@
 //! and the real-time processes: the gateway's control path (with its
 //! estimator and supervisor) and the plant node.
 
+pub mod actuator_output;
 pub mod control_path;
 pub mod estimator;
 pub mod plant_node;

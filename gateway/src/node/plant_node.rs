@@ -2,9 +2,12 @@
 //! frames and servo/ESC feedback at the DBC's cycle times. One call of
 //! [`PlantNode::tick`] is one physics step.
 
-use dbc::{BusMap, Channel, Database, Surface};
+use controller::{MapProjection, Ne};
+use dbc::{Channel, GnssLayout, Surface};
 
 use crate::bus::frames::{Layout, PlantStatus};
+use crate::profile::Profile;
+use crate::profile::calibration::Calibration;
 use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, is_command};
@@ -36,10 +39,22 @@ pub struct PlantNode {
     tx: Vec<TxSlot>,
     tick: u64,
     cmd: SurfaceCommands,
+    /// The ESC is armed by the latest command.
     armed: bool,
+    /// The ESC has been armed once (the catapult fired).
+    launched: bool,
     require_arm: bool,
     status: Option<Layout<5>>,
     scratch: Vec<f64>,
+    /// The airframe's servos as they really are.
+    cal: Calibration,
+    /// Home, when the GNSS position goes out geodetic.
+    geodetic: Option<(MapProjection, f64)>,
+    /// The last GNSS position converted, and its lat/lon (rad).
+    gnss_cache: ([f64; 2], [f64; 2]),
+    /// The safety switch: its "arm" value, if the airframe has one, and
+    /// whether it is held.
+    safety: Option<(f64, bool)>,
 }
 
 fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
@@ -50,9 +65,12 @@ fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
 }
 
 impl PlantNode {
-    /// Wraps `plant`; frames are coded with `db` and `map`.
-    pub fn new(plant: Plant, db: Database, map: &BusMap) -> Self {
-        let codec = BusCodec::new(db, map, is_command);
+    /// Wraps `plant` as the airframe of `profile`: its DBC and bus map, its
+    /// servos' calibration (the plant's truth: a profile that differs from
+    /// the gateway's is a mis-configured airframe), home and safety switch.
+    pub fn new(plant: Plant, profile: &Profile) -> Self {
+        let map = &profile.map;
+        let codec = BusCodec::new(profile.db.clone(), map, is_command);
         let dt_ms = plant.dt() * 1000.0;
         let mut tx = Vec::new();
         for i in codec.messages_with(|c| !is_command(c)) {
@@ -88,9 +106,27 @@ impl PlantNode {
             tick: 0,
             cmd: SurfaceCommands::default(),
             armed: false,
+            launched: false,
             require_arm: true,
             status,
             scratch: vec![0.0; longest],
+            cal: profile.calibration,
+            geodetic: match map.gnss_layout() {
+                Some(GnssLayout::Local) => None,
+                _ => Some((
+                    MapProjection::new(profile.home.lat, profile.home.lon),
+                    profile.home.alt_amsl,
+                )),
+            },
+            gnss_cache: ([f64::NAN; 2], [0.0; 2]),
+            safety: profile.safety_switch.map(|v| (v, false)),
+        }
+    }
+
+    /// Holds or releases the airframe's safety switch (if it has one).
+    pub fn set_safety_switch(&mut self, held: bool) {
+        if let Some((_, h)) = self.safety.as_mut() {
+            *h = held;
         }
     }
 
@@ -100,8 +136,13 @@ impl PlantNode {
         self.require_arm = on;
     }
 
-    /// Whether the gateway has armed the plant.
+    /// Whether the gateway has armed the plant (the catapult fired).
     pub fn armed(&self) -> bool {
+        self.launched
+    }
+
+    /// Whether the latest command frame arms the ESC.
+    pub fn esc_armed(&self) -> bool {
         self.armed
     }
 
@@ -137,24 +178,29 @@ impl PlantNode {
         }
         if got {
             let r = &self.rx;
+            let cal = &self.cal;
             let [left_aileron, right_aileron, elevator, rudder] =
-                Surface::ALL.map(|s| r.get(s.command()));
+                Surface::ALL.map(|s| cal[s.index()].servo_to_surface(r.get(s.command())));
+            self.armed = r.get(Channel::CmdEscArm) > 0.5;
+            self.launched |= self.armed;
             self.cmd = SurfaceCommands {
                 left_aileron,
                 right_aileron,
                 elevator,
                 rudder,
-                throttle: r.get(Channel::CmdThrottle),
+                // a disarmed ESC does not spin the motor
+                throttle: if self.armed || !self.require_arm {
+                    r.get(Channel::CmdThrottle)
+                } else {
+                    0.0
+                },
             };
-            if r.get(Channel::CmdEscArm) > 0.5 {
-                self.armed = true;
-            }
-            if self.armed || !self.require_arm {
-                self.plant.set_commands(&self.cmd);
-            }
+            self.plant.set_commands(&self.cmd);
         }
-        if self.armed || !self.require_arm {
+        if self.launched || !self.require_arm {
             self.plant.step();
+        } else {
+            self.plant.step_servos_on_catapult();
         }
         self.publish(port, now);
         if let Some(layout) = self.status
@@ -199,7 +245,8 @@ impl PlantNode {
                 if !f.valid {
                     continue; // dropout: the servo is silent
                 }
-                self.out.set(surface.position(), f.position, now);
+                let fb = self.cal[surface.index()].feedback_of(f.position);
+                self.out.set(surface.position(), fb, now);
                 self.out.set(surface.current(), f.current, now);
                 self.out.set(surface.temperature(), f.temperature, now);
                 self.out.set(surface.status(), f64::from(f.status), now);
@@ -231,6 +278,7 @@ impl PlantNode {
             (GnssNorth, s.gnss.pos[0]),
             (GnssEast, s.gnss.pos[1]),
             (GnssDown, s.gnss.pos[2]),
+            (EscStatus, f64::from(u8::from(self.armed))),
             (GnssVelN, s.gnss.vel[0]),
             (GnssVelE, s.gnss.vel[1]),
             (GnssVelD, s.gnss.vel[2]),
@@ -238,6 +286,20 @@ impl PlantNode {
             (EscCurrent, t.motor_current),
         ] {
             o.set(c, v, now);
+        }
+        if let Some((proj, home_alt)) = self.geodetic {
+            let pos = [s.gnss.pos[0], s.gnss.pos[1]];
+            if pos != self.gnss_cache.0 {
+                let (lat, lon) = proj.reproject(Ne::new(pos[0], pos[1]));
+                self.gnss_cache = (pos, [lat.to_radians(), lon.to_radians()]);
+            }
+            let [lat, lon] = self.gnss_cache.1;
+            o.set(GnssLat, lat, now);
+            o.set(GnssLon, lon, now);
+            o.set(GnssAltAmsl, home_alt - s.gnss.pos[2], now);
+        }
+        if let Some((armed_value, held)) = self.safety {
+            o.set(SafetySwitch, if held { armed_value } else { 0.0 }, now);
         }
     }
 }

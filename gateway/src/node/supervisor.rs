@@ -55,25 +55,36 @@ pub enum FailsafeCause {
     SensorTimeout = 1,
 }
 
-/// The sensor channels watched for loss, one per sensor message.
-pub const WATCHED: [Channel; 5] = [
-    Channel::GyroP,
-    Channel::AttRoll,
-    Channel::AccelX,
-    Channel::AirIas,
-    Channel::GnssNorth,
-];
+/// How many sensor channels are watched for loss (one per sensor message).
+pub const N_WATCHED: usize = 5;
 
-/// The cycle time (s) of the message that carries each [`WATCHED`]
-/// channel, from the DBC's `GenMsgCycleTime` through the bus map. A
-/// channel the map does not route, or a message without a cycle time,
-/// is an error naming it: its timeout would be a guess.
+/// The sensor channels watched for loss, one per sensor message: rates,
+/// attitude, acceleration, air data and the GNSS position (its latitude,
+/// or its north for a bus map of the bench DBC 1.0).
+pub fn watched_channels(map: &dbc::BusMap) -> [Channel; N_WATCHED] {
+    let gnss = match map.gnss_layout() {
+        Some(dbc::GnssLayout::Local) => Channel::GnssNorth,
+        _ => Channel::GnssLat,
+    };
+    [
+        Channel::GyroP,
+        Channel::AttRoll,
+        Channel::AccelX,
+        Channel::AirIas,
+        gnss,
+    ]
+}
+
+/// The cycle time (s) of the message that carries each watched channel
+/// ([`watched_channels`]), from the DBC's `GenMsgCycleTime` through the
+/// bus map. A channel the map does not route, or a message without a
+/// cycle time, is an error naming it: its timeout would be a guess.
 pub fn watched_cycle_times(
     db: &dbc::Database,
     map: &dbc::BusMap,
-) -> Result<[f64; WATCHED.len()], dbc::DbcError> {
-    let mut out = [0.0; WATCHED.len()];
-    for (slot, ch) in out.iter_mut().zip(WATCHED) {
+) -> Result<[f64; N_WATCHED], dbc::DbcError> {
+    let mut out = [0.0; N_WATCHED];
+    for (slot, ch) in out.iter_mut().zip(watched_channels(map)) {
         let route = map.route(ch).ok_or_else(|| dbc::DbcError::Invalid {
             file: "bus map".into(),
             message: format!(
@@ -117,11 +128,16 @@ pub fn not_armed_reason(missing: u8, timeout: f64) -> String {
 pub struct SupervisorState {
     /// Actuator path live and arming allowed (latched once armed).
     pub armed: bool,
+    /// Every servo's feedback is live: arming may be requested.
+    pub ready_to_arm: bool,
+    /// Arm requests refused because a servo's feedback was not live.
+    pub arm_refusals: u32,
     /// Surfaces whose feedback is not live (bit per surface).
     pub missing_feedback: u8,
     /// Why the failsafe is active (none when flying normally).
     pub failsafe: FailsafeCause,
-    /// The first lost channel (index into [`WATCHED`]) while in failsafe.
+    /// The first lost channel (index into [`watched_channels`]) while in
+    /// failsafe.
     pub lost_channel: Option<u8>,
     /// Surfaces flagged faulty (bit per surface).
     pub faulty: u8,
@@ -140,16 +156,39 @@ pub struct Supervisor {
     healthy_since: f64,
     err_f: [f64; 4],
     over_since: [f64; 4],
-    /// Cycle time (s) of each [`WATCHED`] channel's message.
-    cycle_times: [f64; WATCHED.len()],
+    /// The watched sensor channels.
+    watched: [Channel; N_WATCHED],
+    /// Cycle time (s) of each watched channel's message.
+    cycle_times: [f64; N_WATCHED],
+    /// Arming waits for an arm request.
+    explicit: bool,
+}
+
+/// Each surface's commanded and measured deflection (rad, bus order), in
+/// the surface's frame (after calibration).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SurfaceView {
+    /// What the gateway commanded last cycle.
+    pub commanded: [f64; 4],
+    /// What the servos' feedback says.
+    pub measured: [f64; 4],
 }
 
 impl Supervisor {
     /// A new supervisor (disarmed, no failsafe) watching the sensor
-    /// messages with these cycle times (see [`watched_cycle_times`]).
-    pub fn new(cfg: SupervisorConfig, cycle_times: [f64; WATCHED.len()]) -> Self {
+    /// channels `watched` of messages with these cycle times (see
+    /// [`watched_channels`], [`watched_cycle_times`]); with `explicit`,
+    /// arming also needs an arm request.
+    pub fn new(
+        cfg: SupervisorConfig,
+        watched: [Channel; N_WATCHED],
+        cycle_times: [f64; N_WATCHED],
+        explicit: bool,
+    ) -> Self {
         Self {
+            watched,
             cycle_times,
+            explicit,
             cfg,
             state: SupervisorState::default(),
             healthy_since: f64::NEG_INFINITY,
@@ -163,17 +202,19 @@ impl Supervisor {
         &self.state
     }
 
-    /// One cycle at time `now` with the received channels `rx` and the
-    /// commands sent last cycle `cmd` (channel values of the commands).
+    /// One cycle at time `now` with the received channels `rx` (for their
+    /// arrival times), the surfaces' commanded and measured deflections,
+    /// and whether arming was requested this cycle.
     pub fn update(
         &mut self,
         now: f64,
         dt: f64,
         rx: &ChannelValues,
-        cmd: &ChannelValues,
+        surfaces: &SurfaceView,
+        arm_request: bool,
     ) -> &SupervisorState {
         let c = self.cfg;
-        // Arming: feedback of every surface live.
+        // Arming: feedback of every surface live (and, explicit, a request).
         let mut missing = 0u8;
         for s in Surface::ALL {
             if now - rx.time(s.position()) > c.feedback_timeout {
@@ -181,11 +222,17 @@ impl Supervisor {
             }
         }
         self.state.missing_feedback = missing;
-        if missing == 0 {
-            self.state.armed = true;
+        self.state.ready_to_arm = missing == 0;
+        if !self.state.armed {
+            if missing == 0 && (arm_request || !self.explicit) {
+                self.state.armed = true;
+            } else if arm_request {
+                self.state.arm_refusals += 1;
+            }
         }
         // Sensor timeouts → failsafe; recovery after `recovery_time`.
-        let lost = WATCHED
+        let lost = self
+            .watched
             .iter()
             .zip(self.cycle_times)
             .position(|(ch, cyc)| now - rx.time(*ch) > (c.timeout_cycles * cyc).max(c.min_timeout));
@@ -216,7 +263,7 @@ impl Supervisor {
             if missing & (1 << i) != 0 || !self.state.armed {
                 continue;
             }
-            let e = (cmd.get(s.command()) - rx.get(s.position())).abs();
+            let e = (surfaces.commanded[i] - surfaces.measured[i]).abs();
             if !e.is_finite() {
                 continue;
             }
@@ -240,11 +287,43 @@ impl Supervisor {
 mod tests {
     use super::*;
 
-    fn bench_cycle_times() -> [f64; WATCHED.len()] {
+    fn bench_cycle_times() -> [f64; N_WATCHED] {
         let db = dbc::bench_database().expect("bench db");
         let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db)
             .expect("bench bus map");
         watched_cycle_times(&db, &map).expect("cycle times")
+    }
+
+    fn bench_supervisor(explicit: bool) -> Supervisor {
+        let db = dbc::bench_database().expect("bench db");
+        let map = dbc::BusMap::from_str_named(dbc::busmap::BENCH_BUSMAP, "busmap", &db)
+            .expect("bench bus map");
+        Supervisor::new(
+            SupervisorConfig::default(),
+            watched_channels(&map),
+            bench_cycle_times(),
+            explicit,
+        )
+    }
+
+    const NONE: SurfaceView = SurfaceView {
+        commanded: [0.0; 4],
+        measured: [0.0; 4],
+    };
+
+    #[test]
+    fn explicit_arming_needs_live_feedback_and_a_request() {
+        let mut s = bench_supervisor(true);
+        let mut rx = all_fresh(0.0);
+        rx.t[Channel::FbRudderPos as usize] = f64::NEG_INFINITY;
+        // a request before every servo answers is refused, not remembered
+        let st = *s.update(0.01, 0.004, &rx, &NONE, true);
+        assert!(!st.armed && !st.ready_to_arm);
+        assert_eq!(st.arm_refusals, 1);
+        rx.set(Channel::FbRudderPos, 0.0, 0.012);
+        let st = *s.update(0.012, 0.004, &rx, &NONE, false);
+        assert!(st.ready_to_arm && !st.armed, "no request, no arming");
+        assert!(s.update(0.016, 0.004, &rx, &NONE, true).armed);
     }
 
     /// The timeouts come from the DBC: the bench's 4, 4, 4, 20 and 100 ms.
@@ -263,10 +342,10 @@ mod tests {
 
     #[test]
     fn arms_only_with_every_surface_live_and_names_the_missing_one() {
-        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
+        let mut s = bench_supervisor(false);
         let mut rx = all_fresh(0.0);
         rx.t[Channel::FbElevatorPos as usize] = f64::NEG_INFINITY;
-        let st = *s.update(0.01, 0.004, &rx, &ChannelValues::default());
+        let st = *s.update(0.01, 0.004, &rx, &NONE, false);
         assert!(!st.armed);
         assert_eq!(st.missing_feedback, 0b0100);
         assert_eq!(
@@ -274,19 +353,19 @@ mod tests {
             Surface::Elevator
         );
         rx.set(Channel::FbElevatorPos, 0.0, 0.01);
-        assert!(s.update(0.012, 0.004, &rx, &ChannelValues::default()).armed);
+        assert!(s.update(0.012, 0.004, &rx, &NONE, false).armed);
     }
 
     #[test]
     fn sensor_loss_enters_failsafe_within_two_periods_and_recovers() {
-        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
+        let mut s = bench_supervisor(false);
         let mut t = 0.0;
         // healthy for a while
         for _ in 0..50 {
             t += 0.004;
             let rx = all_fresh(t);
             assert_eq!(
-                s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe,
+                s.update(t, 0.004, &rx, &NONE, false).failsafe,
                 FailsafeCause::None
             );
         }
@@ -297,8 +376,7 @@ mod tests {
             t += 0.004;
             let mut rx = all_fresh(t);
             rx.t[Channel::GyroP as usize] = t_stop;
-            if s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe
-                == FailsafeCause::SensorTimeout
+            if s.update(t, 0.004, &rx, &NONE, false).failsafe == FailsafeCause::SensorTimeout
                 && entered.is_none()
             {
                 entered = Some(t - t_stop);
@@ -317,7 +395,7 @@ mod tests {
         for _ in 0..100 {
             t += 0.004;
             let rx = all_fresh(t);
-            if s.update(t, 0.004, &rx, &ChannelValues::default()).failsafe == FailsafeCause::None
+            if s.update(t, 0.004, &rx, &NONE, false).failsafe == FailsafeCause::None
                 && recovered.is_none()
             {
                 recovered = Some(t - back);
@@ -330,24 +408,24 @@ mod tests {
 
     #[test]
     fn a_stuck_surface_is_flagged_and_a_tracking_one_is_not() {
-        let mut s = Supervisor::new(SupervisorConfig::default(), bench_cycle_times());
+        let mut s = bench_supervisor(false);
         let mut t = 0.0;
         let mut flagged_at = None;
         for k in 0..500 {
             t += 0.004;
-            let mut rx = all_fresh(t);
-            let mut cmd = ChannelValues::default();
+            let rx = all_fresh(t);
             let c = 0.1 * ((k as f64) * 0.05).sin();
-            for s in Surface::ALL {
-                cmd.set(s.command(), c, t);
-                rx.set(s.position(), c - 0.01, t); // tracking within 0.6°
-            }
+            // tracking within 0.6°
+            let mut view = SurfaceView {
+                commanded: [c; 4],
+                measured: [c - 0.01; 4],
+            };
             // left aileron stuck at +10° from t = 0.4 s
             if t >= 0.4 {
-                cmd.set(Channel::CmdLeftAileron, -0.15, t);
-                rx.set(Channel::FbLeftAileronPos, 10f64.to_radians(), t);
+                view.commanded[0] = -0.15;
+                view.measured[0] = 10f64.to_radians();
             }
-            if s.update(t, 0.004, &rx, &cmd).faulty & 1 != 0 && flagged_at.is_none() {
+            if s.update(t, 0.004, &rx, &view, false).faulty & 1 != 0 && flagged_at.is_none() {
                 flagged_at = Some(t - 0.4);
             }
         }

@@ -5,14 +5,13 @@ use std::error::Error;
 use std::path::Path;
 use std::sync::Once;
 
-use controller::{AutopilotParams, Leg};
+use controller::{AutopilotParams, Leg, Mission};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::error::GatewayError;
 use crate::record::FlightRecord;
 use crate::sim::lockstep::FlightResult;
-use crate::sim::scenario::paper_mission;
 use crate::sim::sweep::SweepResults;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
@@ -57,11 +56,8 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// The desired path as polylines (north, east).
-fn desired_path() -> Vec<Vec<(f64, f64)>> {
-    let Ok(m) = paper_mission() else {
-        return Vec::new();
-    };
+/// The desired path of mission `m` as polylines (east, north).
+fn desired_path(m: &Mission) -> Vec<Vec<(f64, f64)>> {
     let mut out = Vec::new();
     for i in 0..m.len() {
         match m.leg(i) {
@@ -89,12 +85,14 @@ fn desired_path() -> Vec<Vec<(f64, f64)>> {
     out
 }
 
-fn ground_trace(path: &Path, traces: &[(&str, &[FlightRecord])]) -> PlotResult {
+fn ground_trace(path: &Path, mission: &Mission, traces: &[(&str, &[FlightRecord])]) -> PlotResult {
     let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let pts = || traces.iter().flat_map(|(_, s)| s.iter());
-    let (e0, e1) = range(pts().map(|s| s.state().pos[1]).chain([-120.0, 140.0]));
-    let (n0, n1) = range(pts().map(|s| s.state().pos[0]).chain([-10.0, 540.0]));
+    let path_pts = desired_path(mission);
+    let plan = || path_pts.iter().flatten();
+    let (e0, e1) = range(pts().map(|s| s.state().pos[1]).chain(plan().map(|p| p.0)));
+    let (n0, n1) = range(pts().map(|s| s.state().pos[0]).chain(plan().map(|p| p.1)));
     // equal scale
     let span = (e1 - e0).max(n1 - n0);
     let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
@@ -111,7 +109,7 @@ fn ground_trace(path: &Path, traces: &[(&str, &[FlightRecord])]) -> PlotResult {
         .x_desc("east (m)")
         .y_desc("north (m)")
         .draw()?;
-    for seg in desired_path() {
+    for seg in path_pts.iter().cloned() {
         c.draw_series(DashedLineSeries::new(seg, 6, 4, BLACK.stroke_width(1)))?;
     }
     for (i, (name, s)) in traces.iter().enumerate() {
@@ -300,7 +298,10 @@ pub fn flight_plots(
     register_font();
     let s = &r.samples;
     let p = dir.join("ground_trace.png");
-    wrap(&p, ground_trace(&p, &[(r.spec.label().as_str(), s)]))?;
+    wrap(
+        &p,
+        ground_trace(&p, &r.mission, &[(r.spec.label().as_str(), s)]),
+    )?;
     let p = dir.join("attitude.png");
     wrap(&p, attitude(&p, s))?;
     let p = dir.join("rcac_gains.png");
@@ -421,5 +422,66 @@ pub fn sweep_plots(
         .map(|(f, l)| (l.as_str(), f.samples.as_slice()))
         .collect();
     let p = dir.join("ground_traces.png");
-    wrap(&p, ground_trace(&p, &traces))
+    let Some(first) = r.flights.first() else {
+        return Ok(());
+    };
+    wrap(&p, ground_trace(&p, &first.mission, &traces))
+}
+
+/// The plan of a mission alone (`hil mission show`): its legs, home and
+/// each leg's end, on equal axis scales.
+pub fn mission_plan(path: &Path, mission: &Mission, name: &str) -> Result<(), GatewayError> {
+    register_font();
+    wrap(path, plan(path, mission, name))
+}
+
+fn plan(path: &Path, mission: &Mission, name: &str) -> PlotResult {
+    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let segs = desired_path(mission);
+    let (e0, e1) = range(segs.iter().flatten().map(|p| p.0).chain([0.0]));
+    let (n0, n1) = range(segs.iter().flatten().map(|p| p.1).chain([0.0]));
+    let span = (e1 - e0).max(n1 - n0) * 1.1;
+    let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let title = if name.is_empty() {
+        "Mission plan".to_string()
+    } else {
+        format!("Mission plan: {name}")
+    };
+    let mut c = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(
+            (ec - span / 2.0)..(ec + span / 2.0),
+            (nc - span / 2.0)..(nc + span / 2.0),
+        )?;
+    c.configure_mesh()
+        .x_desc("east of home (m)")
+        .y_desc("north of home (m)")
+        .draw()?;
+    for (i, seg) in segs.iter().enumerate() {
+        let col = COLORS[i % COLORS.len()];
+        c.draw_series(LineSeries::new(seg.iter().copied(), col.stroke_width(2)))?
+            .label(format!("leg {i}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+        if let Some(end) = seg.last() {
+            c.draw_series(std::iter::once(Circle::new(*end, 4, col.filled())))?;
+        }
+    }
+    c.draw_series(std::iter::once(TriangleMarker::new(
+        (0.0, 0.0),
+        8,
+        BLACK.filled(),
+    )))?
+    .label("home (catapult)")
+    .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, BLACK.filled()));
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    root.present()?;
+    Ok(())
 }

@@ -11,28 +11,28 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use controller::{AutopilotParams, Telemetry};
-use plant_sim::PlantConfig;
 use serde::Serialize;
 
 use super::logger::{LoggerEnd, LoggerInput};
-use super::{SetOnDrop, open_can};
-use crate::bus::bench_bus;
+use super::{SetOnDrop, gateway_rx_ids, open_can};
 use crate::bus::codec::RxStats;
 use crate::bus::frames::PlantStatus;
 use crate::bus::port::{CanPort, RxFrame, TransportStats};
 use crate::bus::socketcan::{BusErrors, BusState, SocketCanPort};
 use crate::bus::tee::TeePort;
 use crate::error::{GatewayError, panic_message};
+use crate::node::actuator_output::OutputSaturation;
 use crate::node::control_path::ControlPath;
 use crate::node::supervisor::{SupervisorState, not_armed_reason};
 use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
+use crate::profile::Profile;
 use crate::record::StateView;
 use crate::rt::cycle::{self, LoopEnd};
 use crate::rt::histogram::{LoopReport, LoopStats};
 use crate::rt::record_queue::{RecordSink, record_queue};
 use crate::rt::sched::{RtSetup, setup_current_thread};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
-use crate::sim::scenario::{RunSpec, paper_mission_with_loiter};
+use crate::sim::scenario::RunSpec;
 
 /// `hil gateway` options.
 #[derive(Debug, Clone)]
@@ -41,8 +41,12 @@ pub struct GatewayOptions {
     pub can: String,
     /// Autopilot parameters (α_d and `adaptive.enabled` included).
     pub params: AutopilotParams,
-    /// Loiter time of the mission (s): the paper's 60, shorter for tests.
-    pub loiter_seconds: f64,
+    /// The airframe: DBC, bus map, calibration, arming policy, home and
+    /// mission.
+    pub profile: Profile,
+    /// Set (by a thread reading `arm` on standard input, say) to request
+    /// arming; the control thread takes the request.
+    pub arm_request: Arc<AtomicBool>,
     /// Control rate (Hz).
     pub rate_hz: f64,
     /// SCHED_FIFO priority of the control thread (1..99).
@@ -80,6 +84,8 @@ pub struct CycleRecord {
     pub plant: PlantStatus,
     /// The CAN controller's state.
     pub bus: BusState,
+    /// How often the output stage's limits acted.
+    pub saturation: OutputSaturation,
 }
 
 /// The end of a gateway run.
@@ -107,6 +113,11 @@ pub struct GatewayOutcome {
     pub telemetry_dropped: u64,
     /// Frames not logged because the logger's queue was full.
     pub log_frames_dropped: u64,
+    /// How often the output stage's limits acted.
+    pub saturation: OutputSaturation,
+    /// How the actuators were left: disarmed (surfaces to trim, ESC to
+    /// zero) or never armed.
+    pub disarm: String,
 }
 
 /// What the control thread hands back when its loop ends.
@@ -116,19 +127,19 @@ struct ControlEnd {
     completed: bool,
     reason: String,
     records_dropped: u64,
+    disarmed: bool,
 }
 
 /// Runs `hil gateway` until the mission ends, `o.stop` is set or a limit
 /// is reached. A panic of the control thread still ends in flushed logs
 /// and a run object that says why.
 pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
-    let (db, map) = bench_bus()?;
-    let mission = paper_mission_with_loiter(o.loiter_seconds)?;
-    let ap = controller::Autopilot::new(o.params, mission)?;
+    let profile = &o.profile;
+    let ap = controller::Autopilot::new(o.params, profile.mission)?;
     // The interface first, so a missing one leaves --out untouched; then
     // --out, checked before flying: a bad one must not cost a flight.
-    let socket = open_can(&o.can, &db, "GATEWAY", false)?;
-    let mut ctl = ControlPath::new(ap, PlantConfig::aerosonde(0).sensors.gnss_delay, db, &map)?;
+    let socket = open_can(&o.can, &gateway_rx_ids(profile))?;
+    let mut ctl = ControlPath::new(ap, profile)?;
     let _out_lock = prepare_out_dir(&o.out)?;
     let logs = FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
     let (frame_sink, frames) = record_queue::<RxFrame>(1 << 16);
@@ -165,6 +176,8 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 completed: false,
                 reason: format!("the real-time thread panicked: {msg}"),
                 records_dropped: 0,
+                // the thread died before it could: disarmed here (unlogged)
+                disarmed: ctl.disarm(&mut port, crate::rt::clock::monotonic()),
             };
             (c, Some(msg))
         }
@@ -204,6 +217,13 @@ fn outcome(
     };
     let mut metrics = metrics.finish(&spec, c.completed, None, last_t);
     metrics.why_ended.clone_from(&c.reason);
+    let disarm = if c.disarmed {
+        "disarmed: surfaces to trim, ESC to zero and disarmed, then no more commands".to_string()
+    } else if ctl.supervisor().armed {
+        "already disarmed".to_string()
+    } else {
+        "never armed: no surface moved, the ESC was never armed".to_string()
+    };
     GatewayOutcome {
         completed: c.completed,
         metrics,
@@ -216,6 +236,8 @@ fn outcome(
         supervisor: *ctl.supervisor(),
         telemetry_dropped: c.records_dropped,
         log_frames_dropped: port.dropped(),
+        saturation: *ctl.output_saturation(),
+        disarm,
     }
 }
 
@@ -240,6 +262,11 @@ fn control_thread(
         let dt = last.map_or(1.0 / o.rate_hz, |l| now - l).clamp(0.002, 0.04);
         last = Some(now);
         ctl.set_loop_overruns(tick.overruns);
+        if o.arm_request
+            .swap(false, std::sync::atomic::Ordering::Relaxed)
+        {
+            ctl.request_arm();
+        }
         // One clock: received frames are stamped with CLOCK_MONOTONIC too.
         ctl.step_bus(port, now, dt);
         records.push(cycle_record(ctl, port, tick.elapsed));
@@ -252,12 +279,16 @@ fn control_thread(
         LoopEnd::Done(end) => end,
         LoopEnd::Stopped => (false, "stopped by signal".to_string()),
     };
+    // However the loop ended: surfaces to trim, ESC to zero, then silence
+    // (the frames still reach the flight log through the tee).
+    let disarmed = ctl.disarm(port, crate::rt::clock::monotonic());
     ControlEnd {
         setup,
         stats,
         completed,
         reason,
         records_dropped: records.dropped(),
+        disarmed,
     }
 }
 
@@ -270,6 +301,7 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
         sup: *ctl.supervisor(),
         plant: *ctl.plant_status(),
         bus: port.inner().bus_state(),
+        saturation: *ctl.output_saturation(),
     }
 }
 

@@ -12,7 +12,6 @@ use std::time::Duration;
 use controller::AutopilotParams;
 use plant_sim::{Plant, PlantConfig};
 
-use crate::bus::bench_bus;
 use crate::bus::mem_bus::{End, MemBus};
 use crate::error::GatewayError;
 use crate::node::control_path::ControlPath;
@@ -45,7 +44,7 @@ pub struct LatencyOptions {
 /// real-time set-up obtained and the timing report. Compute time covers
 /// the control path only, not the plant ticks that stand in for the bus.
 pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayError> {
-    let (db, map) = bench_bus()?;
+    let profile = crate::profile::Profile::bench()?;
     let params = AutopilotParams {
         adaptive: controller::params::AdaptiveParams {
             enabled: true,
@@ -53,9 +52,9 @@ pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayE
         },
         ..Default::default()
     };
-    let ap = controller::Autopilot::new(params, crate::sim::scenario::paper_mission()?)?;
-    let mut ctl = ControlPath::new(ap, 0.1, db.clone(), &map)?;
-    let mut node = PlantNode::new(Plant::new(PlantConfig::aerosonde(1))?, db, &map);
+    let ap = controller::Autopilot::new(params, profile.mission)?;
+    let mut ctl = ControlPath::new(ap, &profile)?;
+    let mut node = PlantNode::new(Plant::new(PlantConfig::aerosonde(1))?, &profile);
     let mut bus = MemBus::new(256);
     let ticks = ((1.0 / o.rate_hz) / node.plant().dt()).round().max(1.0) as usize;
     let (mut samples, mut published) = record_queue::<FlightRecord>(4096);

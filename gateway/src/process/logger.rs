@@ -55,6 +55,8 @@ struct Logger<'a> {
     last_print: f64,
     error: Option<GatewayError>,
     k: u64,
+    /// What was last said about arming: (ready, armed, refusals).
+    arming: (bool, bool, u32),
 }
 
 /// Runs until the control thread is done and both queues are drained.
@@ -82,6 +84,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         last_print: 0.0,
         error: None,
         k: 0,
+        arming: (false, false, 0),
     };
     let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
     loop {
@@ -116,7 +119,36 @@ impl Logger<'_> {
         }
     }
 
+    /// Tells the operator what arming waits for: said once per change,
+    /// always (not only with progress lines), on standard error.
+    fn arming(&mut self, r: &CycleRecord) {
+        let now = (r.sup.ready_to_arm, r.sup.armed, r.sup.arm_refusals);
+        if now == self.arming {
+            return;
+        }
+        let explicit = self.opts.profile.explicit_arming();
+        if r.sup.arm_refusals > self.arming.2 {
+            eprintln!(
+                "arm refused: {}",
+                crate::node::supervisor::not_armed_reason(r.sup.missing_feedback, r.t)
+                    .replace(&format!("not armed after {:.0} s: ", r.t), "")
+            );
+        }
+        if r.sup.armed && !self.arming.1 {
+            eprintln!("armed at t={:.1} s: surfaces and ESC live", r.t);
+        } else if explicit && !r.sup.armed && r.sup.ready_to_arm && !self.arming.0 {
+            let how = if self.opts.profile.safety_switch.is_some() {
+                "type `arm` and Enter, or press the safety switch"
+            } else {
+                "type `arm` and Enter"
+            };
+            eprintln!("ready to arm: every servo's feedback is live; {how}");
+        }
+        self.arming = now;
+    }
+
     fn record(&mut self, r: &CycleRecord) {
+        self.arming(r);
         let pos = controller::Ne::new(r.measured.pos[0], r.measured.pos[1]);
         let path_error = self.mission.path_error(r.tel.leg as usize, pos);
         self.metrics.add(
@@ -172,6 +204,9 @@ fn stats_view(r: &CycleRecord) -> StatsView {
             "failsafe": r.sup.failsafe,
             "lost_channel": r.sup.lost_channel,
             "missing_feedback": r.sup.missing_feedback,
+            "ready_to_arm": r.sup.ready_to_arm,
+            "arm_refusals": r.sup.arm_refusals,
+            "output_saturation": r.saturation,
             "bus_state": r.bus,
             "plant_sim_time": r.plant.sim_time,
         }),

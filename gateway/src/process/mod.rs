@@ -5,6 +5,7 @@
 //! run their cycles through [`crate::rt::cycle::run`], and all take a stop
 //! flag that the binary's signal handler sets.
 
+pub mod actuator_test;
 pub mod gateway;
 pub mod latency;
 pub mod logger;
@@ -15,22 +16,51 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crate::bus::socketcan::SocketCanPort;
 use crate::error::GatewayError;
 
-/// Opens a SocketCAN interface receiving only the frames of `db` that
-/// the other node sends: those not transmitted by `own_node` (`accept_own
-/// = false`), or only those it transmits (`accept_own = true`).
-fn open_can(
-    iface: &str,
-    db: &dbc::Database,
-    own_node: &str,
-    accept_own: bool,
-) -> Result<SocketCanPort, GatewayError> {
-    let ids: Vec<(u32, bool)> = db
+/// The IDs of the messages that carry a command channel of `profile`'s
+/// bus map (what the plant receives), or, `commands = false`, of every
+/// other message but the gateway's own status frames (what the gateway
+/// receives). Decided by the bus map, not by the DBC's node names, which
+/// are the airframe maker's.
+fn ids_of(profile: &crate::profile::Profile, commands: bool) -> Vec<(u32, bool)> {
+    let carries_command = |i: usize| {
+        profile
+            .map
+            .routes()
+            .any(|(c, r)| r.message == i && crate::bus::codec::is_command(c))
+    };
+    let own = [
+        crate::bus::frames::GatewayStatus::MESSAGE,
+        crate::bus::frames::GatewaySetpoints::MESSAGE,
+    ];
+    profile
+        .db
         .messages
         .iter()
-        .filter(|m| (m.transmitter.as_deref() == Some(own_node)) == accept_own)
-        .map(|m| (m.id, m.extended))
-        .collect();
-    SocketCanPort::open(iface, &ids).map_err(|source| GatewayError::CanOpen {
+        .enumerate()
+        .filter(|(i, m)| {
+            if commands {
+                carries_command(*i)
+            } else {
+                !carries_command(*i) && !own.contains(&m.name.as_str())
+            }
+        })
+        .map(|(_, m)| (m.id, m.extended))
+        .collect()
+}
+
+/// What the gateway receives of `profile`'s messages.
+fn gateway_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
+    ids_of(profile, false)
+}
+
+/// What the plant receives: the command messages.
+fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
+    ids_of(profile, true)
+}
+
+/// Opens a SocketCAN interface receiving only the frames with `ids`.
+fn open_can(iface: &str, ids: &[(u32, bool)]) -> Result<SocketCanPort, GatewayError> {
+    SocketCanPort::open(iface, ids).map_err(|source| GatewayError::CanOpen {
         iface: iface.to_string(),
         hint: if source.raw_os_error() == Some(libc::ENODEV) {
             " does not exist; create virtual ones with `sudo ./vcan-setup.sh` \

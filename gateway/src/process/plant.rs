@@ -1,8 +1,8 @@
 //! `hil plant`: the simulated aircraft as the bench's CAN nodes, in real
 //! time. The 1 kHz physics runs through the one periodic loop
 //! ([`crate::rt::cycle`]); late wake-ups are caught up by extra physics
-//! steps (at most 50). A standard-input thread queues `fault SPEC`
-//! commands to the loop through a bounded lock-free queue.
+//! steps (at most 50). A standard-input thread queues `fault SPEC` and
+//! `safety on|off` commands to the loop through a bounded lock-free queue.
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
@@ -11,11 +11,11 @@ use std::sync::atomic::AtomicBool;
 use plant_sim::{Fault, Plant, PlantConfig, WindConfig};
 use serde::Serialize;
 
-use super::open_can;
-use crate::bus::bench_bus;
+use super::{open_can, plant_rx_ids};
 use crate::bus::codec::RxStats;
 use crate::error::GatewayError;
 use crate::node::plant_node::PlantNode;
+use crate::profile::Profile;
 use crate::rt::cycle::{self, LoopEnd};
 use crate::rt::sched::{RtSetup, setup_current_thread};
 
@@ -27,6 +27,9 @@ const MAX_CATCH_UP: u64 = 50;
 pub struct PlantOptions {
     /// CAN interface, e.g. `vcan0`.
     pub can: String,
+    /// The airframe emulated: its DBC and bus map, servo calibration,
+    /// home and safety switch.
+    pub profile: Profile,
     /// Faults at start or at a time.
     pub faults: Vec<Fault>,
     /// Wind and turbulence.
@@ -37,7 +40,8 @@ pub struct PlantOptions {
     pub duration: f64,
     /// SCHED_FIFO priority of the physics loop (1..99).
     pub priority: i32,
-    /// Read `fault SPEC` lines from standard input while running.
+    /// Read `fault SPEC` and `safety on|off` lines from standard input
+    /// while running.
     pub stdin_commands: bool,
     /// Set to stop the run after the current physics step.
     pub stop: Arc<AtomicBool>,
@@ -65,16 +69,16 @@ pub struct PlantOutcome {
 /// Runs `hil plant` until the aircraft has landed and stopped, crashed,
 /// `o.stop` is set or `o.duration` has passed.
 pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
-    let (db, map) = bench_bus()?;
     let mut cfg = PlantConfig::aerosonde(o.seed);
     cfg.wind = o.wind;
     cfg.faults = o.faults.clone();
+    cfg.sensors.gnss_delay = o.profile.gnss_delay();
     let plant = Plant::new(cfg)?;
-    let mut port = open_can(&o.can, &db, "GATEWAY", true)?;
-    let mut node = PlantNode::new(plant, db, &map);
-    let (fault_sink, mut fault_queue) = crate::rt::record_queue::record_queue::<Fault>(16);
+    let mut port = open_can(&o.can, &plant_rx_ids(&o.profile))?;
+    let mut node = PlantNode::new(plant, &o.profile);
+    let (command_sink, mut commands) = crate::rt::record_queue::record_queue::<PlantCommand>(16);
     if o.stdin_commands {
-        std::thread::spawn(move || read_fault_commands(fault_sink));
+        std::thread::spawn(move || read_commands(command_sink));
     }
     let rt = setup_current_thread(o.priority, None);
     for w in &rt.warnings {
@@ -83,9 +87,14 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     let mut caught_up = 0u64;
     let mut stopped_since: Option<f64> = None;
     let (_, end) = cycle::run(node.plant().dt(), &o.stop, |tick| {
-        while let Ok(f) = fault_queue.pop() {
-            if let Err(e) = node.plant_mut().inject(f) {
-                eprintln!("plant: {e}");
+        while let Ok(c) = commands.pop() {
+            match c {
+                PlantCommand::Fault(f) => {
+                    if let Err(e) = node.plant_mut().inject(f) {
+                        eprintln!("plant: {e}");
+                    }
+                }
+                PlantCommand::Safety(held) => node.set_safety_switch(held),
             }
         }
         let n = 1 + tick.missed.min(MAX_CATCH_UP);
@@ -142,9 +151,19 @@ fn end_of_run(
     ControlFlow::Continue(())
 }
 
-/// Reads `fault SPEC` lines from standard input and queues the faults
-/// for the physics loop; anything else is answered with the grammar.
-fn read_fault_commands(mut sink: crate::rt::record_queue::RecordSink<Fault>) {
+/// A command typed on the plant's standard input.
+#[derive(Debug, Clone, Copy)]
+enum PlantCommand {
+    /// Inject a fault.
+    Fault(Fault),
+    /// Hold (true) or release the airframe's safety switch.
+    Safety(bool),
+}
+
+/// Reads `fault SPEC` and `safety on|off` lines from standard input and
+/// queues them for the physics loop; anything else is answered with the
+/// grammar.
+fn read_commands(mut sink: crate::rt::record_queue::RecordSink<PlantCommand>) {
     let mut line = String::new();
     while std::io::stdin()
         .read_line(&mut line)
@@ -155,14 +174,23 @@ fn read_fault_commands(mut sink: crate::rt::record_queue::RecordSink<Fault>) {
         if let Some(spec) = l.strip_prefix("fault ") {
             match spec.parse::<Fault>() {
                 Ok(f) => {
-                    if sink.push(f) {
+                    if sink.push(PlantCommand::Fault(f)) {
                         eprintln!("plant: fault {f} queued");
                     }
                 }
                 Err(e) => eprintln!("plant: {e}"),
             }
+        } else if l == "safety on" || l == "safety off" {
+            if sink.push(PlantCommand::Safety(l == "safety on")) {
+                eprintln!(
+                    "plant: safety switch {}",
+                    if l == "safety on" { "held" } else { "released" }
+                );
+            }
         } else if !l.is_empty() {
-            eprintln!("plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T])");
+            eprintln!(
+                "plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T], safety on, safety off)"
+            );
         }
         line.clear();
     }

@@ -16,9 +16,10 @@ use crate::node::estimator::SensorSample;
 use crate::node::plant_node::PlantNode;
 
 use crate::error::GatewayError;
+use crate::profile::Profile;
 use crate::record::{FlightRecord, StateView};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
-use crate::sim::scenario::{RunSpec, paper_mission};
+use crate::sim::scenario::RunSpec;
 
 /// `why_ended` of a flight the stop flag ended.
 pub const INTERRUPTED: &str = "interrupted by a signal";
@@ -45,6 +46,8 @@ pub struct FlightResult {
     pub bus: BusReport,
     /// Every frame on the bus, if captured.
     pub frames: Vec<crate::bus::port::RxFrame>,
+    /// The mission flown (local frame about home).
+    pub mission: controller::Mission,
 }
 
 /// Maps the autopilot's outputs to the plant's inputs (same units).
@@ -120,6 +123,11 @@ pub struct RunnerOptions<'a> {
     /// Ends the flight early (not completed) when set, e.g. by a signal
     /// handler of the binary.
     pub stop: Option<&'a std::sync::atomic::AtomicBool>,
+    /// The airframe profile (DBC, bus map, calibration, arming, home,
+    /// mission); `None` is the built-in bench profile. With explicit
+    /// arming, the runner requests arming once every servo answers (a
+    /// pilot who presses arm as soon as the checks pass).
+    pub profile: Option<&'a Profile>,
 }
 
 impl Default for RunnerOptions<'_> {
@@ -131,6 +139,7 @@ impl Default for RunnerOptions<'_> {
             realtime: false,
             stream_frames: false,
             stop: None,
+            profile: None,
         }
     }
 }
@@ -153,6 +162,7 @@ pub fn normalise_by_reference(
     spec: &RunSpec,
     base: &AutopilotParams,
     exchange: Exchange,
+    profile: Option<&Profile>,
 ) -> Result<(), GatewayError> {
     let reference = if spec.is_reference() {
         metrics.clone()
@@ -160,6 +170,7 @@ pub fn normalise_by_reference(
         let opts = RunnerOptions {
             record_hz: 0.0,
             exchange,
+            profile,
             ..RunnerOptions::default()
         };
         fly(&spec.reference(), base, opts)?.metrics
@@ -237,13 +248,18 @@ impl<'a> Lockstep<'a> {
         opts: RunnerOptions<'a>,
     ) -> Result<Self, GatewayError> {
         let params = spec.autopilot_params(base);
-        let ap = Autopilot::new(params, paper_mission()?)?;
-        let cfg = spec.plant_config();
-        let gnss_delay = cfg.sensors.gnss_delay;
-        let plant = Plant::new(cfg)?;
-        let (db, map) = crate::bus::bench_bus()?;
-        let ctl = ControlPath::new(ap, gnss_delay, db.clone(), &map)?;
-        let node = PlantNode::new(plant, db, &map);
+        let bench;
+        let profile = match opts.profile {
+            Some(p) => p,
+            None => {
+                bench = Profile::bench()?;
+                &bench
+            }
+        };
+        let ap = Autopilot::new(params, profile.mission)?;
+        let plant = Plant::new(spec.plant_config())?;
+        let ctl = ControlPath::new(ap, profile)?;
+        let node = PlantNode::new(plant, profile);
         let mut bus = MemBus::new(256);
         bus.capture(opts.capture_frames || opts.stream_frames);
         let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
@@ -279,6 +295,10 @@ impl<'a> Lockstep<'a> {
         let now = self.node.plant().time();
         match self.opts.exchange {
             Exchange::Frames => {
+                let sup = self.ctl.supervisor();
+                if sup.ready_to_arm && !sup.armed {
+                    self.ctl.request_arm();
+                }
                 self.ctl
                     .step_bus(&mut self.bus.port(End::A), now, self.dt_control);
             }
@@ -286,6 +306,7 @@ impl<'a> Lockstep<'a> {
                 let sensors = sensor_sample(self.node.plant().sensors(), self.fresh);
                 self.fresh = 0;
                 let act = self.ctl.step_with_sensors(&sensors, self.dt_control);
+                let act = self.ctl.limit_outputs(&act, self.dt_control);
                 self.node.plant_mut().set_commands(&to_plant(&act));
             }
         }
@@ -378,6 +399,7 @@ impl<'a> Lockstep<'a> {
             self.node.plant().time(),
         );
         metrics.why_ended = ended;
+        metrics.output_saturation = *self.ctl.output_saturation();
         FlightResult {
             spec: self.spec.clone(),
             metrics,
@@ -390,6 +412,7 @@ impl<'a> Lockstep<'a> {
                 plant_tx: self.bus.stats(End::B),
             },
             frames: self.bus.captured().to_vec(),
+            mission: *self.ctl.autopilot().mission(),
         }
     }
 }

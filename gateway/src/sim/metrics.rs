@@ -145,6 +145,7 @@ impl MetricAccumulator {
             theta_pitch: self.last.rcac_pitch.theta[0],
             k_roll: self.last.k_roll,
             k_pitch: self.last.k_pitch,
+            output_saturation: Default::default(),
         }
     }
 }
@@ -257,6 +258,10 @@ pub struct RunMetrics {
     pub k_roll: f64,
     /// Fixed k_θ.
     pub k_pitch: f64,
+    /// How often the gateway's output stage (the profile's deflection and
+    /// rate limits, after allocation) acted, over the whole flight.
+    #[serde(default)]
+    pub output_saturation: crate::node::actuator_output::OutputSaturation,
 }
 
 impl RunMetrics {

@@ -1,20 +1,64 @@
-//! `hil replay`: a candump log decoded through the DBC, frame by frame in
-//! constant memory, to recompute the flight's metrics (J_Φ, J_Θ, J_traj
-//! from the logged setpoints, attitude and GNSS position; actuator
-//! activity from the command frames). E2E is checked as the gateway
-//! checks it.
+//! `hil replay`: a candump log decoded through the profile's DBC and bus
+//! map, frame by frame in constant memory, to recompute the flight's
+//! metrics (J_Φ, J_Θ, J_traj from the logged setpoints, attitude and GNSS
+//! position; actuator activity from the command frames). E2E is checked
+//! as the gateway checks it.
+//!
+//! Logs of both bench layouts replay: the 2.0 DBC carries the GNSS
+//! position geodetically (`GNSS_LAT`, `GNSS_LON`), the 1.0 DBC in local
+//! metres (`GNSS_POS`, 0x140, which 2.0 no longer uses); every other
+//! message is the same. A `GNSS_POS` frame is decoded with the embedded
+//! 1.0 definition.
 
 use std::path::Path;
 
-use controller::{FlightPhase, Ne};
-use dbc::Database;
+use controller::{FlightPhase, MapProjection, Ne};
+use dbc::busmap::Route;
+use dbc::{Channel, Database, Message, Surface};
 
 use crate::bus::candump::{LogLine, parse_line};
 use crate::bus::frames::{GatewaySetpoints, Layout, PlantStatus};
 use crate::bus::port::RxFrame;
 use crate::error::GatewayError;
+use crate::profile::Profile;
+use crate::profile::calibration::Calibration;
 use crate::sim::metrics::TrackingErrors;
-use crate::sim::scenario::paper_mission_with_loiter;
+
+/// Where a channel sits: its message, its signal and the unit conversion.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    message: usize,
+    signal: usize,
+    route: Route,
+}
+
+impl Tap {
+    fn of(profile: &Profile, c: Channel) -> Result<Self, GatewayError> {
+        let route = profile.map.route(c).ok_or_else(|| {
+            GatewayError::Dbc(dbc::DbcError::Invalid {
+                file: profile.busmap_file.clone(),
+                message: format!("replay needs the channel `{}`", c.name()),
+            })
+        })?;
+        Ok(Self {
+            message: route.message,
+            signal: route.signal,
+            route: *route,
+        })
+    }
+
+    fn read(&self, vals: &[f64]) -> f64 {
+        self.route.to_si(vals[self.signal])
+    }
+}
+
+/// The bench 1.0 `GNSS_POS` message and its north and east signals.
+fn v1_gnss_pos() -> Option<(Message, usize, usize)> {
+    let db = Database::from_str_named(dbc::BENCH_DBC_V1, "dbc/hil-v1.dbc").ok()?;
+    let m = db.by_name("GNSS_POS")?.clone();
+    let (n, e) = (m.signal_index("GPS_North")?, m.signal_index("GPS_East")?);
+    Some((m, n, e))
+}
 
 /// Metrics recomputed from a log.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -63,12 +107,20 @@ pub struct Replayer<'a> {
     m: ReplayMetrics,
     checkers: Vec<dbc::E2eChecker>,
     vals: Vec<f64>,
-    attitude: Layout<2>,
-    position: Layout<2>,
+    attitude: [Tap; 2],
+    /// Latitude and longitude (2.0 layout), and the projection about home.
+    geodetic: Option<([Tap; 2], MapProjection)>,
+    /// North and east (a profile of the 1.0 layout).
+    local: Option<[Tap; 2]>,
+    /// The 1.0 `GNSS_POS` definition and its checker, for 1.0 logs.
+    v1: Option<(Message, usize, usize, dbc::E2eChecker)>,
+    /// A fix's latitude waiting for its longitude.
+    lat: f64,
     setpoints: Layout<4>,
     plant_status: Layout<5>,
-    cmds: [Layout<1>; 4],
-    gyro: Layout<3>,
+    cmds: [Tap; 4],
+    cal: Calibration,
+    gyro: [Tap; 3],
     limits: [f64; 4],
     smooth: crate::sim::smoothness::SmoothnessAccumulator,
     cmd: [f64; 4],
@@ -80,38 +132,55 @@ pub struct Replayer<'a> {
 }
 
 impl<'a> Replayer<'a> {
-    /// A replay of a flight of the paper's mission with `loiter_seconds`
-    /// of loiter, through `db`.
-    pub fn new(db: &'a Database, loiter_seconds: f64) -> Result<Self, GatewayError> {
-        let mission = paper_mission_with_loiter(loiter_seconds)?;
-        let cmds = [
-            Layout::find(db, "SERVO_CMD_LA", ["LA_PosCmd"])?,
-            Layout::find(db, "SERVO_CMD_RA", ["RA_PosCmd"])?,
-            Layout::find(db, "SERVO_CMD_EL", ["EL_PosCmd"])?,
-            Layout::find(db, "SERVO_CMD_RU", ["RU_PosCmd"])?,
-        ];
-        // The deflection limits are the command signals' ranges.
-        let limits = cmds.map(|l| {
-            let sig = &db.messages[l.message].signals[l.signals[0]];
-            sig.max
-                .unwrap_or(30.0)
-                .abs()
-                .min(sig.min.unwrap_or(-30.0).abs())
-                .to_radians()
-        });
+    /// A replay of a flight of `profile`'s airframe and mission.
+    pub fn new(profile: &'a Profile) -> Result<Self, GatewayError> {
+        let db = &profile.db;
+        let tap = |c| Tap::of(profile, c);
+        let geodetic = match (
+            profile.map.route(Channel::GnssLat),
+            profile.map.route(Channel::GnssLon),
+        ) {
+            (Some(_), Some(_)) => Some((
+                [tap(Channel::GnssLat)?, tap(Channel::GnssLon)?],
+                MapProjection::new(profile.home.lat, profile.home.lon),
+            )),
+            _ => None,
+        };
+        let local = match (
+            profile.map.route(Channel::GnssNorth),
+            profile.map.route(Channel::GnssEast),
+        ) {
+            (Some(_), Some(_)) => Some([tap(Channel::GnssNorth)?, tap(Channel::GnssEast)?]),
+            _ => None,
+        };
+        // The deflection limits are the calibration's.
+        let limits = profile.calibration.map(|c| c.max.min(-c.min));
         let width = db.widest_message();
         Ok(Self {
             db,
-            mission,
+            mission: profile.mission,
             m: ReplayMetrics::default(),
             checkers: vec![dbc::E2eChecker::new(3); db.messages.len()],
             vals: vec![0.0; width],
-            attitude: Layout::find(db, "ATTITUDE", ["ATT_Roll", "ATT_Pitch"])?,
-            position: Layout::find(db, "GNSS_POS", ["GPS_North", "GPS_East"])?,
+            attitude: [tap(Channel::AttRoll)?, tap(Channel::AttPitch)?],
+            geodetic,
+            local,
+            v1: v1_gnss_pos().map(|(m, n, e)| (m, n, e, dbc::E2eChecker::new(3))),
+            lat: f64::NAN,
             setpoints: GatewaySetpoints::layout(db)?,
             plant_status: PlantStatus::layout(db)?,
-            cmds,
-            gyro: Layout::find(db, "IMU_RATES", ["IMU_P", "IMU_Q", "IMU_R"])?,
+            cmds: [
+                tap(Surface::LeftAileron.command())?,
+                tap(Surface::RightAileron.command())?,
+                tap(Surface::Elevator.command())?,
+                tap(Surface::Rudder.command())?,
+            ],
+            cal: profile.calibration,
+            gyro: [
+                tap(Channel::GyroP)?,
+                tap(Channel::GyroQ)?,
+                tap(Channel::GyroR)?,
+            ],
             limits,
             smooth: crate::sim::smoothness::SmoothnessAccumulator::default(),
             cmd: [f64::NAN; 4],
@@ -121,6 +190,28 @@ impl<'a> Replayer<'a> {
             pos: Ne::new(f64::NAN, f64::NAN),
             errors: TrackingErrors::default(),
         })
+    }
+
+    /// A frame of the 1.0 layout's `GNSS_POS`, if this is one.
+    fn push_v1_position(&mut self, f: &RxFrame) -> bool {
+        let Some((m, n, e, checker)) = self.v1.as_mut() else {
+            return false;
+        };
+        if f.frame.id != m.id || f.frame.extended != m.extended {
+            return false;
+        }
+        let vals = &mut self.vals[..m.signals.len()];
+        if m.decode(f.frame.payload(), vals).is_err() {
+            self.m.wrong_length += 1;
+        } else if let Some((counter, crc_ok)) =
+            m.e2e_fields(f.frame.payload(), dbc::Crc8Variant::SaeJ1850)
+            && !checker.check(counter, crc_ok).accepted()
+        {
+            self.m.e2e_rejected += 1;
+        } else {
+            self.pos = Ne::new(vals[*n], vals[*e]);
+        }
+        true
     }
 
     /// Counts a line that carried no data frame.
@@ -137,7 +228,9 @@ impl<'a> Replayer<'a> {
     pub fn push(&mut self, f: &RxFrame) {
         self.m.frames += 1;
         let Some(mi) = self.db.index_of_id(f.frame.id, f.frame.extended) else {
-            self.m.unknown += 1;
+            if !self.push_v1_position(f) {
+                self.m.unknown += 1;
+            }
             return;
         };
         let msg = &self.db.messages[mi];
@@ -154,21 +247,35 @@ impl<'a> Replayer<'a> {
             return;
         }
         let vals = &self.vals;
-        if let Some(i) = self.cmds.iter().position(|c| c.message == mi) {
-            self.cmd[i] = self.cmds[i].read(vals)[0].to_radians();
-            // The rudder command closes each cycle's burst of commands.
-            if i == 3 {
+        if self.cmds.iter().any(|c| c.message == mi) {
+            // A message may carry several surfaces' commands.
+            for (k, c) in self.cmds.iter().enumerate() {
+                if c.message == mi {
+                    self.cmd[k] = self.cal[k].servo_to_surface(c.read(vals));
+                }
+            }
+            // The rudder's command closes each cycle's burst.
+            if self.cmds[3].message == mi {
                 self.smooth
                     .add(self.in_window, f.time, self.cmd, self.limits, self.rates);
             }
-        } else if mi == self.gyro.message {
-            self.rates = self.gyro.read(vals);
-        } else if mi == self.attitude.message {
-            let [roll, pitch] = self.attitude.read(vals);
-            self.att = (roll, pitch);
-        } else if mi == self.position.message {
-            let [n, e] = self.position.read(vals);
-            self.pos = Ne::new(n, e);
+        } else if mi == self.gyro[0].message {
+            self.rates = self.gyro.map(|g| g.read(vals));
+        } else if mi == self.attitude[0].message {
+            self.att = (self.attitude[0].read(vals), self.attitude[1].read(vals));
+        } else if let Some(([lat, lon], proj)) = self.geodetic
+            && (mi == lat.message || mi == lon.message)
+        {
+            if mi == lat.message {
+                self.lat = lat.read(vals);
+            }
+            if mi == lon.message && self.lat.is_finite() {
+                self.pos = proj.project(self.lat.to_degrees(), lon.read(vals).to_degrees());
+            }
+        } else if let Some([n, e]) = self.local
+            && mi == n.message
+        {
+            self.pos = Ne::new(n.read(vals), e.read(vals));
         } else if mi == self.plant_status.message {
             self.m.crashed |= PlantStatus::from_values(self.plant_status.read(vals)).crashed;
         } else if mi == self.setpoints.message {
@@ -206,14 +313,9 @@ impl<'a> Replayer<'a> {
     }
 }
 
-/// Replays `frames` through `db` and recomputes the metrics of the flight
-/// (mission with `loiter_seconds` of loiter, as flown).
-pub fn replay(
-    db: &Database,
-    frames: &[RxFrame],
-    loiter_seconds: f64,
-) -> Result<ReplayMetrics, GatewayError> {
-    let mut r = Replayer::new(db, loiter_seconds)?;
+/// Replays `frames` of a flight of `profile` and recomputes its metrics.
+pub fn replay(profile: &Profile, frames: &[RxFrame]) -> Result<ReplayMetrics, GatewayError> {
+    let mut r = Replayer::new(profile)?;
     for f in frames {
         r.push(f);
     }
@@ -224,18 +326,14 @@ pub fn replay(
 /// FD and remote frames are skipped and counted, so is a last line cut
 /// short (with a warning in the result); any other malformed line is an
 /// error naming it.
-pub fn replay_file(
-    db: &Database,
-    path: &Path,
-    loiter_seconds: f64,
-) -> Result<ReplayMetrics, GatewayError> {
+pub fn replay_file(profile: &Profile, path: &Path) -> Result<ReplayMetrics, GatewayError> {
     use std::io::BufRead;
     let name = path.display().to_string();
     let ioerr = |e: std::io::Error| GatewayError::io(path, "cannot read it", e);
     let file =
         std::fs::File::open(path).map_err(|e| GatewayError::io(path, "cannot open it", e))?;
     let mut reader = std::io::BufReader::new(file);
-    let mut r = Replayer::new(db, loiter_seconds)?;
+    let mut r = Replayer::new(profile)?;
     let mut line = String::new();
     let mut n = 0usize;
     loop {
@@ -274,21 +372,16 @@ mod tests {
 
     #[test]
     fn a_log_without_a_mission_window_is_an_error_not_a_perfect_flight() {
-        let db = match dbc::bench_database() {
-            Ok(db) => db,
-            Err(e) => panic!("{e}"),
-        };
-        let e = replay(&db, &[], 60.0).expect_err("empty log");
+        let p = Profile::bench().expect("bench profile");
+        let e = replay(&p, &[]).expect_err("empty log");
         assert!(e.to_string().contains("no setpoint samples"), "{e}");
     }
 
     /// The gateway discards frames that fail the E2E check; so does replay.
     #[test]
     fn replay_rejects_frames_with_a_bad_crc() {
-        let db = match dbc::bench_database() {
-            Ok(db) => db,
-            Err(e) => panic!("{e}"),
-        };
+        let p = Profile::bench().expect("bench profile");
+        let db = &p.db;
         let mi = db.index_of_name("ATTITUDE").unwrap_or(0);
         let m = &db.messages[mi];
         let mut vals = vec![0.0; m.signals.len()];
@@ -298,10 +391,7 @@ mod tests {
             Err(e) => panic!("{e}"),
         };
         f.data[2] ^= 0x55; // corrupt the payload, keep the CRC
-        let mut r = match Replayer::new(&db, 60.0) {
-            Ok(r) => r,
-            Err(e) => panic!("{e}"),
-        };
+        let mut r = Replayer::new(&p).expect("replayer");
         r.push(&RxFrame {
             frame: f,
             time: 1.0,
@@ -314,22 +404,15 @@ mod tests {
     fn a_truncated_last_line_is_skipped_and_other_bad_lines_are_errors() {
         let dir = std::env::temp_dir().join(format!("hil-replay-{}", std::process::id()));
         let _ = std::fs::create_dir_all(&dir);
-        let db = match dbc::bench_database() {
-            Ok(db) => db,
-            Err(e) => panic!("{e}"),
-        };
+        let p = Profile::bench().expect("bench profile");
         let cut = dir.join("cut.candump");
         let _ = std::fs::write(&cut, "(1.0) vcan0 110#00\n(1.1) vcan0 110#6C00FC");
         // no mission window in it, but the cut line is not the error
-        let e = replay_file(&db, &cut, 60.0)
-            .expect_err("no window")
-            .to_string();
+        let e = replay_file(&p, &cut).expect_err("no window").to_string();
         assert!(e.contains("no setpoint samples"), "{e}");
         let mid = dir.join("mid.candump");
         let _ = std::fs::write(&mid, "(1.0) vcan0 1#00\n(1.1) vcan0 110#00\n");
-        let e = replay_file(&db, &mid, 60.0)
-            .expect_err("bad line")
-            .to_string();
+        let e = replay_file(&p, &mid).expect_err("bad line").to_string();
         assert!(e.contains("mid.candump:1"), "{e}");
     }
 }

@@ -1,63 +1,22 @@
-//! The paper's mission scaled to the Aerosonde, and the run options that
-//! define one flight of the sweep.
-//!
-//! Geometry (local north/east, metres, origin at the catapult):
-//! catapult launch heading north → point T (250, 0) at 20 m → waypoint
-//! (450, 0), where the line from T meets the loiter circle tangentially →
-//! loiter around point 2 (450, 65), radius 65 m, clockwise, 60 s on the
-//! circle →
-//! final approach from (500, −80) south to the touch-down point (100, −80),
-//! 5° glide slope, flare at 3 m.
-//!
-//! Scaling: the paper's Gazebo plane loiters at 15 m/s on a 30 m radius,
-//! a steady bank of atan(15²/(9.81·30)) = 37°. The Aerosonde cruises at
-//! 22 m/s; R = 65 m gives atan(22²/(9.81·65)) = 37.2°.
+//! The run options that define one flight of the sweep, and the paper's
+//! mission (`missions/paper.toml`, embedded, see
+//! [`crate::profile::mission_file`]).
 
-use controller::{AutopilotParams, Leg, Mission, Ne};
+use controller::{AutopilotParams, Mission};
 use plant_sim::{Fault, PlantConfig, WindConfig};
 use serde::{Deserialize, Serialize};
 
-/// Cruise airspeed (m/s).
-pub const CRUISE_AIRSPEED: f64 = 22.0;
-/// Loiter radius (m).
-pub const LOITER_RADIUS: f64 = 65.0;
-/// Mission altitude (m).
-pub const MISSION_ALTITUDE: f64 = 20.0;
+use crate::error::GatewayError;
+use crate::profile::mission_file;
 
-/// The paper's mission for the Aerosonde.
-pub fn paper_mission() -> Result<Mission, controller::ControllerError> {
-    paper_mission_with_loiter(60.0)
+/// The paper's mission for the Aerosonde (`missions/paper.toml`).
+pub fn paper_mission() -> Result<Mission, GatewayError> {
+    Ok(mission_file::paper_mission(None)?.mission)
 }
 
 /// The paper's mission with another loiter time (shorter for bench tests).
-pub fn paper_mission_with_loiter(
-    loiter_seconds: f64,
-) -> Result<Mission, controller::ControllerError> {
-    Mission::new(
-        Ne::new(0.0, 0.0),
-        CRUISE_AIRSPEED,
-        &[
-            Leg::Takeoff {
-                target: Ne::new(250.0, 0.0),
-                altitude: MISSION_ALTITUDE,
-            },
-            Leg::Waypoint {
-                target: Ne::new(450.0, 0.0),
-                altitude: MISSION_ALTITUDE,
-            },
-            Leg::Loiter {
-                center: Ne::new(450.0, LOITER_RADIUS),
-                radius: LOITER_RADIUS,
-                direction: 1.0,
-                duration: loiter_seconds,
-                altitude: MISSION_ALTITUDE,
-            },
-            Leg::Land {
-                approach: Ne::new(500.0, -80.0),
-                touchdown: Ne::new(100.0, -80.0),
-            },
-        ],
-    )
+pub fn paper_mission_with_loiter(loiter_seconds: f64) -> Result<Mission, GatewayError> {
+    Ok(mission_file::paper_mission(Some(loiter_seconds))?.mission)
 }
 
 /// One flight's definition.

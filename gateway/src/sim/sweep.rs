@@ -76,6 +76,8 @@ pub struct SweepOptions<'a> {
     /// When set, runs in flight stop early and no new run starts; the
     /// sweep then returns what it has as an error.
     pub stop: Option<&'a AtomicBool>,
+    /// The airframe profile of every run (`None`: the built-in bench).
+    pub profile: Option<&'a crate::profile::Profile>,
 }
 
 impl Default for SweepOptions<'_> {
@@ -85,6 +87,7 @@ impl Default for SweepOptions<'_> {
             exchange: Exchange::Frames,
             progress: &|_, _, _| {},
             stop: None,
+            profile: None,
         }
     }
 }
@@ -125,6 +128,7 @@ pub fn run_specs(
                         RunnerOptions {
                             exchange: opts.exchange,
                             stop: opts.stop,
+                            profile: opts.profile,
                             ..RunnerOptions::default()
                         },
                     );

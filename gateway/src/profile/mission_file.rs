@@ -1,0 +1,521 @@
+//! Mission files (TOML): a home position and legs whose points are given
+//! either geodetically (`lat`, `lon`) or in metres from home (`north`,
+//! `east`), altitudes above home (`alt`) or above mean sea level
+//! (`alt_amsl`). Resolved into the autopilot's [`Mission`] in the local
+//! frame about home with PX4's projection ([`MapProjection`]).
+//!
+//! ```toml
+//! cruise_airspeed = 22.0
+//! [home]
+//! lat = 47.397742
+//! lon = 8.545594
+//! alt_amsl = 488.0
+//! [[legs]]
+//! kind = "takeoff"
+//! north = 250.0
+//! east = 0.0
+//! alt = 20.0
+//! [[legs]]
+//! kind = "loiter"
+//! lat = 47.40176
+//! lon = 8.54646
+//! radius = 65.0
+//! direction = "clockwise"
+//! turns = 2
+//! alt = 20.0
+//! [[legs]]
+//! kind = "land"
+//! approach = { north = 500.0, east = -80.0 }
+//! touchdown = { north = 100.0, east = -80.0 }
+//! ```
+
+use controller::{GeoPoint, Leg, MapProjection, Mission, Ne};
+use serde::Deserialize;
+
+use super::ProfileError;
+
+/// The paper's mission, `missions/paper.toml`, embedded (the default).
+pub const PAPER_MISSION: &str = include_str!("../../../missions/paper.toml");
+
+/// A point of a leg: geodetic or north/east of home, never both.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PointSpec {
+    /// Metres north of home.
+    pub north: Option<f64>,
+    /// Metres east of home.
+    pub east: Option<f64>,
+    /// Latitude (deg).
+    pub lat: Option<f64>,
+    /// Longitude (deg).
+    pub lon: Option<f64>,
+}
+
+/// Loiter direction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Right turns.
+    Clockwise,
+    /// Left turns.
+    CounterClockwise,
+}
+
+/// One leg as written in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum LegSpec {
+    /// Catapult launch and climb-out towards the point.
+    Takeoff {
+        /// Metres north of home.
+        north: Option<f64>,
+        /// Metres east of home.
+        east: Option<f64>,
+        /// Latitude (deg).
+        lat: Option<f64>,
+        /// Longitude (deg).
+        lon: Option<f64>,
+        /// Altitude above home (m).
+        alt: Option<f64>,
+        /// Altitude above mean sea level (m).
+        alt_amsl: Option<f64>,
+    },
+    /// Fly the line from the previous leg's end to the point.
+    Waypoint {
+        /// Metres north of home.
+        north: Option<f64>,
+        /// Metres east of home.
+        east: Option<f64>,
+        /// Latitude (deg).
+        lat: Option<f64>,
+        /// Longitude (deg).
+        lon: Option<f64>,
+        /// Altitude above home (m).
+        alt: Option<f64>,
+        /// Altitude above mean sea level (m).
+        alt_amsl: Option<f64>,
+    },
+    /// Circle the point for a duration or a number of turns.
+    Loiter {
+        /// Metres north of home (centre).
+        north: Option<f64>,
+        /// Metres east of home (centre).
+        east: Option<f64>,
+        /// Latitude of the centre (deg).
+        lat: Option<f64>,
+        /// Longitude of the centre (deg).
+        lon: Option<f64>,
+        /// Altitude above home (m).
+        alt: Option<f64>,
+        /// Altitude above mean sea level (m).
+        alt_amsl: Option<f64>,
+        /// Radius (m), more than 5.
+        radius: f64,
+        /// Turn direction.
+        direction: Direction,
+        /// Seconds on the circle.
+        duration: Option<f64>,
+        /// Turns on the circle (converted to a duration at the cruise
+        /// airspeed in still air).
+        turns: Option<f64>,
+    },
+    /// Glide-slope approach from `approach` to `touchdown`, flare,
+    /// touch-down and roll-out.
+    Land {
+        /// Start of the final approach (flown at the previous altitude).
+        approach: PointSpec,
+        /// Touch-down point (on the field, at home's altitude).
+        touchdown: PointSpec,
+    },
+}
+
+/// A mission file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionFile {
+    /// A name for reports.
+    #[serde(default)]
+    pub name: String,
+    /// Cruise true airspeed (m/s).
+    pub cruise_airspeed: f64,
+    /// Home: the launch point and the origin of the local frame.
+    pub home: GeoPoint,
+    /// The legs, a take-off first and a landing last.
+    pub legs: Vec<LegSpec>,
+}
+
+/// A mission resolved into the local frame about its home.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResolvedMission {
+    /// The autopilot's mission (north/east metres, altitudes above home).
+    pub mission: Mission,
+    /// Home (geodetic).
+    pub home: GeoPoint,
+}
+
+impl MissionFile {
+    /// Parses a mission file; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ProfileError> {
+        toml::from_str(text).map_err(|e| ProfileError::new(file, "", e.message().to_string()))
+    }
+
+    /// Resolves the legs about `home` (the file's own home unless a
+    /// profile overrides it).
+    pub fn resolve(&self, file: &str, home: GeoPoint) -> Result<ResolvedMission, ProfileError> {
+        let err = |field: String, m: String| ProfileError::new(file, &field, m);
+        if !home.is_valid() {
+            return Err(err(
+                "home".into(),
+                format!(
+                    "lat {} / lon {} / alt_amsl {} is not a position (lat within ±90°, lon within ±180°)",
+                    home.lat, home.lon, home.alt_amsl
+                ),
+            ));
+        }
+        let proj = MapProjection::new(home.lat, home.lon);
+        let point = |i: usize, name: &str, p: PointSpec| -> Result<Ne, ProfileError> {
+            let field = if name.is_empty() {
+                format!("legs[{i}]")
+            } else {
+                format!("legs[{i}].{name}")
+            };
+            match (p.north, p.east, p.lat, p.lon) {
+                (Some(n), Some(e), None, None) if n.is_finite() && e.is_finite() => {
+                    Ok(Ne::new(n, e))
+                }
+                (None, None, Some(lat), Some(lon)) => {
+                    let g = GeoPoint {
+                        lat,
+                        lon,
+                        alt_amsl: 0.0,
+                    };
+                    if !g.is_valid() {
+                        return Err(err(field, format!("lat {lat} / lon {lon} is not a position")));
+                    }
+                    Ok(proj.project(lat, lon))
+                }
+                _ => Err(err(
+                    field,
+                    "give the point as `north` and `east` (m from home) or as `lat` and `lon` (deg), not both and not one of a pair".into(),
+                )),
+            }
+        };
+        let altitude = |i: usize, alt: Option<f64>, amsl: Option<f64>| match (alt, amsl) {
+            (Some(a), None) => Ok(a),
+            (None, Some(a)) => Ok(a - home.alt_amsl),
+            _ => Err(err(
+                format!("legs[{i}]"),
+                "give the altitude as `alt` (m above home) or `alt_amsl`, one of them".into(),
+            )),
+        };
+        let mut legs = Vec::with_capacity(self.legs.len());
+        for (i, l) in self.legs.iter().enumerate() {
+            let leg = match *l {
+                LegSpec::Takeoff {
+                    north,
+                    east,
+                    lat,
+                    lon,
+                    alt,
+                    alt_amsl,
+                }
+                | LegSpec::Waypoint {
+                    north,
+                    east,
+                    lat,
+                    lon,
+                    alt,
+                    alt_amsl,
+                } => {
+                    let target = point(
+                        i,
+                        "",
+                        PointSpec {
+                            north,
+                            east,
+                            lat,
+                            lon,
+                        },
+                    )?;
+                    let altitude = altitude(i, alt, alt_amsl)?;
+                    if matches!(l, LegSpec::Takeoff { .. }) {
+                        Leg::Takeoff { target, altitude }
+                    } else {
+                        Leg::Waypoint { target, altitude }
+                    }
+                }
+                LegSpec::Loiter {
+                    north,
+                    east,
+                    lat,
+                    lon,
+                    alt,
+                    alt_amsl,
+                    radius,
+                    direction,
+                    duration,
+                    turns,
+                } => {
+                    let center = point(
+                        i,
+                        "",
+                        PointSpec {
+                            north,
+                            east,
+                            lat,
+                            lon,
+                        },
+                    )?;
+                    let altitude = altitude(i, alt, alt_amsl)?;
+                    let duration = match (duration, turns) {
+                        (Some(d), None) => d,
+                        (None, Some(t)) if t.is_finite() && t >= 0.0 => {
+                            t * std::f64::consts::TAU * radius / self.cruise_airspeed
+                        }
+                        _ => {
+                            return Err(err(
+                                format!("legs[{i}]"),
+                                "a loiter needs `duration` (s) or `turns` (≥ 0), one of them"
+                                    .into(),
+                            ));
+                        }
+                    };
+                    Leg::Loiter {
+                        center,
+                        radius,
+                        direction: match direction {
+                            Direction::Clockwise => 1.0,
+                            Direction::CounterClockwise => -1.0,
+                        },
+                        duration,
+                        altitude,
+                    }
+                }
+                LegSpec::Land {
+                    approach,
+                    touchdown,
+                } => Leg::Land {
+                    approach: point(i, "approach", approach)?,
+                    touchdown: point(i, "touchdown", touchdown)?,
+                },
+            };
+            legs.push(leg);
+        }
+        let mission = Mission::new(Ne::new(0.0, 0.0), self.cruise_airspeed, &legs)
+            .map_err(|e| err("legs".into(), e.to_string()))?;
+        Ok(ResolvedMission { mission, home })
+    }
+}
+
+/// The paper's mission (`missions/paper.toml`) with another loiter time.
+pub fn paper_mission(loiter_seconds: Option<f64>) -> Result<ResolvedMission, ProfileError> {
+    let mut f = MissionFile::parse(PAPER_MISSION, "missions/paper.toml")?;
+    if let Some(t) = loiter_seconds {
+        for l in &mut f.legs {
+            if let LegSpec::Loiter {
+                duration, turns, ..
+            } = l
+            {
+                *duration = Some(t);
+                *turns = None;
+            }
+        }
+    }
+    let home = f.home;
+    f.resolve("missions/paper.toml", home)
+}
+
+/// The legs of a mission, one line each, for `hil mission show`.
+pub fn describe(m: &ResolvedMission) -> Vec<String> {
+    let proj = MapProjection::new(m.home.lat, m.home.lon);
+    let geo = |p: Ne| {
+        let (lat, lon) = proj.reproject(p);
+        format!("N {:7.1} m E {:7.1} m ({lat:.7}°, {lon:.7}°)", p.n, p.e)
+    };
+    let amsl = |a: f64| format!("{a:.1} m above home ({:.1} m AMSL)", a + m.home.alt_amsl);
+    let mut out = vec![format!(
+        "home {:.7}°, {:.7}°, {:.1} m AMSL; cruise {:.1} m/s",
+        m.home.lat, m.home.lon, m.home.alt_amsl, m.mission.cruise_airspeed
+    )];
+    for i in 0..m.mission.len() {
+        let start = m.mission.leg_start(i);
+        let line = match m.mission.leg(i) {
+            Some(Leg::Takeoff { target, altitude }) => format!(
+                "takeoff  catapult, climb out to {} at {} ({:.0} m)",
+                geo(target),
+                amsl(altitude),
+                (target - start).norm()
+            ),
+            Some(Leg::Waypoint { target, altitude }) => format!(
+                "waypoint {} at {} ({:.0} m)",
+                geo(target),
+                amsl(altitude),
+                (target - start).norm()
+            ),
+            Some(Leg::Loiter {
+                center,
+                radius,
+                direction,
+                duration,
+                altitude,
+            }) => format!(
+                "loiter   {} radius {radius:.0} m {}, {duration:.0} s on the circle, at {}",
+                geo(center),
+                if direction > 0.0 {
+                    "clockwise"
+                } else {
+                    "counter-clockwise"
+                },
+                amsl(altitude)
+            ),
+            Some(Leg::Land {
+                approach,
+                touchdown,
+            }) => format!(
+                "land     approach from {} to touch-down at {} ({:.0} m of final)",
+                geo(approach),
+                geo(touchdown),
+                (approach - touchdown).norm()
+            ),
+            None => continue,
+        };
+        out.push(format!("leg {i}: {line}"));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `missions/paper.toml` is the paper's mission as it was in code:
+    /// the same legs to the millimetre, home at PX4's SITL default.
+    #[test]
+    fn the_paper_mission_file_is_the_papers_mission() {
+        let m = paper_mission(None).expect("paper mission");
+        let legs: Vec<Leg> = (0..m.mission.len())
+            .filter_map(|i| m.mission.leg(i))
+            .collect();
+        assert_eq!(legs.len(), 4);
+        let close = |a: Ne, n: f64, e: f64| (a.n - n).abs() < 1e-3 && (a.e - e).abs() < 1e-3;
+        match legs[0] {
+            Leg::Takeoff { target, altitude } => {
+                assert!(close(target, 250.0, 0.0) && altitude == 20.0, "{target:?}")
+            }
+            ref l => panic!("{l:?}"),
+        }
+        match legs[2] {
+            Leg::Loiter {
+                center,
+                radius,
+                direction,
+                duration,
+                altitude,
+            } => {
+                assert!(close(center, 450.0, 65.0));
+                assert_eq!(
+                    (radius, direction, duration, altitude),
+                    (65.0, 1.0, 60.0, 20.0)
+                );
+            }
+            ref l => panic!("{l:?}"),
+        }
+        match legs[3] {
+            Leg::Land {
+                approach,
+                touchdown,
+            } => assert!(close(approach, 500.0, -80.0) && close(touchdown, 100.0, -80.0)),
+            ref l => panic!("{l:?}"),
+        }
+        assert_eq!(m.mission.cruise_airspeed, 22.0);
+        let short = paper_mission(Some(5.0)).expect("short");
+        assert!(
+            matches!(short.mission.leg(2), Some(Leg::Loiter { duration, .. }) if duration == 5.0)
+        );
+    }
+
+    #[test]
+    fn geodetic_points_and_turns_resolve_about_home() {
+        let text = r#"
+            cruise_airspeed = 20.0
+            home = { lat = 47.397742, lon = 8.545594, alt_amsl = 488.0 }
+            [[legs]]
+            kind = "takeoff"
+            north = 200.0
+            east = 0.0
+            alt_amsl = 518.0
+            [[legs]]
+            kind = "loiter"
+            lat = 47.4
+            lon = 8.5456
+            radius = 80.0
+            direction = "counter_clockwise"
+            turns = 2
+            alt = 30.0
+            [[legs]]
+            kind = "land"
+            approach = { north = 400.0, east = -100.0 }
+            touchdown = { lat = 47.397742, lon = 8.5443 }
+        "#;
+        let f = MissionFile::parse(text, "m.toml").expect("parse");
+        let m = f.resolve("m.toml", f.home).expect("resolve");
+        match m.mission.leg(0) {
+            Some(Leg::Takeoff { altitude, .. }) => assert!((altitude - 30.0).abs() < 1e-9),
+            l => panic!("{l:?}"),
+        }
+        match m.mission.leg(1) {
+            Some(Leg::Loiter {
+                center,
+                duration,
+                direction,
+                ..
+            }) => {
+                // 0.002258° of latitude north of home ≈ 251 m
+                assert!((center.n - 251.08).abs() < 0.05, "{center:?}");
+                assert!((duration - 2.0 * std::f64::consts::TAU * 80.0 / 20.0).abs() < 1e-9);
+                assert_eq!(direction, -1.0);
+            }
+            l => panic!("{l:?}"),
+        }
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_leg() {
+        let base = r#"
+            cruise_airspeed = 22.0
+            home = { lat = 47.0, lon = 8.0, alt_amsl = 400.0 }
+            [[legs]]
+            kind = "takeoff"
+            north = 200.0
+            east = 0.0
+            lat = 47.1
+            alt = 20.0
+            [[legs]]
+            kind = "land"
+            approach = { north = 400.0, east = -100.0 }
+            touchdown = { north = 0.0, east = -100.0 }
+        "#;
+        let f = MissionFile::parse(base, "bad.toml").expect("parse");
+        let e = f
+            .resolve("bad.toml", f.home)
+            .expect_err("both forms")
+            .to_string();
+        assert!(
+            e.contains("bad.toml") && e.contains("legs[0]") && e.contains("not both"),
+            "{e}"
+        );
+        let e = MissionFile::parse(
+            &base.replace("kind = \"land\"", "kind = \"lnad\""),
+            "bad.toml",
+        )
+        .expect_err("unknown kind")
+        .to_string();
+        assert!(e.contains("bad.toml") && e.contains("lnad"), "{e}");
+        let e = MissionFile::parse(&base.replace("alt = 20.0", "altitude = 20.0"), "bad.toml")
+            .expect_err("unknown field")
+            .to_string();
+        assert!(e.contains("altitude"), "{e}");
+        let no_landing = base.replace("kind = \"land\"", "kind = \"waypoint\"");
+        assert!(MissionFile::parse(&no_landing, "bad.toml").is_err());
+    }
+}

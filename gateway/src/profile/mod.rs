@@ -1,0 +1,605 @@
+//! The airframe profile: one TOML file that names everything the gateway
+//! and the plant need to know about an airframe: the protocol, the DBC and
+//! bus-map files (loaded at run time), each surface's calibration, the
+//! ESC, the arming policy, the sensors, home and the mission. Paths are
+//! relative to the profile file. Validated at start-up: every error names
+//! the file and the field.
+//!
+//! `profiles/bench.toml` is the bench (the embedded default, today's
+//! behaviour); `profiles/example-airframe/` is an example of a real
+//! airframe with its own servo DBC.
+
+pub mod calibration;
+pub mod mission_file;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use controller::{GeoPoint, Leg, Mission};
+use dbc::busmap::RouteSpec;
+use dbc::{BusMap, Channel, Database, Surface};
+use serde::{Deserialize, Serialize};
+
+use crate::error::GatewayError;
+use calibration::{Calibration, SurfaceCalibration, SurfaceSpec};
+use mission_file::MissionFile;
+
+/// The bench profile, `profiles/bench.toml`, embedded.
+pub const BENCH_PROFILE: &str = include_str!("../../../profiles/bench.toml");
+
+/// A profile or mission file that cannot be used: which file, which field
+/// (empty when the file as a whole is wrong) and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: {}{message}", if field.is_empty() { String::new() } else { format!("{field}: ") })]
+pub struct ProfileError {
+    /// The file.
+    pub file: String,
+    /// The field, e.g. `surfaces.elevator.max_deg`.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl ProfileError {
+    /// An error of `field` in `file`.
+    pub fn new(file: &str, field: &str, message: String) -> Self {
+        Self {
+            file: file.into(),
+            field: field.into(),
+            message,
+        }
+    }
+}
+
+/// The bus protocol of an airframe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    /// Frames described by a DBC file and a bus map.
+    Dbc,
+    /// DroneCAN (UAVCAN v0): not supported yet.
+    Dronecan,
+}
+
+/// When the gateway may move the surfaces and spin the motor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmingPolicy {
+    /// As soon as every servo's feedback is live (the bench and tests).
+    Auto,
+    /// Every servo's feedback live **and** an arm request: `arm` on
+    /// standard input or the safety switch.
+    Explicit,
+}
+
+/// A safety switch on the bus: arming is requested while the signal holds
+/// `armed_value`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySwitchSpec {
+    /// DBC message name.
+    pub message: String,
+    /// DBC signal name.
+    pub signal: String,
+    /// The value that means "arm" (default 1).
+    #[serde(default = "one")]
+    pub armed_value: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[arming]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmingSpec {
+    /// The policy.
+    pub policy: ArmingPolicy,
+    /// The safety switch, if the airframe has one on the bus.
+    #[serde(default)]
+    pub safety_switch: Option<SafetySwitchSpec>,
+}
+
+/// `[esc]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EscSpec {
+    /// Highest throttle the gateway commands (0..1].
+    #[serde(default = "one")]
+    pub max_throttle: f64,
+}
+
+impl Default for EscSpec {
+    fn default() -> Self {
+        Self { max_throttle: 1.0 }
+    }
+}
+
+/// `[sensors]`: the sensors' sources are the bus map's channels; this is
+/// what the map cannot say.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSpec {
+    /// Latency of the GNSS fixes (s), compensated by the estimator.
+    #[serde(default = "gnss_delay")]
+    pub gnss_delay_s: f64,
+}
+
+fn gnss_delay() -> f64 {
+    0.1
+}
+
+impl Default for SensorsSpec {
+    fn default() -> Self {
+        Self {
+            gnss_delay_s: gnss_delay(),
+        }
+    }
+}
+
+/// The profile file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileFile {
+    /// Name of the airframe.
+    pub name: String,
+    /// One line about it.
+    #[serde(default)]
+    pub description: String,
+    /// An example to copy, not an airframe to fly.
+    #[serde(default)]
+    pub example: bool,
+    /// The bus protocol.
+    pub protocol: Protocol,
+    /// The DBC file.
+    pub dbc: PathBuf,
+    /// The bus-map file.
+    pub busmap: PathBuf,
+    /// The mission file.
+    pub mission: PathBuf,
+    /// Home, if not the mission file's.
+    #[serde(default)]
+    pub home: Option<GeoPoint>,
+    /// `[arming]`.
+    pub arming: ArmingSpec,
+    /// `[esc]`.
+    #[serde(default)]
+    pub esc: EscSpec,
+    /// `[sensors]`.
+    #[serde(default)]
+    pub sensors: SensorsSpec,
+    /// `[surfaces.NAME]`, one per surface.
+    pub surfaces: BTreeMap<String, SurfaceSpec>,
+}
+
+/// A loaded and validated profile.
+#[derive(Debug, Clone)]
+pub struct Profile {
+    /// The profile file (as given, or `profiles/bench.toml (built in)`).
+    pub file: String,
+    /// What the file says, paths as written.
+    pub spec: ProfileFile,
+    /// The DBC file as resolved.
+    pub dbc_file: String,
+    /// The bus-map file as resolved.
+    pub busmap_file: String,
+    /// The mission file as resolved.
+    pub mission_file: String,
+    /// The compiled DBC.
+    pub db: Database,
+    /// The bus map, the safety switch's route added.
+    pub map: BusMap,
+    /// Each surface's calibration, in bus order.
+    pub calibration: Calibration,
+    /// The safety switch's "arm" value, if there is a switch.
+    pub safety_switch: Option<f64>,
+    /// Home.
+    pub home: GeoPoint,
+    /// The mission, local about home.
+    pub mission: Mission,
+}
+
+/// Where a profile's files come from: the disk, or the embedded bench.
+type Reader<'a> = &'a dyn Fn(&Path) -> Result<String, GatewayError>;
+
+impl Profile {
+    /// Loads and validates the profile at `path`.
+    pub fn load(path: &Path) -> Result<Self, GatewayError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| GatewayError::io(path, "cannot read the profile", e))?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        let read = |p: &Path| {
+            std::fs::read_to_string(p).map_err(|e| GatewayError::io(p, "cannot read it", e))
+        };
+        Self::from_text(&text, &path.display().to_string(), base, &read)
+    }
+
+    /// The bench profile (`profiles/bench.toml` and its files, embedded).
+    pub fn bench() -> Result<Self, GatewayError> {
+        Self::from_text(
+            BENCH_PROFILE,
+            "profiles/bench.toml (built in)",
+            Path::new("profiles"),
+            &Self::bench_file,
+        )
+    }
+
+    /// A file of the built-in bench profile, by its resolved path.
+    fn bench_file(p: &Path) -> Result<String, GatewayError> {
+        let text = match p.to_str() {
+            Some("profiles/../dbc/hil.dbc") => dbc::BENCH_DBC,
+            Some("profiles/../dbc/busmap.toml") => dbc::busmap::BENCH_BUSMAP,
+            Some("profiles/../missions/paper.toml") => mission_file::PAPER_MISSION,
+            _ => {
+                return Err(GatewayError::io(
+                    p,
+                    "not a file of the built-in bench profile",
+                    std::io::ErrorKind::NotFound.into(),
+                ));
+            }
+        };
+        Ok(text.to_string())
+    }
+
+    /// The profile at `path`, or the bench's without one.
+    pub fn load_or_bench(path: Option<&Path>) -> Result<Self, GatewayError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::bench(),
+        }
+    }
+
+    fn from_text(text: &str, file: &str, base: &Path, read: Reader) -> Result<Self, GatewayError> {
+        let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
+        let spec: ProfileFile =
+            toml::from_str(text).map_err(|e| err("", e.message().to_string()))?;
+        if spec.protocol == Protocol::Dronecan {
+            return Err(err(
+                "protocol",
+                "`dronecan` is not supported yet (issue I); use `dbc`".into(),
+            ));
+        }
+        let resolve = |p: &Path| base.join(p);
+        let (dbc_path, busmap_path, mission_path) = (
+            resolve(&spec.dbc),
+            resolve(&spec.busmap),
+            resolve(&spec.mission),
+        );
+        let db = Database::from_str_named(&read(&dbc_path)?, &dbc_path.display().to_string())?;
+        let mut map = BusMap::from_str_named(
+            &read(&busmap_path)?,
+            &busmap_path.display().to_string(),
+            &db,
+        )?;
+        let calibration = calibration_of(&spec, &db, &map, file)?;
+        let safety_switch = match &spec.arming.safety_switch {
+            None => None,
+            Some(s) => {
+                let m = db.index_of_name(&s.message).ok_or_else(|| {
+                    err(
+                        "arming.safety_switch.message",
+                        format!("the DBC has no message `{}`", s.message),
+                    )
+                })?;
+                let sig = db.messages[m].signal_index(&s.signal).ok_or_else(|| {
+                    err(
+                        "arming.safety_switch.signal",
+                        format!("message {} has no signal `{}`", s.message, s.signal),
+                    )
+                })?;
+                let unit = db.messages[m].signals[sig].unit.clone();
+                let route = RouteSpec {
+                    message: s.message.clone(),
+                    signal: s.signal.clone(),
+                    unit,
+                };
+                map.add_route(Channel::SafetySwitch, &route, file, &db)?;
+                Some(s.armed_value)
+            }
+        };
+        if !(spec.esc.max_throttle > 0.0 && spec.esc.max_throttle <= 1.0) {
+            return Err(err(
+                "esc.max_throttle",
+                format!("must be within (0, 1], got {}", spec.esc.max_throttle),
+            ));
+        }
+        if !(0.0..=1.0).contains(&spec.sensors.gnss_delay_s) {
+            return Err(err(
+                "sensors.gnss_delay_s",
+                format!("must be within 0..1 s, got {}", spec.sensors.gnss_delay_s),
+            ));
+        }
+        let mission_label = mission_path.display().to_string();
+        let mf = MissionFile::parse(&read(&mission_path)?, &mission_label)?;
+        let home = spec.home.unwrap_or(mf.home);
+        let resolved = mf.resolve(&mission_label, home)?;
+        Ok(Self {
+            file: file.to_string(),
+            dbc_file: dbc_path.display().to_string(),
+            busmap_file: busmap_path.display().to_string(),
+            mission_file: mission_label,
+            spec,
+            db,
+            map,
+            calibration,
+            safety_switch,
+            home,
+            mission: resolved.mission,
+        })
+    }
+
+    /// Whether arming waits for an explicit request.
+    pub fn explicit_arming(&self) -> bool {
+        self.spec.arming.policy == ArmingPolicy::Explicit
+    }
+
+    /// Latency of the GNSS fixes (s).
+    pub fn gnss_delay(&self) -> f64 {
+        self.spec.sensors.gnss_delay_s
+    }
+
+    /// The profile with another mission file (`--mission`), home kept
+    /// unless the profile leaves it to the mission.
+    pub fn with_mission_file(mut self, path: &Path) -> Result<Self, GatewayError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| GatewayError::io(path, "cannot read the mission", e))?;
+        let label = path.display().to_string();
+        let mf = MissionFile::parse(&text, &label)?;
+        self.home = self.spec.home.unwrap_or(mf.home);
+        self.mission = mf.resolve(&label, self.home)?.mission;
+        self.mission_file = label;
+        Ok(self)
+    }
+
+    /// The profile with every loiter shortened or lengthened to `seconds`
+    /// on the circle (bench tests).
+    pub fn with_loiter_seconds(mut self, seconds: f64) -> Result<Self, GatewayError> {
+        let legs: Vec<Leg> = (0..self.mission.len())
+            .filter_map(|i| self.mission.leg(i))
+            .map(|l| match l {
+                Leg::Loiter {
+                    center,
+                    radius,
+                    direction,
+                    altitude,
+                    ..
+                } => Leg::Loiter {
+                    center,
+                    radius,
+                    direction,
+                    duration: seconds,
+                    altitude,
+                },
+                other => other,
+            })
+            .collect();
+        self.mission = Mission::new(self.mission.home, self.mission.cruise_airspeed, &legs)?;
+        Ok(self)
+    }
+
+    /// What `hil profile check` prints: the resolved profile.
+    pub fn describe(&self) -> String {
+        use std::fmt::Write;
+        let s = &self.spec;
+        let mut o = String::new();
+        let _ = writeln!(o, "profile   {} ({})", s.name, self.file);
+        if s.example {
+            let _ = writeln!(
+                o,
+                "          EXAMPLE: a template to copy and adapt, not a calibrated airframe"
+            );
+        }
+        if !s.description.is_empty() {
+            let _ = writeln!(o, "          {}", s.description);
+        }
+        let _ = writeln!(o, "protocol  {:?}", s.protocol);
+        let _ = writeln!(
+            o,
+            "dbc       {} ({} messages, version {:?})",
+            self.dbc_file,
+            self.db.messages.len(),
+            self.db.version
+        );
+        let _ = writeln!(o, "bus map   {}", self.busmap_file);
+        let _ = writeln!(
+            o,
+            "arming    {:?}{}",
+            s.arming.policy,
+            match &s.arming.safety_switch {
+                Some(sw) => format!(
+                    ", safety switch {}.{} = {}",
+                    sw.message, sw.signal, sw.armed_value
+                ),
+                None if self.explicit_arming() => ", `arm` on standard input".into(),
+                None => String::new(),
+            }
+        );
+        let _ = writeln!(
+            o,
+            "esc       max throttle {:.0} %",
+            s.esc.max_throttle * 100.0
+        );
+        let _ = writeln!(o, "sensors   GNSS delay {:.3} s", s.sensors.gnss_delay_s);
+        let _ = writeln!(o, "mission   {}", self.mission_file);
+        let resolved = mission_file::ResolvedMission {
+            mission: self.mission,
+            home: self.home,
+        };
+        for l in mission_file::describe(&resolved) {
+            let _ = writeln!(o, "          {l}");
+        }
+        let _ = writeln!(
+            o,
+            "surfaces  {:<14} {:>4} {:>4} {:>6} {:>7} {:>7} {:>8}  servo command (DBC range)",
+            "", "dir", "fb", "ratio", "trim°", "min°", "max° °/s"
+        );
+        for surface in Surface::ALL {
+            let c = &self.calibration[surface.index()];
+            let (lo, hi) = c.servo_range();
+            let range = command_range(&self.db, &self.map, surface)
+                .map(|(a, b, unit)| format!("{a} .. {b} {unit}"))
+                .unwrap_or_default();
+            let _ = writeln!(
+                o,
+                "          {:<14} {:>4} {:>4} {:>6.2} {:>7.2} {:>7.1} {:>4.1} {:>4.0}  {:.2}..{:.2}° ({range})",
+                surface.name(),
+                c.direction,
+                c.feedback_direction,
+                c.ratio,
+                c.trim.to_degrees(),
+                c.min.to_degrees(),
+                c.max.to_degrees(),
+                c.max_rate.to_degrees(),
+                lo.to_degrees(),
+                hi.to_degrees(),
+            );
+        }
+        o
+    }
+}
+
+/// The DBC range of a surface's command signal, in its own unit.
+fn command_range(db: &Database, map: &BusMap, s: Surface) -> Option<(f64, f64, String)> {
+    let r = map.route(s.command())?;
+    let sig = &db.messages[r.message].signals[r.signal];
+    Some((sig.min?, sig.max?, sig.unit.clone()))
+}
+
+/// Every surface's calibration, checked against the DBC's command ranges.
+fn calibration_of(
+    spec: &ProfileFile,
+    db: &Database,
+    map: &BusMap,
+    file: &str,
+) -> Result<Calibration, GatewayError> {
+    let err = |field: String, m: String| GatewayError::Profile(ProfileError::new(file, &field, m));
+    if let Some(unknown) = spec
+        .surfaces
+        .keys()
+        .find(|k| Surface::from_name(k).is_none())
+    {
+        return Err(err(
+            format!("surfaces.{unknown}"),
+            format!(
+                "unknown surface (the surfaces are {})",
+                Surface::ALL.map(Surface::name).join(", ")
+            ),
+        ));
+    }
+    let mut out = [SurfaceCalibration::BENCH; dbc::surface::SURFACES];
+    for s in Surface::ALL {
+        let entry = spec.surfaces.get(s.name()).ok_or_else(|| {
+            err(
+                format!("surfaces.{}", s.name()),
+                "missing: every surface needs its calibration".into(),
+            )
+        })?;
+        let c = SurfaceCalibration::from_spec(entry)
+            .map_err(|(field, m)| err(format!("surfaces.{}.{field}", s.name()), m))?;
+        // The commands the limits allow must fit the servo's DBC signal.
+        if let (Some(route), Some((lo, hi, unit))) =
+            (map.route(s.command()), command_range(db, map, s))
+        {
+            let (a, b) = c.servo_range();
+            let (a, b) = (route.from_si(a), route.from_si(b));
+            let (a, b) = (a.min(b), a.max(b));
+            if a < lo - 1e-9 || b > hi + 1e-9 {
+                return Err(err(
+                    format!("surfaces.{}", s.name()),
+                    format!(
+                        "the limits and trim ask for servo commands {a:.2}..{b:.2} {unit}, outside the DBC signal's range {lo}..{hi} {unit}"
+                    ),
+                ));
+            }
+        }
+        out[s.index()] = c;
+    }
+    Ok(out)
+}
+
+/// The default for every command that flies: `--profile FILE` or the
+/// bench, and `--mission FILE` on top.
+pub fn load_profile(
+    profile: Option<&Path>,
+    mission: Option<&Path>,
+) -> Result<Profile, GatewayError> {
+    let p = Profile::load_or_bench(profile)?;
+    match mission {
+        Some(m) => p.with_mission_file(m),
+        None => Ok(p),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_bench_is_profiles_bench_toml() {
+        let built_in = Profile::bench().expect("bench");
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let on_disk =
+            Profile::load(&root.join("profiles/bench.toml")).expect("profiles/bench.toml");
+        assert_eq!(built_in.spec, on_disk.spec);
+        assert_eq!(built_in.db, on_disk.db);
+        assert_eq!(built_in.map, on_disk.map);
+        assert_eq!(built_in.calibration, on_disk.calibration);
+        assert_eq!(built_in.mission, on_disk.mission);
+        assert_eq!(built_in.calibration, calibration::BENCH_CALIBRATION);
+        assert!(!built_in.explicit_arming());
+    }
+
+    #[test]
+    fn the_example_airframe_loads_and_differs_from_the_bench() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let p = Profile::load(&root.join("profiles/example-airframe/profile.toml"))
+            .expect("example profile");
+        assert!(p.spec.example && p.explicit_arming() && p.safety_switch.is_some());
+        assert!(p.calibration.iter().any(|c| c.direction < 0.0));
+        let bench = Profile::bench().expect("bench");
+        let id =
+            |p: &Profile, c: Channel| p.db.messages[p.map.route(c).expect("routed").message].id;
+        assert_ne!(
+            id(&p, Channel::CmdElevator),
+            id(&bench, Channel::CmdElevator)
+        );
+        assert!(p.describe().contains("EXAMPLE"));
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_field() {
+        let bench = BENCH_PROFILE;
+        let load = |text: &str| {
+            Profile::from_text(text, "p.toml", Path::new("profiles"), &Profile::bench_file)
+                .expect_err("must be refused")
+                .to_string()
+        };
+        let e = load(&bench.replace("max_deg = 30.0", "max_deg = 45.0"));
+        assert!(
+            e.starts_with("p.toml: surfaces.") && e.contains("outside the DBC signal's range"),
+            "{e}"
+        );
+        let e = load(&bench.replace("direction = 1", "direction = 0"));
+        assert!(
+            e.contains("p.toml: surfaces.") && e.contains(".direction: must be 1 or -1"),
+            "{e}"
+        );
+        let e = load(&bench.replace("[surfaces.rudder]", "[surfaces.ruder]"));
+        assert!(
+            e.contains("surfaces.ruder") && e.contains("unknown surface"),
+            "{e}"
+        );
+        let e = load(&bench.replace("protocol = \"dbc\"", "protocol = \"dronecan\""));
+        assert!(
+            e.contains("p.toml: protocol:") && e.contains("issue I"),
+            "{e}"
+        );
+        let e = load(&bench.replace("policy = \"auto\"", "policy = \"sometimes\""));
+        assert!(e.contains("p.toml") && e.contains("sometimes"), "{e}");
+        let e = load(&bench.replace("gnss_delay_s = 0.1", "gnss_delay_s = 3.0"));
+        assert!(e.contains("sensors.gnss_delay_s"), "{e}");
+        let e = load(&bench.replace("../dbc/hil.dbc", "../dbc/nothere.dbc"));
+        assert!(e.contains("nothere.dbc"), "{e}");
+    }
+}

@@ -42,6 +42,10 @@ copy_with_libs() { # SRC DEST
 copy_with_libs "$(command -v ip)" /sbin/ip
 copy_with_libs "$hil_bin" /bin/hil
 copy_with_libs "$test_bin" /bin/vcan-tests
+# the airframe profiles the suite flies, with the files they name
+mkdir -p initramfs/repo/dbc
+cp -r "$root/profiles" "$root/missions" initramfs/repo/
+cp "$root/dbc/hil.dbc" "$root/dbc/busmap.toml" initramfs/repo/dbc/
 # debug info only bloats the initramfs
 if command -v strip >/dev/null; then strip --strip-debug initramfs/bin/hil initramfs/bin/vcan-tests; fi
 for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
@@ -61,7 +65,7 @@ ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up
 echo "VCAN-GUEST: kernel $(cat /proc/version | cut -d' ' -f3), vcan0 $(cat /sys/class/net/vcan0/operstate 2>/dev/null)"
-HIL_BIN=/bin/hil VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output
+HIL_BIN=/bin/hil HIL_REPO=/repo VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output
 echo "VCAN-GUEST-EXIT: $?"
 echo o > /proc/sysrq-trigger
 sleep 5

@@ -306,3 +306,143 @@ fn a_crash_is_reported_in_words() {
     no_panic(&err);
     assert!(err.contains("the aircraft crashed: it "), "{err}");
 }
+
+fn repo() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs `hil args` and returns (exit code, stdout, stderr).
+fn run_out(args: &[&str]) -> (Option<i32>, String, String) {
+    match hil().args(args).output() {
+        Ok(o) => (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        ),
+        Err(e) => panic!("running hil: {e}"),
+    }
+}
+
+/// `hil profile check` prints the resolved profile and the bus load; a
+/// bad profile is refused with the file and the field.
+#[test]
+fn profile_check_prints_the_profile_and_names_bad_fields() {
+    let example = repo().join("profiles/example-airframe/profile.toml");
+    let e = example.to_string_lossy().into_owned();
+    let (code, out, err) = run_out(&["profile", "check", &e]);
+    assert_eq!(code, Some(0), "{err}");
+    for want in [
+        "EXAMPLE",
+        "explicit",
+        "SAFETY_SWITCH.SAFETY_State",
+        "right_aileron",
+        "worst-case bus load at 1000000 bit/s",
+        "is valid",
+    ] {
+        assert!(out.contains(want), "`{want}` missing:\n{out}");
+    }
+    let dir = tmp("bad-profile");
+    let _ = std::fs::create_dir_all(&dir);
+    let text = std::fs::read_to_string(&example).unwrap_or_default();
+    let abs = |f: &str| format!("{:?}", example.with_file_name(f).to_string_lossy());
+    let bad = text
+        .replace("\"airframe.dbc\"", &abs("airframe.dbc"))
+        .replace("\"busmap.toml\"", &abs("busmap.toml"))
+        .replace("\"mission.toml\"", &abs("mission.toml"))
+        .replace("max_rate_dps = 300.0", "max_rate_dps = -3.0");
+    let path = dir.join("bad.toml");
+    let _ = std::fs::write(&path, bad);
+    let p = path.to_string_lossy().into_owned();
+    let (code, _, err) = run_out(&["profile", "check", &p]);
+    no_panic(&err);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains(".max_rate_dps: must be within"),
+        "{err}"
+    );
+    let (code, _, err) = run_out(&[
+        "fly",
+        "--profile",
+        &p,
+        "--no-plots",
+        "--out",
+        &dir.join("o").to_string_lossy(),
+    ]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("max_rate_dps"), "fly refuses it too: {err}");
+}
+
+/// `hil mission show` prints every leg, local and geodetic, and draws
+/// the plan.
+#[test]
+fn mission_show_prints_the_legs_and_draws_the_plan() {
+    let dir = tmp("mission");
+    let _ = std::fs::create_dir_all(&dir);
+    let png = dir.join("plan.png");
+    let m = repo().join("profiles/example-airframe/mission.toml");
+    let (code, out, err) = run_out(&[
+        "mission",
+        "show",
+        &m.to_string_lossy(),
+        "--png",
+        &png.to_string_lossy(),
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        out.contains("home 48.1000000°, 11.2000000°, 560.0 m AMSL"),
+        "{out}"
+    );
+    for leg in [
+        "leg 0: takeoff",
+        "leg 1: waypoint",
+        "leg 2: loiter",
+        "leg 3: land",
+    ] {
+        assert!(out.contains(leg), "`{leg}` missing:\n{out}");
+    }
+    // the take-off point written as lat/lon lands 250 m north of home
+    assert!(out.contains("N   250.0 m E     0.0 m"), "{out}");
+    let bytes = std::fs::read(&png).unwrap_or_default();
+    assert!(
+        bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+        "{} bytes",
+        bytes.len()
+    );
+    let bad = dir.join("bad.toml");
+    let _ = std::fs::write(
+        &bad,
+        "cruise_airspeed = 22.0\nhome = { lat = 95.0, lon = 0.0 }\nlegs = []\n",
+    );
+    let (code, _, err) = run_out(&["mission", "show", &bad.to_string_lossy()]);
+    no_panic(&err);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("bad.toml: home:"), "{err}");
+}
+
+/// The example airframe (its own DBC, calibration with a reversed servo,
+/// explicit arming, a geodetic mission) flies a whole mission in lockstep:
+/// the runner arms it once every servo answers.
+#[test]
+fn the_example_airframe_flies_its_mission_in_lockstep() {
+    let out = tmp("example-fly");
+    let p = repo().join("profiles/example-airframe/profile.toml");
+    let (code, stdout, err) = run_out(&[
+        "fly",
+        "--profile",
+        &p.to_string_lossy(),
+        "--no-plots",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    assert_eq!(code, Some(0), "{stdout}{err}");
+    let m: serde_json::Value = std::fs::read_to_string(out.join("metrics.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    assert_eq!(m["completed"], true, "{m}");
+    assert!(m["J_traj"].as_f64().unwrap_or(99.0) < 3.0, "{m}");
+    assert!(
+        m["output_saturation"]["cycles"].as_u64().unwrap_or(0) > 10_000,
+        "{m}"
+    );
+}

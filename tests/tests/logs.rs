@@ -90,3 +90,74 @@ fn candump_log_round_trips_and_replays_to_the_flight_metrics() {
         "the 50 Hz setpoints cover the loiter"
     );
 }
+
+/// A log of the bench DBC 1.0 (GNSS position in metres from the field,
+/// `GNSS_POS` 0x140) still replays. The flight's geodetic frames are
+/// rewritten into the 1.0 layout (north/east about home, encoded with the
+/// embedded 1.0 DBC, E2E counters in sequence) and both logs replay to
+/// the same metrics within the two layouts' quantisation.
+#[test]
+fn a_log_of_the_1_0_layout_replays_like_the_2_0_log() {
+    let r = flight();
+    let profile = gateway::profile::Profile::bench().expect("bench profile");
+    let db = &profile.db;
+    let v1 = dbc::Database::from_str_named(dbc::BENCH_DBC_V1, "hil-v1.dbc").expect("1.0 DBC");
+    let (lat_m, lon_m) = (
+        db.by_name("GNSS_LAT").expect("GNSS_LAT"),
+        db.by_name("GNSS_LON").expect("GNSS_LON"),
+    );
+    let pos_m = v1.by_name("GNSS_POS").expect("GNSS_POS");
+    let proj = controller::MapProjection::new(profile.home.lat, profile.home.lon);
+    let mut lat = f64::NAN;
+    let mut counter = 0u8;
+    let mut old = Vec::with_capacity(r.frames.len());
+    for f in &r.frames {
+        let id = f.frame.id;
+        if id == lat_m.id {
+            let mut v = vec![0.0; lat_m.signals.len()];
+            lat_m.decode(f.frame.payload(), &mut v).expect("lat");
+            lat = v[lat_m.signal_index("GLA_Lat").expect("GLA_Lat")];
+        } else if id == lon_m.id {
+            let mut v = vec![0.0; lon_m.signals.len()];
+            lon_m.decode(f.frame.payload(), &mut v).expect("lon");
+            let lon = v[lon_m.signal_index("GLO_Lon").expect("GLO_Lon")];
+            let alt = v[lon_m.signal_index("GLO_AltAmsl").expect("alt")];
+            let ne = proj.project(lat, lon);
+            let mut w = vec![0.0; pos_m.signals.len()];
+            w[pos_m.signal_index("GPS_North").expect("n")] = ne.n;
+            w[pos_m.signal_index("GPS_East").expect("e")] = ne.e;
+            w[pos_m.signal_index("GPS_Down").expect("d")] = profile.home.alt_amsl - alt;
+            let (frame, _) = pos_m
+                .encode(&w, counter, dbc::Crc8Variant::SaeJ1850)
+                .expect("encode 1.0");
+            counter = (counter + 1) % 15;
+            old.push(gateway::bus::port::RxFrame {
+                frame,
+                time: f.time,
+            });
+        } else {
+            old.push(*f);
+        }
+    }
+    assert!(
+        old.iter().any(|f| f.frame.id == 0x140),
+        "1.0 frames written"
+    );
+    assert!(!old.iter().any(|f| f.frame.id == lat_m.id));
+    let new = gateway::sim::replay::replay(&profile, &r.frames).expect("2.0 log");
+    let was = gateway::sim::replay::replay(&profile, &old).expect("1.0 log");
+    assert_eq!(was.unknown, 0, "every 1.0 frame is known");
+    assert_eq!(was.e2e_rejected, 0);
+    assert!(was.landed && new.landed);
+    assert_eq!(was.window_samples, new.window_samples);
+    assert!(
+        (was.j_phi - new.j_phi).abs() < 1e-9,
+        "attitude frames are the same"
+    );
+    assert!(
+        (was.j_traj / new.j_traj - 1.0).abs() < 0.02,
+        "J_traj 1.0 {} vs 2.0 {}",
+        was.j_traj,
+        new.j_traj
+    );
+}

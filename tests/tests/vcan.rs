@@ -313,7 +313,8 @@ fn vcan_frames_on_the_wire_decode_with_the_dbc() {
     for name in [
         "ATTITUDE",
         "AIR_DATA",
-        "GNSS_POS",
+        "GNSS_LAT",
+        "GNSS_LON",
         "SERVO_FB_LA",
         "PLANT_STATUS",
     ] {
@@ -323,6 +324,18 @@ fn vcan_frames_on_the_wire_decode_with_the_dbc() {
             "no {name} on the wire"
         );
     }
+    // Geodetic GNSS (bench DBC 2.0): the aircraft waits on its catapult at
+    // home, PX4's SITL field of missions/paper.toml.
+    let lat = db.by_name("GNSS_LAT").expect("GNSS_LAT");
+    let f = frames
+        .iter()
+        .find(|(_, f)| f.id == lat.id)
+        .map(|(_, f)| f)
+        .expect("a GNSS_LAT frame");
+    let mut v = vec![0.0; lat.signals.len()];
+    lat.decode(f.payload(), &mut v).expect("decode");
+    let deg = v[lat.signal_index("GLA_Lat").expect("GLA_Lat")];
+    assert!((deg - 47.397742).abs() < 1e-4, "latitude {deg}");
 }
 
 #[test]
@@ -599,4 +612,285 @@ fn vcan_mission_completes_under_a_flood_of_five_times_the_bus_limit() {
     let (sent, p99) = flood_mission("flood40k", 40_000.0);
     assert!(sent > 200_000, "flood sent only {sent} frames");
     assert!(p99 < flood_p99_bound(), "compute p99 {p99} µs");
+}
+
+/// The repository (profiles, missions, DBC files): `HIL_REPO` in the
+/// guest, the source tree otherwise.
+fn repo() -> PathBuf {
+    std::env::var("HIL_REPO").map_or_else(
+        |_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".."),
+        PathBuf::from,
+    )
+}
+
+fn example_profile() -> PathBuf {
+    repo().join("profiles/example-airframe/profile.toml")
+}
+
+impl Proc {
+    /// Waits until a line containing `needle` has been printed.
+    fn wait_for_line(&mut self, needle: &str, limit: Duration) -> bool {
+        let t0 = Instant::now();
+        while t0.elapsed() < limit {
+            if self.output().contains(needle) {
+                return true;
+            }
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return self.output().contains(needle);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+}
+
+/// The command frames of `profile` (servos and ESC) in a capture.
+fn command_frames(profile: &gateway::profile::Profile, frames: &[(Instant, Frame)]) -> usize {
+    let ids: Vec<u32> = profile
+        .map
+        .routes()
+        .filter(|(c, _)| gateway::bus::codec::is_command(*c))
+        .map(|(_, r)| profile.db.messages[r.message].id)
+        .collect();
+    frames.iter().filter(|(_, f)| ids.contains(&f.id)).count()
+}
+
+/// Issue H: the example airframe (its own DBC: other IDs, big-endian
+/// servo signals, a reversed servo, geodetic mission) flies a whole
+/// mission over vcan, `hil plant` emulating the same airframe. Nothing is
+/// commanded until every servo answers and `arm` is typed; at the end the
+/// gateway disarms (surfaces to trim, ESC to zero and disarmed). An
+/// actuator test while it flies is refused (the ESC is armed).
+#[test]
+fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
+    let out = out_dir("example");
+    let profile_path = example_profile();
+    let profile = gateway::profile::Profile::load(&profile_path).expect("example profile");
+    let prof = profile_path.to_str().unwrap_or_default().to_string();
+    let mut p = plant(&["--profile", &prof], false);
+    let i = iface();
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut g = Proc::spawn(
+        &[
+            "gateway",
+            "--can",
+            &i,
+            "--out",
+            &o,
+            "--profile",
+            &prof,
+            "--loiter-seconds",
+            "5",
+            "--max-time",
+            "240",
+        ],
+        true,
+    );
+    assert!(
+        g.wait_for_line("ready to arm", Duration::from_secs(20)),
+        "never ready to arm:\n{}\nplant:\n{}",
+        g.output(),
+        p.output()
+    );
+    // Ready but not armed: no servo or ESC command on the bus.
+    let quiet = capture(Duration::from_millis(600));
+    assert!(quiet.len() > 100, "the plant's frames are on the bus");
+    assert_eq!(
+        command_frames(&profile, &quiet),
+        0,
+        "commands before arming:\n{}",
+        g.output()
+    );
+    g.send_line("arm");
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(5)),
+        "{}",
+        g.output()
+    );
+    let flying = capture(Duration::from_millis(300));
+    assert!(
+        command_frames(&profile, &flying) > 100,
+        "commands once armed"
+    );
+    // An actuator test now is refused: the ESC reports armed.
+    let mut t = Proc::spawn(&["actuator-test", "--can", &i, "--profile", &prof], false);
+    let code = t.wait(Duration::from_secs(20));
+    assert!(matches!(code, Some(c) if c != 0), "{}", t.output());
+    assert!(t.output().contains("ESC reports armed"), "{}", t.output());
+    let code = g.wait(Duration::from_secs(260));
+    p.terminate();
+    assert_eq!(
+        code,
+        Some(0),
+        "gateway:\n{}\nplant:\n{}",
+        g.output(),
+        p.output()
+    );
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true, "{m}");
+    let guest = std::env::var("VCAN_GUEST").is_ok();
+    let traj_max = if guest { 30.0 } else { 6.0 };
+    let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "example airframe over vcan: J_traj {j:.2} m, J_phi {:.4} rad, output saturation {}",
+        m["J_phi"], m["output_saturation"]
+    );
+    assert!(j < traj_max, "J_traj {j} m\n{}", g.output());
+    let gw = json(&out.join("gateway.json"));
+    let disarm = gw["disarm"].as_str().unwrap_or_default();
+    assert!(disarm.starts_with("disarmed"), "{gw}");
+    // The last commands in the flight log: surfaces at trim, ESC off.
+    let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
+    let frames = gateway::bus::candump::parse(&text, "flight.candump").expect("candump");
+    let last = |c: dbc::Channel| {
+        let r = profile.map.route(c).expect("routed");
+        let m = &profile.db.messages[r.message];
+        let f = frames
+            .iter()
+            .rev()
+            .find(|f| f.frame.id == m.id)
+            .unwrap_or_else(|| panic!("no {} in the log", m.name));
+        let mut vals = vec![0.0; m.signals.len()];
+        m.decode(f.frame.payload(), &mut vals).expect("decode");
+        r.to_si(vals[r.signal])
+    };
+    assert_eq!(last(dbc::Channel::CmdEscArm), 0.0);
+    assert_eq!(last(dbc::Channel::CmdThrottle), 0.0);
+    for s in dbc::Surface::ALL {
+        let trim = profile.calibration[s.index()].to_servo(0.0);
+        let v = last(s.command());
+        assert!(
+            (v - trim).abs() < 0.1f64.to_radians(),
+            "{s}: {v} vs trim {trim}"
+        );
+    }
+}
+
+/// Issue H: `hil actuator-test` against `hil plant` emulating an airframe
+/// whose elevator servo is reversed (its feedback not): the elevator is
+/// reported reversed, the aileron as following, each with live feedback
+/// and a lag; the exit status says the check failed.
+#[test]
+fn vcan_actuator_test_reports_a_reversed_servo() {
+    let out = out_dir("actuator-test");
+    let example = example_profile();
+    let dir = example
+        .parent()
+        .map(std::path::Path::to_path_buf)
+        .unwrap_or_default();
+    let text = std::fs::read_to_string(&example).expect("example profile");
+    let abs = |f: &str| dir.join(f).to_string_lossy().into_owned();
+    let reversed = text
+        .replace("\"airframe.dbc\"", &format!("{:?}", abs("airframe.dbc")))
+        .replace("\"busmap.toml\"", &format!("{:?}", abs("busmap.toml")))
+        .replace("\"mission.toml\"", &format!("{:?}", abs("mission.toml")))
+        .replace(
+            "[surfaces.elevator]\ndirection = 1\n",
+            "[surfaces.elevator]\ndirection = -1\nfeedback_direction = 1\n",
+        );
+    assert!(reversed.contains("feedback_direction = 1"));
+    let plant_profile = out.join("plant-reversed-elevator.toml");
+    std::fs::write(&plant_profile, reversed).expect("write profile");
+    let pp = plant_profile.to_str().unwrap_or_default().to_string();
+    let mut p = plant(&["--profile", &pp], false);
+    let i = iface();
+    let report = out.join("actuator-test.json");
+    let r = report.to_str().unwrap_or_default().to_string();
+    let ex = example.to_str().unwrap_or_default().to_string();
+    let mut t = Proc::spawn(
+        &[
+            "actuator-test",
+            "--can",
+            &i,
+            "--profile",
+            &ex,
+            "--surface",
+            "left_aileron",
+            "--surface",
+            "elevator",
+            "--json",
+            &r,
+        ],
+        false,
+    );
+    let code = t.wait(Duration::from_secs(60));
+    p.terminate();
+    println!("actuator test:\n{}", t.output());
+    assert_eq!(code, Some(1), "{}\nplant:\n{}", t.output(), p.output());
+    assert!(t.output().contains("check elevator"), "{}", t.output());
+    let j = json(&report);
+    let surfaces = j["surfaces"].as_array().cloned().unwrap_or_default();
+    assert_eq!(surfaces.len(), 2, "{j}");
+    for (s, want) in surfaces.iter().zip(["follows", "reversed"]) {
+        assert_eq!(s["direction"], want, "{s}");
+        assert!(s["feedback_live"].as_f64().unwrap_or(0.0) > 0.9, "{s}");
+        let lag = s["lag_ms"].as_f64().unwrap_or(-1.0);
+        assert!((0.0..300.0).contains(&lag), "lag {lag} ms: {s}");
+        // 80 % of ±25° reached, within a degree
+        let reached = s["reached_deg"].as_array().cloned().unwrap_or_default();
+        let hi = reached
+            .get(1)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0);
+        let lo = reached
+            .first()
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0);
+        let span = if want == "reversed" { -lo } else { hi };
+        assert!((span - 20.0).abs() < 1.5, "range {lo}..{hi}: {s}");
+    }
+}
+
+/// Issue H: SIGTERM disarms: the gateway's last commands put the surfaces
+/// at trim and the ESC at zero and disarmed, and the exit says so.
+#[test]
+fn vcan_sigterm_disarms_before_the_gateway_stops() {
+    let out = out_dir("disarm");
+    let mut p = plant(&[], false);
+    let mut g = gateway(&out, &[]);
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(20)),
+        "{}",
+        g.output()
+    );
+    // fly a little: the catapult and the climb-out command real deflections
+    let t0 = Instant::now();
+    let flown = |out: &str| {
+        out.lines().any(|l| {
+            l.strip_prefix("t=")
+                .and_then(|r| r.split('s').next())
+                .and_then(|t| t.trim().parse::<f64>().ok())
+                .is_some_and(|t| t >= 3.0)
+        })
+    };
+    while !flown(&g.output()) && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(flown(&g.output()), "{}", g.output());
+    let code = g.terminate();
+    p.terminate();
+    assert_eq!(code, Some(143), "{}", g.output());
+    assert!(
+        g.output().contains("disarmed: surfaces to trim"),
+        "{}",
+        g.output()
+    );
+    let profile = gateway::profile::Profile::bench().expect("bench");
+    let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
+    let frames = gateway::bus::candump::parse(&text, "flight.candump").expect("candump");
+    let esc = profile.db.by_name("ESC_CMD").expect("ESC_CMD");
+    let last = frames
+        .iter()
+        .rev()
+        .find(|f| f.frame.id == esc.id)
+        .expect("an ESC command");
+    let mut vals = vec![0.0; esc.signals.len()];
+    esc.decode(last.frame.payload(), &mut vals).expect("decode");
+    let arm = esc.signal_index("ESC_Arm").expect("ESC_Arm");
+    let thr = esc.signal_index("ESC_ThrottleCmd").expect("throttle");
+    assert_eq!(
+        (vals[arm], vals[thr]),
+        (0.0, 0.0),
+        "last ESC command {vals:?}"
+    );
 }

@@ -136,8 +136,8 @@ impl PlantNode {
         self.require_arm = on;
     }
 
-    /// Whether the gateway has armed the plant (the catapult fired).
-    pub fn armed(&self) -> bool {
+    /// Whether the gateway has armed the plant once (the catapult fired).
+    pub fn launched(&self) -> bool {
         self.launched
     }
 

@@ -162,148 +162,177 @@ impl MissionFile {
     /// Resolves the legs about `home` (the file's own home unless a
     /// profile overrides it).
     pub fn resolve(&self, file: &str, home: GeoPoint) -> Result<ResolvedMission, ProfileError> {
-        let err = |field: String, m: String| ProfileError::new(file, &field, m);
         if !home.is_valid() {
-            return Err(err(
-                "home".into(),
+            return Err(ProfileError::new(
+                file,
+                "home",
                 format!(
                     "lat {} / lon {} / alt_amsl {} is not a position (lat within ±90°, lon within ±180°)",
                     home.lat, home.lon, home.alt_amsl
                 ),
             ));
         }
-        let proj = MapProjection::new(home.lat, home.lon);
-        let point = |i: usize, name: &str, p: PointSpec| -> Result<Ne, ProfileError> {
-            let field = if name.is_empty() {
-                format!("legs[{i}]")
-            } else {
-                format!("legs[{i}].{name}")
-            };
-            match (p.north, p.east, p.lat, p.lon) {
-                (Some(n), Some(e), None, None) if n.is_finite() && e.is_finite() => {
-                    Ok(Ne::new(n, e))
-                }
-                (None, None, Some(lat), Some(lon)) => {
-                    let g = GeoPoint {
-                        lat,
-                        lon,
-                        alt_amsl: 0.0,
-                    };
-                    if !g.is_valid() {
-                        return Err(err(field, format!("lat {lat} / lon {lon} is not a position")));
-                    }
-                    Ok(proj.project(lat, lon))
-                }
-                _ => Err(err(
-                    field,
-                    "give the point as `north` and `east` (m from home) or as `lat` and `lon` (deg), not both and not one of a pair".into(),
-                )),
-            }
+        let r = Resolver {
+            file,
+            home,
+            proj: MapProjection::new(home.lat, home.lon),
+            cruise: self.cruise_airspeed,
         };
-        let altitude = |i: usize, alt: Option<f64>, amsl: Option<f64>| match (alt, amsl) {
+        let legs = self
+            .legs
+            .iter()
+            .enumerate()
+            .map(|(i, l)| r.leg(i, l))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mission = Mission::new(Ne::new(0.0, 0.0), self.cruise_airspeed, &legs)
+            .map_err(|e| ProfileError::new(file, "legs", e.to_string()))?;
+        Ok(ResolvedMission { mission, home })
+    }
+}
+
+/// Turns the legs of a file into the autopilot's, about home.
+struct Resolver<'a> {
+    file: &'a str,
+    home: GeoPoint,
+    proj: MapProjection,
+    cruise: f64,
+}
+
+impl Resolver<'_> {
+    fn err(&self, field: String, m: String) -> ProfileError {
+        ProfileError::new(self.file, &field, m)
+    }
+
+    /// A point of leg `i` (`name`: the field, empty for the leg's own).
+    fn point(&self, i: usize, name: &str, p: PointSpec) -> Result<Ne, ProfileError> {
+        let field = if name.is_empty() {
+            format!("legs[{i}]")
+        } else {
+            format!("legs[{i}].{name}")
+        };
+        match (p.north, p.east, p.lat, p.lon) {
+            (Some(n), Some(e), None, None) if n.is_finite() && e.is_finite() => Ok(Ne::new(n, e)),
+            (None, None, Some(lat), Some(lon)) => {
+                let g = GeoPoint {
+                    lat,
+                    lon,
+                    alt_amsl: 0.0,
+                };
+                if !g.is_valid() {
+                    return Err(self.err(field, format!("lat {lat} / lon {lon} is not a position")));
+                }
+                Ok(self.proj.project(lat, lon))
+            }
+            _ => Err(self.err(
+                field,
+                "give the point as `north` and `east` (m from home) or as `lat` and `lon` (deg), not both and not one of a pair".into(),
+            )),
+        }
+    }
+
+    /// The altitude above home of leg `i`.
+    fn altitude(&self, i: usize, alt: Option<f64>, amsl: Option<f64>) -> Result<f64, ProfileError> {
+        match (alt, amsl) {
             (Some(a), None) => Ok(a),
-            (None, Some(a)) => Ok(a - home.alt_amsl),
-            _ => Err(err(
+            (None, Some(a)) => Ok(a - self.home.alt_amsl),
+            _ => Err(self.err(
                 format!("legs[{i}]"),
                 "give the altitude as `alt` (m above home) or `alt_amsl`, one of them".into(),
             )),
-        };
-        let mut legs = Vec::with_capacity(self.legs.len());
-        for (i, l) in self.legs.iter().enumerate() {
-            let leg = match *l {
-                LegSpec::Takeoff {
-                    north,
-                    east,
-                    lat,
-                    lon,
-                    alt,
-                    alt_amsl,
-                }
-                | LegSpec::Waypoint {
-                    north,
-                    east,
-                    lat,
-                    lon,
-                    alt,
-                    alt_amsl,
-                } => {
-                    let target = point(
-                        i,
-                        "",
-                        PointSpec {
-                            north,
-                            east,
-                            lat,
-                            lon,
-                        },
-                    )?;
-                    let altitude = altitude(i, alt, alt_amsl)?;
-                    if matches!(l, LegSpec::Takeoff { .. }) {
-                        Leg::Takeoff { target, altitude }
-                    } else {
-                        Leg::Waypoint { target, altitude }
-                    }
-                }
-                LegSpec::Loiter {
-                    north,
-                    east,
-                    lat,
-                    lon,
-                    alt,
-                    alt_amsl,
-                    radius,
-                    direction,
-                    duration,
-                    turns,
-                } => {
-                    let center = point(
-                        i,
-                        "",
-                        PointSpec {
-                            north,
-                            east,
-                            lat,
-                            lon,
-                        },
-                    )?;
-                    let altitude = altitude(i, alt, alt_amsl)?;
-                    let duration = match (duration, turns) {
-                        (Some(d), None) => d,
-                        (None, Some(t)) if t.is_finite() && t >= 0.0 => {
-                            t * std::f64::consts::TAU * radius / self.cruise_airspeed
-                        }
-                        _ => {
-                            return Err(err(
-                                format!("legs[{i}]"),
-                                "a loiter needs `duration` (s) or `turns` (≥ 0), one of them"
-                                    .into(),
-                            ));
-                        }
-                    };
-                    Leg::Loiter {
-                        center,
-                        radius,
-                        direction: match direction {
-                            Direction::Clockwise => 1.0,
-                            Direction::CounterClockwise => -1.0,
-                        },
-                        duration,
-                        altitude,
-                    }
-                }
-                LegSpec::Land {
-                    approach,
-                    touchdown,
-                } => Leg::Land {
-                    approach: point(i, "approach", approach)?,
-                    touchdown: point(i, "touchdown", touchdown)?,
-                },
-            };
-            legs.push(leg);
         }
-        let mission = Mission::new(Ne::new(0.0, 0.0), self.cruise_airspeed, &legs)
-            .map_err(|e| err("legs".into(), e.to_string()))?;
-        Ok(ResolvedMission { mission, home })
+    }
+
+    fn leg(&self, i: usize, l: &LegSpec) -> Result<Leg, ProfileError> {
+        Ok(match *l {
+            LegSpec::Takeoff {
+                north,
+                east,
+                lat,
+                lon,
+                alt,
+                alt_amsl,
+            } => Leg::Takeoff {
+                target: self.point(
+                    i,
+                    "",
+                    PointSpec {
+                        north,
+                        east,
+                        lat,
+                        lon,
+                    },
+                )?,
+                altitude: self.altitude(i, alt, alt_amsl)?,
+            },
+            LegSpec::Waypoint {
+                north,
+                east,
+                lat,
+                lon,
+                alt,
+                alt_amsl,
+            } => Leg::Waypoint {
+                target: self.point(
+                    i,
+                    "",
+                    PointSpec {
+                        north,
+                        east,
+                        lat,
+                        lon,
+                    },
+                )?,
+                altitude: self.altitude(i, alt, alt_amsl)?,
+            },
+            LegSpec::Loiter {
+                north,
+                east,
+                lat,
+                lon,
+                alt,
+                alt_amsl,
+                radius,
+                direction,
+                duration,
+                turns,
+            } => Leg::Loiter {
+                center: self.point(
+                    i,
+                    "",
+                    PointSpec {
+                        north,
+                        east,
+                        lat,
+                        lon,
+                    },
+                )?,
+                radius,
+                direction: match direction {
+                    Direction::Clockwise => 1.0,
+                    Direction::CounterClockwise => -1.0,
+                },
+                duration: match (duration, turns) {
+                    (Some(d), None) => d,
+                    (None, Some(t)) if t.is_finite() && t >= 0.0 => {
+                        t * std::f64::consts::TAU * radius / self.cruise
+                    }
+                    _ => {
+                        return Err(self.err(
+                            format!("legs[{i}]"),
+                            "a loiter needs `duration` (s) or `turns` (≥ 0), one of them".into(),
+                        ));
+                    }
+                },
+                altitude: self.altitude(i, alt, alt_amsl)?,
+            },
+            LegSpec::Land {
+                approach,
+                touchdown,
+            } => Leg::Land {
+                approach: self.point(i, "approach", approach)?,
+                touchdown: self.point(i, "touchdown", touchdown)?,
+            },
+        })
     }
 }
 

@@ -393,7 +393,11 @@ impl Profile {
         if !s.description.is_empty() {
             let _ = writeln!(o, "          {}", s.description);
         }
-        let _ = writeln!(o, "protocol  {:?}", s.protocol);
+        let _ = writeln!(
+            o,
+            "protocol  {}",
+            format!("{:?}", s.protocol).to_lowercase()
+        );
         let _ = writeln!(
             o,
             "dbc       {} ({} messages, version {:?})",
@@ -404,8 +408,8 @@ impl Profile {
         let _ = writeln!(o, "bus map   {}", self.busmap_file);
         let _ = writeln!(
             o,
-            "arming    {:?}{}",
-            s.arming.policy,
+            "arming    {}{}",
+            format!("{:?}", s.arming.policy).to_lowercase(),
             match &s.arming.safety_switch {
                 Some(sw) => format!(
                     ", safety switch {}.{} = {}",

@@ -358,7 +358,7 @@ impl<'a> Lockstep<'a> {
                 "time limit: {max_time:.0} s of flight without completing the mission"
             ))
         } else if self.opts.exchange == Exchange::Frames
-            && !self.node.armed()
+            && !self.node.launched()
             && controller_time >= ARM_TIMEOUT
         {
             Some(crate::node::supervisor::not_armed_reason(

@@ -47,15 +47,29 @@ static A: Counting = Counting;
 
 #[test]
 fn control_path_cycles_allocate_nothing() {
-    let profile = Profile::bench().expect("bench profile");
+    cycles_allocate_nothing(&Profile::bench().expect("bench profile"), false);
+}
+
+/// The example airframe: geodetic GNSS, calibration with reversed servos,
+/// explicit arming by its safety switch.
+#[test]
+fn control_path_cycles_of_the_example_airframe_allocate_nothing() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../profiles/example-airframe/profile.toml");
+    cycles_allocate_nothing(&Profile::load(&path).expect("example profile"), true);
+}
+
+#[allow(clippy::expect_used)] // a test helper: a failed set-up fails the test
+fn cycles_allocate_nothing(profile: &Profile, switch: bool) {
     let mut params = AutopilotParams::default();
     params.adaptive.enabled = true;
     let ap = Autopilot::new(params, profile.mission).expect("autopilot");
-    let mut ctl = ControlPath::new(ap, &profile).expect("control path");
+    let mut ctl = ControlPath::new(ap, profile).expect("control path");
     let mut node = PlantNode::new(
         Plant::new(PlantConfig::aerosonde(3)).expect("plant"),
-        &profile,
+        profile,
     );
+    node.set_safety_switch(switch);
     let mut bus = MemBus::new(256);
     let cycle = |ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus, count: bool| {
         let now = node.plant().time();

@@ -56,6 +56,9 @@ pub struct ControlPath {
     dt: f64,
     /// The deflections commanded last cycle (surface frame, after limits).
     commanded: [f64; 4],
+    /// The latest geodetic fix projected about home, and the arrival
+    /// times of its latitude, longitude and altitude.
+    gnss_local: ([f64; 3], [f64; 3]),
 }
 
 impl ControlPath {
@@ -118,6 +121,7 @@ impl ControlPath {
             disarmed: false,
             dt: 0.004,
             commanded: [0.0; 4],
+            gnss_local: ([f64::NEG_INFINITY; 3], [0.0; 3]),
         })
     }
 
@@ -144,11 +148,23 @@ impl ControlPath {
         use Channel::*;
         let v = &self.rx;
         match self.gnss {
-            GnssFrame::Geodetic { proj, home_alt } => {
-                let p = proj.project(v.get(GnssLat).to_degrees(), v.get(GnssLon).to_degrees());
-                [p.n, p.e, home_alt - v.get(GnssAltAmsl)]
-            }
+            GnssFrame::Geodetic { .. } => self.gnss_local.1,
             GnssFrame::Local => [v.get(GnssNorth), v.get(GnssEast), v.get(GnssDown)],
+        }
+    }
+
+    /// Projects a new geodetic fix about home (once per fix, not per
+    /// cycle: the fixes come at 10 Hz).
+    fn project_gnss(&mut self) {
+        use Channel::*;
+        let GnssFrame::Geodetic { proj, home_alt } = self.gnss else {
+            return;
+        };
+        let v = &self.rx;
+        let key = [v.time(GnssLat), v.time(GnssLon), v.time(GnssAltAmsl)];
+        if key != self.gnss_local.0 {
+            let p = proj.project(v.get(GnssLat).to_degrees(), v.get(GnssLon).to_degrees());
+            self.gnss_local = (key, [p.n, p.e, home_alt - v.get(GnssAltAmsl)]);
         }
     }
 
@@ -324,6 +340,7 @@ impl ControlPath {
         }
         self.cycles += 1;
         self.dt = dt;
+        self.project_gnss();
         let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
         let view = SurfaceView {
             commanded: self.commanded,

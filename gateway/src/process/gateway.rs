@@ -313,7 +313,20 @@ fn end_of_run(ctl: &ControlPath, elapsed: f64, o: &GatewayOptions) -> ControlFlo
     } else if ctl.plant_status().crashed {
         ControlFlow::Break((false, "the plant reports a crash".into()))
     } else if !sup.armed && elapsed > o.arm_timeout {
-        ControlFlow::Break((false, not_armed_reason(sup.missing_feedback, o.arm_timeout)))
+        let why = if sup.ready_to_arm {
+            format!(
+                "not armed after {:.0} s: every servo answered, but arming was never requested (type `arm`{})",
+                o.arm_timeout,
+                if o.profile.safety_switch.is_some() {
+                    " or press the safety switch"
+                } else {
+                    ""
+                }
+            )
+        } else {
+            not_armed_reason(sup.missing_feedback, o.arm_timeout)
+        };
+        ControlFlow::Break((false, why))
     } else if elapsed > o.max_time {
         ControlFlow::Break((false, format!("gave up after {:.0} s", o.max_time)))
     } else {

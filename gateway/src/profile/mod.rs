@@ -435,8 +435,8 @@ impl Profile {
         }
         let _ = writeln!(
             o,
-            "surfaces  {:<14} {:>4} {:>4} {:>6} {:>7} {:>7} {:>8}  servo command (DBC range)",
-            "", "dir", "fb", "ratio", "trim°", "min°", "max° °/s"
+            "surfaces  {:<14} {:>4} {:>4} {:>6} {:>7} {:>7} {:>6} {:>5}  servo command (DBC range)",
+            "", "dir", "fb", "ratio", "trim°", "min°", "max°", "°/s"
         );
         for surface in Surface::ALL {
             let c = &self.calibration[surface.index()];
@@ -446,7 +446,7 @@ impl Profile {
                 .unwrap_or_default();
             let _ = writeln!(
                 o,
-                "          {:<14} {:>4} {:>4} {:>6.2} {:>7.2} {:>7.1} {:>4.1} {:>4.0}  {:.2}..{:.2}° ({range})",
+                "          {:<14} {:>4} {:>4} {:>6.2} {:>7.2} {:>7.1} {:>6.1} {:>5.0}  {:.2}..{:.2}° ({range})",
                 surface.name(),
                 c.direction,
                 c.feedback_direction,

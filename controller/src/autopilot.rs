@@ -115,6 +115,13 @@ impl Autopilot {
     /// Validates the parameters and builds the autopilot.
     pub fn new(params: AutopilotParams, mission: Mission) -> Result<Self, ControllerError> {
         params.validate()?;
+        let (lo, hi) = (params.rate.airspeed_min, params.rate.airspeed_max);
+        if !(lo..=hi).contains(&mission.cruise_airspeed) {
+            return Err(ControllerError::Mission(format!(
+                "cruise airspeed {} m/s is outside FW_AIRSPD_MIN..FW_AIRSPD_MAX ({lo}..{hi} m/s)",
+                mission.cruise_airspeed
+            )));
+        }
         let ad = &params.adaptive;
         let mk1 = |l: &AdaptiveLaw| {
             let mut r = Rcac::<1>::new(l.rcac);

@@ -23,7 +23,6 @@ pub struct GeoPoint {
     /// Longitude (deg, east positive), −180..180.
     pub lon: f64,
     /// Altitude above mean sea level (m).
-    #[serde(default)]
     pub alt_amsl: f64,
 }
 

@@ -55,6 +55,64 @@ pub enum Leg {
     },
 }
 
+impl Leg {
+    /// The kind of leg, as mission files name it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Leg::Takeoff { .. } => "takeoff",
+            Leg::Waypoint { .. } => "waypoint",
+            Leg::Loiter { .. } => "loiter",
+            Leg::Land { .. } => "land",
+        }
+    }
+}
+
+/// What is wrong with a leg's values, if anything.
+fn leg_problem(l: &Leg) -> Option<String> {
+    let alt = |a: f64| {
+        (!(a.is_finite() && a > 0.0)).then(|| format!("altitude {a} m must be above the field"))
+    };
+    let point = |p: Ne, what: &str| {
+        (!finite_ne(p)).then(|| format!("{what} ({}, {}) must be finite", p.n, p.e))
+    };
+    match *l {
+        Leg::Takeoff { target, altitude } | Leg::Waypoint { target, altitude } => {
+            point(target, "the target").or_else(|| alt(altitude))
+        }
+        Leg::Loiter {
+            center,
+            radius,
+            direction,
+            duration,
+            altitude,
+        } => point(center, "the centre")
+            .or_else(|| {
+                (!(radius.is_finite() && radius > 5.0))
+                    .then(|| format!("radius {radius} m must be more than 5 m"))
+            })
+            .or_else(|| {
+                (!(direction == 1.0 || direction == -1.0))
+                    .then(|| format!("direction {direction} must be 1 (clockwise) or -1"))
+            })
+            .or_else(|| {
+                (!(duration.is_finite() && duration >= 0.0))
+                    .then(|| format!("duration {duration} s must be ≥ 0"))
+            })
+            .or_else(|| alt(altitude)),
+        Leg::Land {
+            approach,
+            touchdown,
+        } => point(approach, "the approach point")
+            .or_else(|| point(touchdown, "the touch-down point"))
+            .or_else(|| {
+                let d = approach.sub(touchdown).norm();
+                (d <= 10.0).then(|| {
+                    format!("the approach starts {d:.1} m from the touch-down point: it needs more than 10 m")
+                })
+            }),
+    }
+}
+
 /// A mission: legs plus the cruise airspeed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Mission {
@@ -85,39 +143,8 @@ impl Mission {
         }
         let mut arr = [None; MAX_LEGS];
         for (i, l) in legs.iter().enumerate() {
-            let ok = match *l {
-                Leg::Takeoff { target, altitude } | Leg::Waypoint { target, altitude } => {
-                    finite_ne(target) && altitude.is_finite() && altitude > 0.0
-                }
-                Leg::Loiter {
-                    center,
-                    radius,
-                    direction,
-                    duration,
-                    altitude,
-                } => {
-                    finite_ne(center)
-                        && radius.is_finite()
-                        && radius > 5.0
-                        && (direction == 1.0 || direction == -1.0)
-                        && duration.is_finite()
-                        && duration >= 0.0
-                        && altitude.is_finite()
-                        && altitude > 0.0
-                }
-                Leg::Land {
-                    approach,
-                    touchdown,
-                } => {
-                    finite_ne(approach)
-                        && finite_ne(touchdown)
-                        && approach.sub(touchdown).norm() > 10.0
-                }
-            };
-            if !ok {
-                return err(format!(
-                    "leg {i} ({l:?}) has a non-finite or non-physical value"
-                ));
+            if let Some(why) = leg_problem(l) {
+                return err(format!("leg {i} ({}): {why}", l.kind()));
             }
             if i > 0 && matches!(l, Leg::Takeoff { .. }) {
                 return err(format!("leg {i}: only the first leg may be a take-off"));

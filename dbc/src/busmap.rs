@@ -39,6 +39,25 @@ pub enum Quantity {
     Time,
 }
 
+impl Quantity {
+    /// The quantity in words, e.g. "an angle".
+    pub fn describe(self) -> &'static str {
+        match self {
+            Quantity::Angle => "an angle (deg, rad)",
+            Quantity::AngularRate => "an angular rate (deg/s, rad/s)",
+            Quantity::Acceleration => "an acceleration (m/s2, g)",
+            Quantity::Speed => "a speed (m/s, km/h, kn)",
+            Quantity::Length => "a length (m, ft)",
+            Quantity::Fraction => "a fraction (%, 1)",
+            Quantity::Current => "a current (A, mA)",
+            Quantity::Temperature => "a temperature (degC, K)",
+            Quantity::Rotation => "a rotation speed (rpm)",
+            Quantity::Count => "a count (no unit)",
+            Quantity::Time => "a time (s, ms)",
+        }
+    }
+}
+
 /// A unit's quantity and conversion to the internal (SI) unit:
 /// `si = value · scale + offset`.
 pub fn unit_info(unit: &str) -> Option<(Quantity, f64, f64)> {
@@ -232,8 +251,10 @@ fn route_of(ch: Channel, r: &RouteSpec, db: &Database) -> Result<Route, String> 
         || (want == Quantity::Count && q == Quantity::Fraction);
     if !compatible {
         return Err(format!(
-            "channel {name}: unit `{}` is a {q:?}, the channel needs a {want:?}",
-            r.unit
+            "channel {name}: unit `{}` is {}, the channel needs {}",
+            r.unit,
+            q.describe(),
+            want.describe()
         ));
     }
     Ok(Route {
@@ -264,6 +285,19 @@ impl BusMap {
         for ch in Channel::ALL {
             if ch.required() && !routes.contains_key(ch) {
                 return Err(err(format!("missing channel `{}`", ch.name())));
+            }
+        }
+        let mut seen: BTreeMap<(usize, usize), Channel> = BTreeMap::new();
+        for (c, r) in &routes {
+            if let Some(first) = seen.insert((r.message, r.signal), *c) {
+                let m = &db.messages[r.message];
+                return Err(err(format!(
+                    "`{}` and `{}` are both routed to {}.{}: each channel needs a signal of its own",
+                    first.name(),
+                    c.name(),
+                    m.name,
+                    m.signals[r.signal].name
+                )));
             }
         }
         let map = Self { routes };

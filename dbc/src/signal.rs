@@ -212,6 +212,31 @@ impl Signal {
         (raw, clamped)
     }
 
+    /// The physical values the signal can carry: its bits' range, within
+    /// the declared `[min|max]` when the DBC declares one.
+    pub fn physical_range(&self) -> (f64, f64) {
+        let (r0, r1) = match self.kind {
+            ValueKind::Unsigned => (0.0, self.mask as f64),
+            ValueKind::Signed => {
+                let half = (1u64 << (self.size - 1).min(62)) as f64;
+                (-half, half - 1.0)
+            }
+            ValueKind::Float32 | ValueKind::Float64 => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        let (a, b) = (
+            r0 * self.factor + self.offset,
+            r1 * self.factor + self.offset,
+        );
+        let (mut lo, mut hi) = (a.min(b), a.max(b));
+        if let (Some(min), Some(max)) = (self.min, self.max)
+            && min < max
+        {
+            lo = lo.max(min);
+            hi = hi.min(max);
+        }
+        (lo, hi)
+    }
+
     /// The quantisation step (one raw count) in physical units.
     pub fn resolution(&self) -> f64 {
         self.factor.abs()

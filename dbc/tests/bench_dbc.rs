@@ -278,7 +278,7 @@ fn busmap_errors_name_the_problem() {
         .expect_err("quantity")
         .to_string();
     assert!(
-        e.contains("fb.elevator.position") && e.contains("needs a Angle"),
+        e.contains("fb.elevator.position") && e.contains("needs an angle"),
         "{e}"
     );
 }

@@ -110,7 +110,8 @@ fn out_of_range_options_are_refused() {
             vec!["gateway", "--zenoh-listen", ""],
             "not a zenoh endpoint",
         ),
-        (vec!["gateway", "--can", "nosuchcan0"], "vcan-setup.sh"),
+        (vec!["gateway", "--can", "vcan9"], "vcan-setup.sh"),
+        (vec!["gateway", "--can", "nosuchcan0"], "ip link set"),
     ] {
         let (code, err) = run(&args);
         no_panic(&err);
@@ -411,12 +412,25 @@ fn mission_show_prints_the_legs_and_draws_the_plan() {
     let bad = dir.join("bad.toml");
     let _ = std::fs::write(
         &bad,
-        "cruise_airspeed = 22.0\nhome = { lat = 95.0, lon = 0.0 }\nlegs = []\n",
+        "cruise_airspeed = 22.0\nhome = { lat = 95.0, lon = 0.0, alt_amsl = 0.0 }\nlegs = []\n",
     );
     let (code, _, err) = run_out(&["mission", "show", &bad.to_string_lossy()]);
     no_panic(&err);
     assert_eq!(code, Some(1));
     assert!(err.contains("bad.toml: home:"), "{err}");
+    // a home without its altitude is refused, not taken as sea level
+    let _ = std::fs::write(
+        &bad,
+        "cruise_airspeed = 22.0\nhome = { lat = 47.0, lon = 8.0 }\nlegs = []\n",
+    );
+    let (code, _, err) = run_out(&["mission", "show", &bad.to_string_lossy()]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("line 2") && err.contains("alt_amsl"), "{err}");
+    // the plan never overwrites the mission
+    let ms = m.to_string_lossy();
+    let (code, _, err) = run_out(&["mission", "show", &ms, "--png", &ms]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("PNG"), "{err}");
 }
 
 /// The example airframe (its own DBC, calibration with a reversed servo,

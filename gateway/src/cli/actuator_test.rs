@@ -72,6 +72,7 @@ pub fn run(a: ActuatorTestArgs) -> Result<()> {
         }
         (Some(_), _) => bail!("--deg needs exactly one --surface"),
     };
+    preflight(&a, &profile)?;
     if profile.spec.example {
         eprintln!(
             "note: {} is an EXAMPLE profile: its limits are not your airframe's",
@@ -92,24 +93,7 @@ pub fn run(a: ActuatorTestArgs) -> Result<()> {
         stop: super::signals::stop_flag(),
     };
     let r = run_actuator_test(&o).context("actuator test")?;
-    println!(
-        "{:<14} {:>9} {:>11} {:>17} {:>17} {:>7} {:>9}",
-        "surface", "feedback", "direction", "commanded °", "reached °", "lag ms", "rms err °"
-    );
-    for s in &r.surfaces {
-        println!(
-            "{:<14} {:>8.0}% {:>11} {:>8.1}..{:<8.1} {:>8.1}..{:<8.1} {:>7} {:>9}",
-            s.surface,
-            s.feedback_live * 100.0,
-            format!("{:?}", s.direction).to_lowercase(),
-            s.commanded_deg[0],
-            s.commanded_deg[1],
-            s.reached_deg[0],
-            s.reached_deg[1],
-            s.lag_ms.map_or("—".into(), |l| format!("{l:.0}")),
-            s.rms_error_deg.map_or("—".into(), |e| format!("{e:.2}")),
-        );
-    }
+    print_report(&r);
     if let Some(path) = &a.json {
         gateway::out::report::write_json(path, &r)?;
     }
@@ -129,5 +113,49 @@ pub fn run(a: ActuatorTestArgs) -> Result<()> {
         );
     }
     println!("every surface tested follows its command");
+    Ok(())
+}
+
+/// The per-surface table.
+fn print_report(r: &gateway::process::actuator_test::ActuatorTestReport) {
+    println!(
+        "{:<14} {:>9} {:>11} {:>17} {:>17} {:>7} {:>9}",
+        "surface", "feedback", "direction", "commanded °", "reached °", "lag ms", "rms err °"
+    );
+    for s in &r.surfaces {
+        println!(
+            "{:<14} {:>8.0}% {:>11} {:>8.1}..{:<8.1} {:>8.1}..{:<8.1} {:>7} {:>9}",
+            s.surface,
+            s.feedback_live * 100.0,
+            format!("{:?}", s.direction).to_lowercase(),
+            s.commanded_deg[0],
+            s.commanded_deg[1],
+            s.reached_deg[0],
+            s.reached_deg[1],
+            s.lag_ms.map_or("—".into(), |l| format!("{l:.0}")),
+            s.rms_error_deg.map_or("—".into(), |e| format!("{e:.2}")),
+        );
+    }
+}
+
+/// What is checked before anything moves: the report's path, and whether
+/// the ESC can be watched at all.
+fn preflight(a: &ActuatorTestArgs, profile: &gateway::profile::Profile) -> Result<()> {
+    if let Some(path) = &a.json {
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+        if path.is_dir() || dir.is_some_and(|d| !d.is_dir()) {
+            bail!(
+                "--json {}: not a file in an existing directory",
+                path.display()
+            );
+        }
+    }
+    if profile.map.route(dbc::Channel::EscStatus).is_none()
+        && profile.map.route(dbc::Channel::EscRpm).is_none()
+    {
+        eprintln!(
+            "warning: the bus map routes neither esc.status nor esc.rpm: the test cannot see whether the ESC is armed; remove the propeller"
+        );
+    }
     Ok(())
 }

@@ -46,7 +46,7 @@ pub struct FlyArgs {
     /// Rate of timeseries.csv and the flight log's topics (Hz, 1..250; 250 = every control step).
     #[arg(long, default_value_t = 50.0)]
     record_hz: f64,
-    /// How controller and plant exchange values: CAN frames through the bench DBC, or direct calls.
+    /// How controller and plant exchange values: CAN frames through the profile's DBC and bus map, or direct calls (no bus: no flight.candump).
     #[arg(long, value_enum, default_value_t = ExchangeArg::Frames)]
     exchange: ExchangeArg,
     /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).
@@ -128,10 +128,13 @@ pub fn run(a: FlyArgs) -> Result<()> {
         adaptive: base.adaptive.enabled,
         fault,
         wind,
+        max_time: gateway::profile::mission_file::time_limit(&profile.mission),
         ..RunSpec::nominal(a.seed)
     };
-    // The telemetry endpoint and then --out are checked before anything
-    // is touched or flown.
+    // The parameters against the mission, the telemetry endpoint and then
+    // --out are checked before anything is touched or flown.
+    controller::Autopilot::new(spec.autopilot_params(&base), profile.mission)
+        .context("the autopilot parameters and the mission")?;
     let telemetry = open_telemetry(&a, &spec)?;
     let _out_lock = prepare_out_dir(&a.out)?;
     if telemetry.is_some() {

@@ -56,6 +56,12 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         profile = profile.with_loiter_seconds(t)?;
     }
     let explicit = profile.explicit_arming();
+    if profile.spec.example {
+        eprintln!(
+            "note: {} is an EXAMPLE profile: its calibration and limits are not your airframe's",
+            profile.file
+        );
+    }
     let arm_timeout = a.arm_timeout.unwrap_or(if explicit { 600.0 } else { 10.0 });
     let arm_request = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     if explicit {

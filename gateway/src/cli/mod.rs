@@ -52,9 +52,11 @@ pub struct ProfileArgs {
 impl ProfileArgs {
     /// The profile, validated, with `--mission` applied.
     pub fn load(&self) -> Result<::gateway::profile::Profile> {
-        let what = match &self.profile {
-            Some(p) => format!("profile {}", p.display()),
-            None => "the built-in bench profile".to_string(),
+        let what = match (&self.profile, &self.mission) {
+            (Some(p), None) => format!("profile {}", p.display()),
+            (Some(p), Some(m)) => format!("profile {} with mission {}", p.display(), m.display()),
+            (None, Some(m)) => format!("mission {} (on the built-in bench profile)", m.display()),
+            (None, None) => "the built-in bench profile".to_string(),
         };
         ::gateway::profile::load_profile(self.profile.as_deref(), self.mission.as_deref())
             .with_context(|| format!("loading {what}"))
@@ -100,7 +102,7 @@ pub struct RtArgs {
 /// How controller and plant exchange values (`--exchange`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ExchangeArg {
-    /// CAN frames on an in-memory bus, coded with the bench DBC and bus map.
+    /// CAN frames on an in-memory bus, coded with the profile's DBC and bus map.
     #[default]
     Frames,
     /// Direct function calls (no quantisation; every sensor sample).

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use gateway::profile::Profile;
 
 /// `hil profile` commands.
@@ -35,6 +35,20 @@ pub fn run(a: ProfileCmd) -> Result<()> {
             print!("{}", p.describe());
             println!();
             print!("{}", gateway::bus::dbc_tool::busload(&p.db, bitrate));
+            let load = dbc::busload::bus_load(&p.db, bitrate).load;
+            if load > 1.0 {
+                bail!(
+                    "profile {}: the bus cannot carry these messages at {bitrate} bit/s ({:.1} % load); lower the cycle rates or raise the bit rate",
+                    file.display(),
+                    load * 100.0
+                );
+            }
+            if load > 0.5 {
+                eprintln!(
+                    "warning: {:.1} % worst-case bus load at {bitrate} bit/s: above 50 % the lowest-priority frames wait (keep it under 40 %, see README)",
+                    load * 100.0
+                );
+            }
             println!("profile {} is valid", file.display());
             Ok(())
         }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use gateway::GatewayError;
 use gateway::out::report;
 use gateway::sim::sweep::{self, SweepOptions};
@@ -35,6 +35,8 @@ pub struct SweepArgs {
 pub fn run(a: SweepArgs) -> Result<()> {
     let base = a.params.load()?;
     let profile = a.profile.load()?;
+    controller::Autopilot::new(base, profile.mission)
+        .context("the autopilot parameters and the mission")?;
     // --out is checked (and locked against a second run) before flying.
     let _out_lock = gateway::out::flight_logs::prepare_out_dir(&a.out)?;
     let jobs = a

@@ -62,11 +62,21 @@ fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
 fn open_can(iface: &str, ids: &[(u32, bool)]) -> Result<SocketCanPort, GatewayError> {
     SocketCanPort::open(iface, ids).map_err(|source| GatewayError::CanOpen {
         iface: iface.to_string(),
-        hint: if source.raw_os_error() == Some(libc::ENODEV) {
-            " does not exist; create virtual ones with `sudo ./vcan-setup.sh` \
-             (see the README), or name a real one with --can"
-        } else {
-            ""
+        hint: match source.raw_os_error() {
+            Some(libc::ENODEV) if iface.starts_with("vcan") => {
+                " does not exist; create virtual ones with `sudo ./vcan-setup.sh` \
+                 (see the README), or name a real one with --can"
+            }
+            Some(libc::ENODEV) => {
+                " does not exist; a real CAN interface is brought up with \
+                 `sudo ip link set IFACE up type can bitrate 1000000 restart-ms 100` \
+                 (`ip link` lists them)"
+            }
+            Some(libc::ENETDOWN) => {
+                " is down; bring it up: `sudo ip link set IFACE up` (real CAN: \
+                 `type can bitrate 1000000 restart-ms 100`)"
+            }
+            _ => "",
         },
         source,
     })

@@ -34,6 +34,13 @@ use serde::Deserialize;
 
 use super::ProfileError;
 
+/// How far from home a mission's point may be (m).
+pub const MAX_RANGE: f64 = 50_000.0;
+/// How high above home a leg may fly (m).
+pub const MAX_HEIGHT: f64 = 3_000.0;
+/// The longest loiter (s on the circle).
+pub const MAX_LOITER: f64 = 86_400.0;
+
 /// The paper's mission, `missions/paper.toml`, embedded (the default).
 pub const PAPER_MISSION: &str = include_str!("../../../missions/paper.toml");
 
@@ -156,7 +163,7 @@ pub struct ResolvedMission {
 impl MissionFile {
     /// Parses a mission file; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ProfileError> {
-        toml::from_str(text).map_err(|e| ProfileError::new(file, "", e.message().to_string()))
+        toml::from_str(text).map_err(|e| ProfileError::new(file, "", e.to_string()))
     }
 
     /// Resolves the legs about `home` (the file's own home unless a
@@ -211,7 +218,12 @@ impl Resolver<'_> {
             format!("legs[{i}].{name}")
         };
         match (p.north, p.east, p.lat, p.lon) {
-            (Some(n), Some(e), None, None) if n.is_finite() && e.is_finite() => Ok(Ne::new(n, e)),
+            (Some(n), Some(e), None, None) => {
+                if !(n.is_finite() && e.is_finite()) {
+                    return Err(self.err(field, format!("north {n} / east {e} must be finite")));
+                }
+                self.near_home(field, Ne::new(n, e))
+            }
             (None, None, Some(lat), Some(lon)) => {
                 let g = GeoPoint {
                     lat,
@@ -221,7 +233,7 @@ impl Resolver<'_> {
                 if !g.is_valid() {
                     return Err(self.err(field, format!("lat {lat} / lon {lon} is not a position")));
                 }
-                Ok(self.proj.project(lat, lon))
+                self.near_home(field, self.proj.project(lat, lon))
             }
             _ => Err(self.err(
                 field,
@@ -230,16 +242,86 @@ impl Resolver<'_> {
         }
     }
 
+    /// A point no further than [`MAX_RANGE`] from home (a point further
+    /// away is a typing error, or a home that does not belong to the
+    /// mission).
+    fn near_home(&self, field: String, p: Ne) -> Result<Ne, ProfileError> {
+        let d = p.norm();
+        if d > MAX_RANGE {
+            return Err(self.err(
+                field,
+                format!(
+                    "{:.1} km from home ({:.6}°, {:.6}°): more than {:.0} km; a typing error, or a home that is not this mission's?",
+                    d / 1000.0,
+                    self.home.lat,
+                    self.home.lon,
+                    MAX_RANGE / 1000.0
+                ),
+            ));
+        }
+        Ok(p)
+    }
+
     /// The altitude above home of leg `i`.
     fn altitude(&self, i: usize, alt: Option<f64>, amsl: Option<f64>) -> Result<f64, ProfileError> {
-        match (alt, amsl) {
-            (Some(a), None) => Ok(a),
-            (None, Some(a)) => Ok(a - self.home.alt_amsl),
-            _ => Err(self.err(
+        let a = match (alt, amsl) {
+            (Some(a), None) => a,
+            (None, Some(a)) => a - self.home.alt_amsl,
+            _ => {
+                return Err(self.err(
+                    format!("legs[{i}]"),
+                    "give the altitude as `alt` (m above home) or `alt_amsl`, one of them".into(),
+                ));
+            }
+        };
+        if !(a.is_finite() && a > 0.0 && a <= MAX_HEIGHT) {
+            return Err(self.err(
                 format!("legs[{i}]"),
-                "give the altitude as `alt` (m above home) or `alt_amsl`, one of them".into(),
-            )),
+                format!(
+                    "{a} m above home ({:.1} m AMSL): must be above home and at most {MAX_HEIGHT:.0} m above it",
+                    a + self.home.alt_amsl
+                ),
+            ));
         }
+        Ok(a)
+    }
+
+    fn loiter_time(
+        &self,
+        i: usize,
+        radius: f64,
+        duration: Option<f64>,
+        turns: Option<f64>,
+    ) -> Result<f64, ProfileError> {
+        let field = format!("legs[{i}]");
+        if !(radius.is_finite() && radius > 5.0 && radius <= 5000.0) {
+            return Err(self.err(field, format!("radius {radius} m must be within 5..5000 m")));
+        }
+        let t = match (duration, turns) {
+            (Some(d), None) => d,
+            (None, Some(t)) => {
+                if !(t.is_finite() && t >= 0.0) {
+                    return Err(self.err(field, format!("turns {t} must be ≥ 0")));
+                }
+                t * std::f64::consts::TAU * radius / self.cruise
+            }
+            (Some(_), Some(_)) => {
+                return Err(self.err(
+                    field,
+                    "a loiter takes `duration` (s) or `turns`, not both".into(),
+                ));
+            }
+            (None, None) => {
+                return Err(self.err(field, "a loiter needs `duration` (s) or `turns`".into()));
+            }
+        };
+        if !(t.is_finite() && (0.0..=MAX_LOITER).contains(&t)) {
+            return Err(self.err(
+                field,
+                format!("{t:.0} s on the circle: must be within 0..{MAX_LOITER:.0} s"),
+            ));
+        }
+        Ok(t)
     }
 
     fn leg(&self, i: usize, l: &LegSpec) -> Result<Leg, ProfileError> {
@@ -311,18 +393,7 @@ impl Resolver<'_> {
                     Direction::Clockwise => 1.0,
                     Direction::CounterClockwise => -1.0,
                 },
-                duration: match (duration, turns) {
-                    (Some(d), None) => d,
-                    (None, Some(t)) if t.is_finite() && t >= 0.0 => {
-                        t * std::f64::consts::TAU * radius / self.cruise
-                    }
-                    _ => {
-                        return Err(self.err(
-                            format!("legs[{i}]"),
-                            "a loiter needs `duration` (s) or `turns` (≥ 0), one of them".into(),
-                        ));
-                    }
-                },
+                duration: self.loiter_time(i, radius, duration, turns)?,
                 altitude: self.altitude(i, alt, alt_amsl)?,
             },
             LegSpec::Land {
@@ -352,6 +423,35 @@ pub fn paper_mission(loiter_seconds: Option<f64>) -> Result<ResolvedMission, Pro
     }
     let home = f.home;
     f.resolve("missions/paper.toml", home)
+}
+
+/// How long a flight of `m` may take before it counts as not completed
+/// (s of sim time): twice the mission at its cruise airspeed in still air
+/// (legs, loiters with the turn onto the circle, the final and roll-out)
+/// plus two minutes, and never less than the 400 s the paper's runs have.
+pub fn time_limit(m: &Mission) -> f64 {
+    let v = m.cruise_airspeed.max(1.0);
+    let mut t = 0.0;
+    for i in 0..m.len() {
+        let start = m.leg_start(i);
+        t += match m.leg(i) {
+            Some(Leg::Takeoff { target, .. } | Leg::Waypoint { target, .. }) => {
+                (target - start).norm() / v
+            }
+            Some(Leg::Loiter {
+                center,
+                radius,
+                duration,
+                ..
+            }) => ((center - start).norm() + std::f64::consts::TAU * radius) / v + duration,
+            Some(Leg::Land {
+                approach,
+                touchdown,
+            }) => ((approach - start).norm() + (approach - touchdown).norm() + 300.0) / v,
+            None => 0.0,
+        };
+    }
+    (2.0 * t + 120.0).max(400.0)
 }
 
 /// The legs of a mission, one line each, for `hil mission show`.
@@ -546,5 +646,29 @@ mod tests {
         assert!(e.contains("altitude"), "{e}");
         let no_landing = base.replace("kind = \"land\"", "kind = \"waypoint\"");
         assert!(MissionFile::parse(&no_landing, "bad.toml").is_err());
+        // a geodetic point far from home: a typing error, or another field's home
+        let far = base.replace(
+            "north = 200.0\n            east = 0.0\n            lat = 47.1",
+            "lat = 47.1\n            lon = 9.0",
+        );
+        let f = MissionFile::parse(&far, "far.toml").expect("parse");
+        let e = f.resolve("far.toml", f.home).expect_err("far").to_string();
+        assert!(
+            e.contains("far.toml: legs[0]") && e.contains("km from home"),
+            "{e}"
+        );
+        // values are named in words, not dumped
+        let neg = base
+            .replace("alt = 20.0", "alt = -20.0")
+            .replace("lat = 47.1\n", "");
+        let f = MissionFile::parse(&neg, "neg.toml").expect("parse");
+        let e = f
+            .resolve("neg.toml", f.home)
+            .expect_err("negative")
+            .to_string();
+        assert!(
+            e.contains("legs[0]") && e.contains("must be above home") && !e.contains("Ne {"),
+            "{e}"
+        );
     }
 }

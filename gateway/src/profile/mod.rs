@@ -200,18 +200,39 @@ pub struct Profile {
     pub mission: Mission,
 }
 
+/// The largest profile, DBC, bus-map or mission file read (bytes).
+pub const MAX_FILE: u64 = 16 << 20;
+
+/// Reads a text file of at most [`MAX_FILE`] bytes that is a regular file
+/// (not a FIFO, a device or a directory, which could block or never end).
+pub fn read_text(path: &Path, what: &'static str) -> Result<String, GatewayError> {
+    let meta = std::fs::metadata(path).map_err(|e| GatewayError::io(path, what, e))?;
+    if !meta.is_file() {
+        return Err(GatewayError::io(
+            path,
+            "not a regular file (a directory, FIFO or device)",
+            std::io::ErrorKind::InvalidInput.into(),
+        ));
+    }
+    if meta.len() > MAX_FILE {
+        return Err(GatewayError::io(
+            path,
+            "larger than 16 MiB: not a profile, DBC, bus map or mission",
+            std::io::ErrorKind::InvalidData.into(),
+        ));
+    }
+    std::fs::read_to_string(path).map_err(|e| GatewayError::io(path, what, e))
+}
+
 /// Where a profile's files come from: the disk, or the embedded bench.
 type Reader<'a> = &'a dyn Fn(&Path) -> Result<String, GatewayError>;
 
 impl Profile {
     /// Loads and validates the profile at `path`.
     pub fn load(path: &Path) -> Result<Self, GatewayError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| GatewayError::io(path, "cannot read the profile", e))?;
+        let text = read_text(path, "cannot read the profile")?;
         let base = path.parent().unwrap_or(Path::new(""));
-        let read = |p: &Path| {
-            std::fs::read_to_string(p).map_err(|e| GatewayError::io(p, "cannot read it", e))
-        };
+        let read = |p: &Path| read_text(p, "cannot read this file the profile names");
         Self::from_text(&text, &path.display().to_string(), base, &read)
     }
 
@@ -252,8 +273,7 @@ impl Profile {
 
     fn from_text(text: &str, file: &str, base: &Path, read: Reader) -> Result<Self, GatewayError> {
         let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
-        let spec: ProfileFile =
-            toml::from_str(text).map_err(|e| err("", e.message().to_string()))?;
+        let spec: ProfileFile = toml::from_str(text).map_err(|e| err("", e.to_string()))?;
         if spec.protocol == Protocol::Dronecan {
             return Err(err(
                 "protocol",
@@ -272,30 +292,19 @@ impl Profile {
             &busmap_path.display().to_string(),
             &db,
         )?;
+        check_bus(&db, &map, file)?;
         let calibration = calibration_of(&spec, &db, &map, file)?;
         let safety_switch = match &spec.arming.safety_switch {
             None => None,
-            Some(s) => {
-                let m = db.index_of_name(&s.message).ok_or_else(|| {
-                    err(
-                        "arming.safety_switch.message",
-                        format!("the DBC has no message `{}`", s.message),
-                    )
-                })?;
-                let sig = db.messages[m].signal_index(&s.signal).ok_or_else(|| {
-                    err(
-                        "arming.safety_switch.signal",
-                        format!("message {} has no signal `{}`", s.message, s.signal),
-                    )
-                })?;
-                let unit = db.messages[m].signals[sig].unit.clone();
-                let route = RouteSpec {
-                    message: s.message.clone(),
-                    signal: s.signal.clone(),
-                    unit,
-                };
-                map.add_route(Channel::SafetySwitch, &route, file, &db)?;
-                Some(s.armed_value)
+            Some(_) if spec.arming.policy == ArmingPolicy::Auto => {
+                return Err(err(
+                    "arming.safety_switch",
+                    "a safety switch needs `policy = \"explicit\"` (automatic arming would not wait for it)".into(),
+                ));
+            }
+            Some(sw) => {
+                add_safety_switch(sw, &db, &mut map).map_err(|m| err("arming.safety_switch", m))?;
+                Some(sw.armed_value)
             }
         };
         if !(spec.esc.max_throttle > 0.0 && spec.esc.max_throttle <= 1.0) {
@@ -308,6 +317,17 @@ impl Profile {
             return Err(err(
                 "sensors.gnss_delay_s",
                 format!("must be within 0..1 s, got {}", spec.sensors.gnss_delay_s),
+            ));
+        }
+        if let Some(h) = spec.home
+            && !h.is_valid()
+        {
+            return Err(err(
+                "home",
+                format!(
+                    "lat {} / lon {} / alt_amsl {} is not a position (lat within ±90°, lon within ±180°)",
+                    h.lat, h.lon, h.alt_amsl
+                ),
             ));
         }
         let mission_label = mission_path.display().to_string();
@@ -342,8 +362,7 @@ impl Profile {
     /// The profile with another mission file (`--mission`), home kept
     /// unless the profile leaves it to the mission.
     pub fn with_mission_file(mut self, path: &Path) -> Result<Self, GatewayError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| GatewayError::io(path, "cannot read the mission", e))?;
+        let text = read_text(path, "cannot read the mission")?;
         let label = path.display().to_string();
         let mf = MissionFile::parse(&text, &label)?;
         self.home = self.spec.home.unwrap_or(mf.home);
@@ -463,11 +482,89 @@ impl Profile {
     }
 }
 
-/// The DBC range of a surface's command signal, in its own unit.
+/// The range a surface's command signal can carry (its bits, within its
+/// declared range), in its own unit.
 fn command_range(db: &Database, map: &BusMap, s: Surface) -> Option<(f64, f64, String)> {
     let r = map.route(s.command())?;
     let sig = &db.messages[r.message].signals[r.signal];
-    Some((sig.min?, sig.max?, sig.unit.clone()))
+    let (lo, hi) = sig.physical_range();
+    Some((lo, hi, sig.unit.clone()))
+}
+
+/// What the DBC and bus map must hold beyond what the bus map checks: the
+/// ESC's arm signal, and a cycle time for every message the gateway
+/// receives (its receive timeouts and the plant's transmit schedule come
+/// from them).
+fn check_bus(db: &Database, map: &BusMap, file: &str) -> Result<(), GatewayError> {
+    let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
+    if map.route(Channel::CmdEscArm).is_none() {
+        return Err(err(
+            "busmap",
+            "route `cmd.esc_arm`, the ESC's arm signal: the gateway arms the ESC with it, and the plant's catapult fires on it".into(),
+        ));
+    }
+    for (c, r) in map.routes() {
+        if crate::bus::codec::is_command(c) || c == Channel::SafetySwitch {
+            continue;
+        }
+        let m = &db.messages[r.message];
+        if !m.cycle_ms.is_some_and(|ms| ms > 0.0) {
+            return Err(err(
+                "dbc",
+                format!(
+                    "message {} carries `{}` but has no GenMsgCycleTime (> 0): the gateway's receive timeout comes from it",
+                    m.name,
+                    c.name()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Routes the safety switch a profile names, if it is a signal of its
+/// own: a message that carries no other channel, and an "arm" value the
+/// signal can hold.
+fn add_safety_switch(sw: &SafetySwitchSpec, db: &Database, map: &mut BusMap) -> Result<(), String> {
+    let mi = db
+        .index_of_name(&sw.message)
+        .ok_or_else(|| format!("the DBC has no message `{}`", sw.message))?;
+    let m = &db.messages[mi];
+    let si = m
+        .signal_index(&sw.signal)
+        .ok_or_else(|| format!("message {} has no signal `{}`", sw.message, sw.signal))?;
+    if let Some((c, _)) = map.routes().find(|(_, r)| r.message == mi) {
+        return Err(format!(
+            "message {} also carries `{}`: a safety switch needs a message of its own",
+            sw.message,
+            c.name()
+        ));
+    }
+    if !m.cycle_ms.is_some_and(|ms| ms > 0.0 && ms <= 250.0) {
+        return Err(format!(
+            "message {} needs a GenMsgCycleTime of at most 250 ms: a switch reading older than 0.5 s does not count",
+            sw.message
+        ));
+    }
+    let sig = &m.signals[si];
+    let (lo, hi) = sig.physical_range();
+    let steps = (sw.armed_value - sig.offset) / sig.factor;
+    if !(sw.armed_value >= lo && sw.armed_value <= hi && (steps - steps.round()).abs() < 1e-9) {
+        return Err(format!(
+            "armed_value {} is not a value {}.{} can take ({lo}..{hi} in steps of {})",
+            sw.armed_value, sw.message, sw.signal, sig.factor
+        ));
+    }
+    let route = RouteSpec {
+        message: sw.message.clone(),
+        signal: sw.signal.clone(),
+        unit: sig.unit.clone(),
+    };
+    map.add_route(Channel::SafetySwitch, &route, "", db)
+        .map_err(|e| match e {
+            dbc::DbcError::BusMap { message, .. } => message,
+            other => other.to_string(),
+        })
 }
 
 /// Every surface's calibration, checked against the DBC's command ranges.
@@ -605,5 +702,66 @@ mod tests {
         assert!(e.contains("sensors.gnss_delay_s"), "{e}");
         let e = load(&bench.replace("../dbc/hil.dbc", "../dbc/nothere.dbc"));
         assert!(e.contains("nothere.dbc"), "{e}");
+        let e = load(&bench.replace(
+            "policy = \"auto\"",
+            "policy = \"explicit\"\nsafety_switch = { message = \"IMU_RATES\", signal = \"IMU_Counter\" }",
+        ));
+        assert!(
+            e.contains("p.toml: arming.safety_switch:") && e.contains("imu."),
+            "{e}"
+        );
+    }
+
+    /// Files a profile names, with one of them edited.
+    fn load_edited(file: &'static str, edit: impl Fn(&str) -> String) -> String {
+        let read = move |p: &Path| {
+            let text = Profile::bench_file(p)?;
+            Ok(if p.ends_with(file) { edit(&text) } else { text })
+        };
+        Profile::from_text(BENCH_PROFILE, "p.toml", Path::new("profiles"), &read)
+            .expect_err("must be refused")
+            .to_string()
+    }
+
+    #[test]
+    fn the_bus_it_names_is_checked_as_the_gateway_will_use_it() {
+        let e = load_edited("busmap.toml", |t| {
+            t.lines()
+                .filter(|l| !l.starts_with("\"cmd.esc_arm\""))
+                .collect::<Vec<_>>()
+                .join("\n")
+        });
+        assert!(
+            e.contains("p.toml: busmap:") && e.contains("cmd.esc_arm"),
+            "{e}"
+        );
+        let e = load_edited("hil.dbc", |t| {
+            t.replace("BA_ \"GenMsgCycleTime\" BO_ 272 4;", "")
+        });
+        assert!(e.contains("p.toml: dbc:") && e.contains("IMU_RATES"), "{e}");
+        let e = load_edited("busmap.toml", |t| {
+            t.replace(
+                "\"cmd.rudder\" = { message = \"SERVO_CMD_RU\", signal = \"RU_PosCmd\"",
+                "\"cmd.rudder\" = { message = \"SERVO_CMD_EL\", signal = \"EL_PosCmd\"",
+            )
+        });
+        assert!(
+            e.contains("cmd.elevator")
+                && e.contains("cmd.rudder")
+                && e.contains("signal of its own"),
+            "{e}"
+        );
+        // a command signal narrower than the limits (8 bits of 0.01°: ±1.27°)
+        let e = load_edited("hil.dbc", |t| {
+            t.replace(
+                "SG_ EL_PosCmd : 16|16@1- (0.01,0) [-30|30]",
+                "SG_ EL_PosCmd : 16|8@1- (0.01,0) [-30|30]",
+            )
+        });
+        assert!(
+            e.contains("surfaces.elevator")
+                && e.contains("outside the DBC signal's range -1.28..1.27"),
+            "{e}"
+        );
     }
 }

@@ -2,7 +2,7 @@
 //! clock, as fast as the CPU allows. The plant steps at its physics rate;
 //! every `physics_hz / control_hz` steps the control path runs once. By
 //! default every value crosses an in-memory CAN bus as frames coded with
-//! the bench DBC (the plant node sends sensor and feedback frames at their
+//! the profile's DBC (the plant node sends sensor and feedback frames at their
 //! cycle times; the control path sends command frames each cycle).
 
 use controller::{ActuatorCommands, Autopilot, AutopilotParams};
@@ -82,7 +82,7 @@ pub fn sensor_sample(s: &plant_sim::sensors::SensorOutputs, fresh: u8) -> Sensor
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Exchange {
-    /// CAN frames on an in-memory bus, coded with the bench DBC and bus map
+    /// CAN frames on an in-memory bus, coded with the profile's DBC and bus map
     /// (the quantisation and rates of the real bench).
     #[default]
     Frames,

@@ -300,6 +300,12 @@ impl<'a> Replayer<'a> {
     /// log is not a perfect flight).
     pub fn finish(mut self) -> Result<ReplayMetrics, GatewayError> {
         let m = &mut self.m;
+        if m.window_samples == 0 && m.frames > 0 && m.unknown == m.frames {
+            return Err(GatewayError::NotAFlight(format!(
+                "none of the {} frames is a message of the profile's DBC: was the flight made with another airframe (`--profile`)?",
+                m.frames
+            )));
+        }
         if m.window_samples == 0 {
             return Err(GatewayError::NotAFlight(format!(
                 "no setpoint samples in the mission window among {} frames \
@@ -322,12 +328,15 @@ pub fn replay(profile: &Profile, frames: &[RxFrame]) -> Result<ReplayMetrics, Ga
     r.finish()
 }
 
+/// The longest line a candump log may have (bytes).
+const MAX_LINE: usize = 4096;
+
 /// Replays a candump log file line by line (constant memory). Error, CAN
 /// FD and remote frames are skipped and counted, so is a last line cut
 /// short (with a warning in the result); any other malformed line is an
 /// error naming it.
 pub fn replay_file(profile: &Profile, path: &Path) -> Result<ReplayMetrics, GatewayError> {
-    use std::io::BufRead;
+    use std::io::{BufRead, Read};
     let name = path.display().to_string();
     let ioerr = |e: std::io::Error| GatewayError::io(path, "cannot read it", e);
     let file =
@@ -339,10 +348,23 @@ pub fn replay_file(profile: &Profile, path: &Path) -> Result<ReplayMetrics, Gate
     loop {
         line.clear();
         let mut bytes = Vec::new();
-        if reader.read_until(b'\n', &mut bytes).map_err(ioerr)? == 0 {
+        // A candump line is under 100 bytes: a longer one is not a log,
+        // and reading it whole could take any amount of memory.
+        let got = (&mut reader)
+            .take(MAX_LINE as u64 + 1)
+            .read_until(b'\n', &mut bytes)
+            .map_err(ioerr)?;
+        if got == 0 {
             break;
         }
         n += 1;
+        if bytes.len() > MAX_LINE {
+            return Err(GatewayError::LogSyntax {
+                file: name,
+                line: n,
+                message: format!("longer than {MAX_LINE} bytes: not a candump -L log"),
+            });
+        }
         match String::from_utf8(bytes) {
             Ok(s) => line = s,
             Err(_) => {

@@ -98,7 +98,12 @@ pub fn run(
     seed: u64,
     opts: SweepOptions<'_>,
 ) -> Result<SweepResults, GatewayError> {
-    run_specs(base, matrix(seed), opts)
+    let mut specs = matrix(seed);
+    if let Some(p) = opts.profile {
+        let limit = crate::profile::mission_file::time_limit(&p.mission);
+        specs.iter_mut().for_each(|s| s.max_time = limit);
+    }
+    run_specs(base, specs, opts)
 }
 
 /// Flies `specs` (the first must be the healthy nominal) on `opts.jobs`

@@ -736,6 +736,10 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
         m["J_phi"], m["output_saturation"]
     );
     assert!(j < traj_max, "J_traj {j} m\n{}", g.output());
+    assert!(
+        m["output_saturation"]["cycles"].as_u64().unwrap_or(0) > 1000,
+        "the output stage's counts reach metrics.json: {m}"
+    );
     let gw = json(&out.join("gateway.json"));
     let disarm = gw["disarm"].as_str().unwrap_or_default();
     assert!(disarm.starts_with("disarmed"), "{gw}");

@@ -217,6 +217,7 @@ fn outcome(
     };
     let mut metrics = metrics.finish(&spec, c.completed, None, last_t);
     metrics.why_ended.clone_from(&c.reason);
+    metrics.output_saturation = *ctl.output_saturation();
     let disarm = if c.disarmed {
         "disarmed: surfaces to trim, ESC to zero and disarmed, then no more commands".to_string()
     } else if ctl.supervisor().armed {

@@ -68,72 +68,96 @@ pub enum Direction {
     CounterClockwise,
 }
 
+/// The point and altitude of a take-off or waypoint leg.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointLeg {
+    /// Metres north of home.
+    pub north: Option<f64>,
+    /// Metres east of home.
+    pub east: Option<f64>,
+    /// Latitude (deg).
+    pub lat: Option<f64>,
+    /// Longitude (deg).
+    pub lon: Option<f64>,
+    /// Altitude above home (m).
+    pub alt: Option<f64>,
+    /// Altitude above mean sea level (m).
+    pub alt_amsl: Option<f64>,
+}
+
+/// A loiter leg: its centre and altitude, radius, direction, and how long.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoiterLeg {
+    /// Metres north of home (centre).
+    pub north: Option<f64>,
+    /// Metres east of home (centre).
+    pub east: Option<f64>,
+    /// Latitude of the centre (deg).
+    pub lat: Option<f64>,
+    /// Longitude of the centre (deg).
+    pub lon: Option<f64>,
+    /// Altitude above home (m).
+    pub alt: Option<f64>,
+    /// Altitude above mean sea level (m).
+    pub alt_amsl: Option<f64>,
+    /// Radius (m), more than 5.
+    pub radius: f64,
+    /// Turn direction.
+    pub direction: Direction,
+    /// Seconds on the circle.
+    pub duration: Option<f64>,
+    /// Turns on the circle (converted to a duration at the cruise airspeed
+    /// in still air).
+    pub turns: Option<f64>,
+}
+
+/// A landing leg.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LandLeg {
+    /// Start of the final approach (flown at the previous altitude).
+    pub approach: PointSpec,
+    /// Touch-down point (on the field, at home's altitude).
+    pub touchdown: PointSpec,
+}
+
 /// One leg as written in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum LegSpec {
     /// Catapult launch and climb-out towards the point.
-    Takeoff {
-        /// Metres north of home.
-        north: Option<f64>,
-        /// Metres east of home.
-        east: Option<f64>,
-        /// Latitude (deg).
-        lat: Option<f64>,
-        /// Longitude (deg).
-        lon: Option<f64>,
-        /// Altitude above home (m).
-        alt: Option<f64>,
-        /// Altitude above mean sea level (m).
-        alt_amsl: Option<f64>,
-    },
+    Takeoff(PointLeg),
     /// Fly the line from the previous leg's end to the point.
-    Waypoint {
-        /// Metres north of home.
-        north: Option<f64>,
-        /// Metres east of home.
-        east: Option<f64>,
-        /// Latitude (deg).
-        lat: Option<f64>,
-        /// Longitude (deg).
-        lon: Option<f64>,
-        /// Altitude above home (m).
-        alt: Option<f64>,
-        /// Altitude above mean sea level (m).
-        alt_amsl: Option<f64>,
-    },
+    Waypoint(PointLeg),
     /// Circle the point for a duration or a number of turns.
-    Loiter {
-        /// Metres north of home (centre).
-        north: Option<f64>,
-        /// Metres east of home (centre).
-        east: Option<f64>,
-        /// Latitude of the centre (deg).
-        lat: Option<f64>,
-        /// Longitude of the centre (deg).
-        lon: Option<f64>,
-        /// Altitude above home (m).
-        alt: Option<f64>,
-        /// Altitude above mean sea level (m).
-        alt_amsl: Option<f64>,
-        /// Radius (m), more than 5.
-        radius: f64,
-        /// Turn direction.
-        direction: Direction,
-        /// Seconds on the circle.
-        duration: Option<f64>,
-        /// Turns on the circle (converted to a duration at the cruise
-        /// airspeed in still air).
-        turns: Option<f64>,
-    },
+    Loiter(LoiterLeg),
     /// Glide-slope approach from `approach` to `touchdown`, flare,
     /// touch-down and roll-out.
-    Land {
-        /// Start of the final approach (flown at the previous altitude).
-        approach: PointSpec,
-        /// Touch-down point (on the field, at home's altitude).
-        touchdown: PointSpec,
-    },
+    Land(LandLeg),
+}
+
+impl PointLeg {
+    fn point(&self) -> PointSpec {
+        PointSpec {
+            north: self.north,
+            east: self.east,
+            lat: self.lat,
+            lon: self.lon,
+        }
+    }
+}
+
+impl LoiterLeg {
+    fn point(&self) -> PointSpec {
+        PointSpec {
+            north: self.north,
+            east: self.east,
+            lat: self.lat,
+            lon: self.lon,
+        }
+    }
 }
 
 /// A mission file.
@@ -325,83 +349,28 @@ impl Resolver<'_> {
     }
 
     fn leg(&self, i: usize, l: &LegSpec) -> Result<Leg, ProfileError> {
-        Ok(match *l {
-            LegSpec::Takeoff {
-                north,
-                east,
-                lat,
-                lon,
-                alt,
-                alt_amsl,
-            } => Leg::Takeoff {
-                target: self.point(
-                    i,
-                    "",
-                    PointSpec {
-                        north,
-                        east,
-                        lat,
-                        lon,
-                    },
-                )?,
-                altitude: self.altitude(i, alt, alt_amsl)?,
+        Ok(match l {
+            LegSpec::Takeoff(p) => Leg::Takeoff {
+                target: self.point(i, "", p.point())?,
+                altitude: self.altitude(i, p.alt, p.alt_amsl)?,
             },
-            LegSpec::Waypoint {
-                north,
-                east,
-                lat,
-                lon,
-                alt,
-                alt_amsl,
-            } => Leg::Waypoint {
-                target: self.point(
-                    i,
-                    "",
-                    PointSpec {
-                        north,
-                        east,
-                        lat,
-                        lon,
-                    },
-                )?,
-                altitude: self.altitude(i, alt, alt_amsl)?,
+            LegSpec::Waypoint(p) => Leg::Waypoint {
+                target: self.point(i, "", p.point())?,
+                altitude: self.altitude(i, p.alt, p.alt_amsl)?,
             },
-            LegSpec::Loiter {
-                north,
-                east,
-                lat,
-                lon,
-                alt,
-                alt_amsl,
-                radius,
-                direction,
-                duration,
-                turns,
-            } => Leg::Loiter {
-                center: self.point(
-                    i,
-                    "",
-                    PointSpec {
-                        north,
-                        east,
-                        lat,
-                        lon,
-                    },
-                )?,
-                radius,
-                direction: match direction {
+            LegSpec::Loiter(o) => Leg::Loiter {
+                center: self.point(i, "", o.point())?,
+                radius: o.radius,
+                direction: match o.direction {
                     Direction::Clockwise => 1.0,
                     Direction::CounterClockwise => -1.0,
                 },
-                duration: self.loiter_time(i, radius, duration, turns)?,
-                altitude: self.altitude(i, alt, alt_amsl)?,
+                duration: self.loiter_time(i, o.radius, o.duration, o.turns)?,
+                altitude: self.altitude(i, o.alt, o.alt_amsl)?,
             },
-            LegSpec::Land {
-                approach,
-                touchdown,
-            } => Leg::Land {
-                approach: self.point(i, "approach", approach)?,
-                touchdown: self.point(i, "touchdown", touchdown)?,
+            LegSpec::Land(l) => Leg::Land {
+                approach: self.point(i, "approach", l.approach)?,
+                touchdown: self.point(i, "touchdown", l.touchdown)?,
             },
         })
     }
@@ -412,12 +381,9 @@ pub fn paper_mission(loiter_seconds: Option<f64>) -> Result<ResolvedMission, Pro
     let mut f = MissionFile::parse(PAPER_MISSION, "missions/paper.toml")?;
     if let Some(t) = loiter_seconds {
         for l in &mut f.legs {
-            if let LegSpec::Loiter {
-                duration, turns, ..
-            } = l
-            {
-                *duration = Some(t);
-                *turns = None;
+            if let LegSpec::Loiter(o) = l {
+                o.duration = Some(t);
+                o.turns = None;
             }
         }
     }

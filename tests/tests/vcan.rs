@@ -743,7 +743,12 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
     let gw = json(&out.join("gateway.json"));
     let disarm = gw["disarm"].as_str().unwrap_or_default();
     assert!(disarm.starts_with("disarmed"), "{gw}");
-    // The last commands in the flight log: surfaces at trim, ESC off.
+    assert_last_commands_are_trim(&profile, &out);
+}
+
+/// The last commands in a flight log: surfaces at trim, ESC off.
+#[allow(clippy::expect_used)] // a test helper: a log that does not parse fails the test
+fn assert_last_commands_are_trim(profile: &gateway::profile::Profile, out: &std::path::Path) {
     let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
     let frames = gateway::bus::candump::parse(&text, "flight.candump").expect("candump");
     let last = |c: dbc::Channel| {

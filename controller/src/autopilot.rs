@@ -122,6 +122,20 @@ impl Autopilot {
                 mission.cruise_airspeed
             )));
         }
+        // A loiter tighter than the bank limit allows at cruise speed is
+        // never flown: the aircraft circles outside it forever.
+        let v = mission.cruise_airspeed;
+        let r_min = v * v / (crate::G * params.attitude.roll_limit.tan());
+        for i in 0..mission.len() {
+            if let Some(crate::Leg::Loiter { radius, .. }) = mission.leg(i)
+                && radius < r_min
+            {
+                return Err(ControllerError::Mission(format!(
+                    "leg {i} (loiter): radius {radius} m is tighter than {r_min:.0} m, the smallest circle at {v} m/s within the bank limit FW_R_LIM = {:.0}°",
+                    params.attitude.roll_limit.to_degrees()
+                )));
+            }
+        }
         let ad = &params.adaptive;
         let mk1 = |l: &AdaptiveLaw| {
             let mut r = Rcac::<1>::new(l.rcac);

@@ -44,6 +44,32 @@ fn command_values(p: &Profile, bus: &MemBus, c: Channel) -> Vec<f64> {
         .collect()
 }
 
+/// A switch held (or stuck) from power-up is not a press: it arms only
+/// after it has been seen released.
+#[test]
+fn a_switch_held_at_power_up_does_not_arm_until_released_and_pressed() {
+    let p = example();
+    let ap = Autopilot::new(AutopilotParams::default(), p.mission).expect("autopilot");
+    let mut ctl = ControlPath::new(ap, &p).expect("control path");
+    let mut node = PlantNode::new(Plant::new(PlantConfig::aerosonde(1)).expect("plant"), &p);
+    let mut bus = MemBus::new(256);
+    node.set_safety_switch(true);
+    for _ in 0..500 {
+        cycle(&mut ctl, &mut node, &mut bus);
+    }
+    assert!(ctl.supervisor().ready_to_arm && !ctl.supervisor().armed);
+    node.set_safety_switch(false);
+    for _ in 0..100 {
+        cycle(&mut ctl, &mut node, &mut bus);
+    }
+    assert!(!ctl.supervisor().armed, "a release does not arm");
+    node.set_safety_switch(true);
+    for _ in 0..100 {
+        cycle(&mut ctl, &mut node, &mut bus);
+    }
+    assert!(ctl.supervisor().armed, "released, then pressed: armed");
+}
+
 #[test]
 fn nothing_moves_before_the_safety_switch_and_a_disarm_leaves_trim() {
     let p = example();

@@ -69,7 +69,6 @@ fn cycles_allocate_nothing(profile: &Profile, switch: bool) {
         Plant::new(PlantConfig::aerosonde(3)).expect("plant"),
         profile,
     );
-    node.set_safety_switch(switch);
     let mut bus = MemBus::new(256);
     let cycle = |ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus, count: bool| {
         let now = node.plant().time();
@@ -81,7 +80,9 @@ fn cycles_allocate_nothing(profile: &Profile, switch: bool) {
         }
         out
     };
-    for _ in 0..2000 {
+    for k in 0..2000 {
+        // the safety switch (if the airframe has one) pressed after 0.4 s
+        node.set_safety_switch(switch && k >= 100);
         cycle(&mut ctl, &mut node, &mut bus, false);
     }
     assert!(ctl.supervisor().armed, "armed during warm-up");

@@ -93,6 +93,9 @@ pub fn run(a: ActuatorTestArgs) -> Result<()> {
         stop: super::signals::stop_flag(),
     };
     let r = run_actuator_test(&o).context("actuator test")?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
     print_report(&r);
     if let Some(path) = &a.json {
         gateway::out::report::write_json(path, &r)?;
@@ -143,6 +146,10 @@ fn print_report(r: &gateway::process::actuator_test::ActuatorTestReport) {
 fn preflight(a: &ActuatorTestArgs, profile: &gateway::profile::Profile) -> Result<()> {
     if let Some(path) = &a.json {
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+        let same = |a: &std::path::Path, b: &std::path::Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y);
+        if same(path, &a.profile) {
+            bail!("--json {}: that is the profile itself", path.display());
+        }
         if path.is_dir() || dir.is_some_and(|d| !d.is_dir()) {
             bail!(
                 "--json {}: not a file in an existing directory",

@@ -27,9 +27,9 @@ pub struct GatewayArgs {
     rate: f64,
     #[command(flatten)]
     rt: RtArgs,
-    /// Give up after this many seconds.
-    #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
-    max_time: f64,
+    /// End the run this many seconds after arming (it disarms: surfaces to trim, ESC to zero; mind it on a real airframe) [default: from the mission: twice its still-air duration plus 2 min, at least 400 s; 0: no limit].
+    #[arg(long, value_parser = super::parse_seconds)]
+    max_time: Option<f64>,
     /// Give up if not armed after this many seconds [default: 10 with automatic arming, 600 with explicit arming].
     #[arg(long, value_parser = super::parse_seconds)]
     arm_timeout: Option<f64>,
@@ -77,6 +77,7 @@ pub fn run(a: GatewayArgs) -> Result<()> {
             }
         );
     }
+    let profile_mission = profile.mission;
     let o = GatewayOptions {
         can: a.can,
         params: a.adapt.apply(a.params.load()?),
@@ -85,7 +86,9 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         rate_hz: a.rate,
         priority: a.rt.priority,
         cpu: a.rt.cpu,
-        max_time: a.max_time,
+        max_time: a
+            .max_time
+            .unwrap_or_else(|| gateway::profile::mission_file::time_limit(&profile_mission)),
         arm_timeout,
         out: a.out.clone(),
         progress: !a.quiet,

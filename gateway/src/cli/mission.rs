@@ -84,11 +84,26 @@ fn check_png(png: &std::path::Path, mission: &std::path::Path) -> Result<()> {
     {
         bail!("--png {}: that is the mission file itself", png.display());
     }
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(a), Ok(b)) = (std::fs::metadata(png), std::fs::metadata(mission))
+            && a.dev() == b.dev()
+            && a.ino() == b.ino()
+        {
+            bail!(
+                "--png {}: that is the mission file itself (a hard link)",
+                png.display()
+            );
+        }
+    }
     match std::fs::symlink_metadata(png) {
         Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(png)
             .with_context(|| format!("--png {}: removing the symlink there", png.display()))?,
         Ok(m) if m.is_dir() => bail!("--png {}: that is a directory", png.display()),
         _ => {}
     }
+    // A file that cannot be created is said now, in words.
+    std::fs::File::create(png)
+        .with_context(|| format!("--png {}: cannot create it", png.display()))?;
     Ok(())
 }

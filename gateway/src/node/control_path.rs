@@ -116,7 +116,7 @@ impl ControlPath {
             output: ActuatorOutput::new(profile.calibration, profile.spec.esc.max_throttle),
             gnss,
             safety_switch: profile.safety_switch,
-            switch_was_on: false,
+            switch_was_on: true,
             arm_requested: false,
             disarmed: false,
             dt: 0.004,
@@ -376,14 +376,18 @@ impl ControlPath {
         Some(act)
     }
 
-    /// Whether the safety switch was just pressed (its reading fresh and at
-    /// the "arm" value, and not so the cycle before).
+    /// Whether the safety switch was just pressed: its fresh reading at the
+    /// "arm" value after a reading that was not. A switch already held (or
+    /// stuck) at power-up counts only once it has been released.
     fn switch_pressed(&mut self, now: f64) -> bool {
         let Some(armed_value) = self.safety_switch else {
             return false;
         };
-        let on = now - self.rx.time(Channel::SafetySwitch) < SWITCH_TIMEOUT
-            && (self.rx.get(Channel::SafetySwitch) - armed_value).abs() < 0.5;
+        if now - self.rx.time(Channel::SafetySwitch) >= SWITCH_TIMEOUT {
+            // no fresh reading: neither a press nor a release
+            return false;
+        }
+        let on = (self.rx.get(Channel::SafetySwitch) - armed_value).abs() < 0.5;
         let pressed = on && !self.switch_was_on;
         self.switch_was_on = on;
         pressed

@@ -99,6 +99,8 @@ pub struct ActuatorTestReport {
     pub surfaces: Vec<SurfaceReport>,
     /// The test was stopped before the end.
     pub stopped: bool,
+    /// What the test could not check, e.g. no ESC telemetry heard.
+    pub warnings: Vec<String>,
 }
 
 /// The command of one surface over time: 0 → `hi` → `lo` → 0 at `rate`,
@@ -157,6 +159,7 @@ pub fn run_actuator_test(o: &ActuatorTestOptions) -> Result<ActuatorTestReport, 
     let mut phase_t0 = 0.0;
     let n = surfaces.len();
     let mut refusal: Option<String> = None;
+    let mut warnings = Vec::new();
     let (_, end) = cycle::run(PERIOD, &o.stop, |tick| {
         let now = tick.now;
         while let Some(f) = port.recv() {
@@ -176,6 +179,7 @@ pub fn run_actuator_test(o: &ActuatorTestOptions) -> Result<ActuatorTestReport, 
                     refusal = Some(why);
                     return ControlFlow::Break(());
                 }
+                warnings.extend(esc_unheard(&rx, p));
                 phase = 1;
                 phase_t0 = tick.elapsed;
                 samples.clear();
@@ -232,6 +236,19 @@ pub fn run_actuator_test(o: &ActuatorTestOptions) -> Result<ActuatorTestReport, 
     Ok(ActuatorTestReport {
         surfaces: reports,
         stopped: matches!(end, LoopEnd::Stopped),
+        warnings,
+    })
+}
+
+/// A warning when the bus map routes ESC telemetry but none was heard.
+fn esc_unheard(rx: &ChannelValues, p: &Profile) -> Option<String> {
+    let esc = [Channel::EscStatus, Channel::EscRpm];
+    (esc.iter().any(|c| p.map.route(*c).is_some())
+        && esc.iter().all(|c| rx.time(*c) == f64::NEG_INFINITY))
+    .then(|| {
+        format!(
+            "no ESC telemetry heard in {LISTEN} s: the test cannot confirm the ESC is disarmed (is it powered?)"
+        )
     })
 }
 

@@ -53,7 +53,7 @@ pub struct GatewayOptions {
     pub priority: i32,
     /// CPU to pin the control thread to.
     pub cpu: Option<usize>,
-    /// Give up after this many seconds of wall time.
+    /// End the run this many seconds after arming (0: never).
     pub max_time: f64,
     /// Give up if the servos' feedback is not live after this many seconds.
     pub arm_timeout: f64,
@@ -258,6 +258,7 @@ fn control_thread(
         .ok()
         .and_then(|v| v.parse().ok());
     let mut last: Option<f64> = None;
+    let mut armed_at: Option<f64> = None;
     let (stats, end) = cycle::run(1.0 / o.rate_hz, &o.stop, |tick| {
         let now = tick.now;
         let dt = last.map_or(1.0 / o.rate_hz, |l| now - l).clamp(0.002, 0.04);
@@ -274,7 +275,10 @@ fn control_thread(
         if inject_panic_after.is_some_and(|t| tick.elapsed > t) {
             panic!("injected panic (HIL_INJECT_RT_PANIC_AFTER)");
         }
-        end_of_run(ctl, tick.elapsed, o)
+        if armed_at.is_none() && ctl.supervisor().armed {
+            armed_at = Some(tick.elapsed);
+        }
+        end_of_run(ctl, tick.elapsed, armed_at.map(|t| tick.elapsed - t), o)
     });
     let (completed, reason) = match end {
         LoopEnd::Done(end) => end,
@@ -306,8 +310,14 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
     }
 }
 
-/// Whether the run ends after this cycle: (completed, why).
-fn end_of_run(ctl: &ControlPath, elapsed: f64, o: &GatewayOptions) -> ControlFlow<(bool, String)> {
+/// Whether the run ends after this cycle: (completed, why). `elapsed`
+/// counts from the start, `flying` from arming.
+fn end_of_run(
+    ctl: &ControlPath,
+    elapsed: f64,
+    flying: Option<f64>,
+    o: &GatewayOptions,
+) -> ControlFlow<(bool, String)> {
     let sup = ctl.supervisor();
     if ctl.autopilot().mission_complete() {
         ControlFlow::Break((true, "mission complete: landed and stopped".into()))
@@ -328,8 +338,11 @@ fn end_of_run(ctl: &ControlPath, elapsed: f64, o: &GatewayOptions) -> ControlFlo
             not_armed_reason(sup.missing_feedback, o.arm_timeout)
         };
         ControlFlow::Break((false, why))
-    } else if elapsed > o.max_time {
-        ControlFlow::Break((false, format!("gave up after {:.0} s", o.max_time)))
+    } else if o.max_time > 0.0 && flying.is_some_and(|t| t > o.max_time) {
+        ControlFlow::Break((
+            false,
+            format!("gave up {:.0} s after arming (--max-time)", o.max_time),
+        ))
     } else {
         ControlFlow::Continue(())
     }

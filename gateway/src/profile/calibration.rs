@@ -106,13 +106,13 @@ impl SurfaceCalibration {
         if !(s.min_deg.is_finite() && s.min_deg < 0.0 && s.min_deg >= -60.0) {
             return Err((
                 "min_deg",
-                format!("must be within -60..0°, got {}", s.min_deg),
+                format!("must be below 0° and at least -60°, got {}", s.min_deg),
             ));
         }
         if !(s.max_deg.is_finite() && s.max_deg > 0.0 && s.max_deg <= 60.0) {
             return Err((
                 "max_deg",
-                format!("must be within 0..60°, got {}", s.max_deg),
+                format!("must be above 0° and at most 60°, got {}", s.max_deg),
             ));
         }
         if !(s.max_rate_dps.is_finite() && s.max_rate_dps >= 5.0 && s.max_rate_dps <= 2000.0) {

@@ -334,6 +334,14 @@ impl Profile {
         let mf = MissionFile::parse(&read(&mission_path)?, &mission_label)?;
         let home = spec.home.unwrap_or(mf.home);
         let resolved = mf.resolve(&mission_label, home)?;
+        check_ranges(
+            &db,
+            &map,
+            &calibration,
+            &resolved,
+            spec.esc.max_throttle,
+            file,
+        )?;
         Ok(Self {
             file: file.to_string(),
             dbc_file: dbc_path.display().to_string(),
@@ -503,8 +511,24 @@ fn check_bus(db: &Database, map: &BusMap, file: &str) -> Result<(), GatewayError
             "route `cmd.esc_arm`, the ESC's arm signal: the gateway arms the ESC with it, and the plant's catapult fires on it".into(),
         ));
     }
+    let is_cmd = crate::bus::codec::is_command;
     for (c, r) in map.routes() {
-        if crate::bus::codec::is_command(c) || c == Channel::SafetySwitch {
+        if let Some((other, _)) = map
+            .routes()
+            .find(|(o, q)| q.message == r.message && is_cmd(*o) != is_cmd(c))
+        {
+            let (cmd, meas) = if is_cmd(c) { (c, other) } else { (other, c) };
+            return Err(err(
+                "busmap",
+                format!(
+                    "message {} carries both a command (`{}`) and a measurement (`{}`): the gateway sends one and receives the other",
+                    db.messages[r.message].name,
+                    cmd.name(),
+                    meas.name()
+                ),
+            ));
+        }
+        if is_cmd(c) || c == Channel::SafetySwitch {
             continue;
         }
         let m = &db.messages[r.message];
@@ -515,6 +539,116 @@ fn check_bus(db: &Database, map: &BusMap, file: &str) -> Result<(), GatewayError
                     "message {} carries `{}` but has no GenMsgCycleTime (> 0): the gateway's receive timeout comes from it",
                     m.name,
                     c.name()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The SI range a channel's signal can carry, if routed.
+fn si_range(db: &Database, map: &BusMap, c: Channel) -> Option<(f64, f64)> {
+    let r = map.route(c)?;
+    let (lo, hi) = db.messages[r.message].signals[r.signal].physical_range();
+    let (a, b) = (r.to_si(lo), r.to_si(hi));
+    Some((a.min(b), a.max(b)))
+}
+
+/// The signals must carry what this airframe and mission will put on
+/// them: altitudes and airspeeds the mission flies, the throttle the ESC
+/// may get, and each servo's feedback over its limits. A narrower signal
+/// saturates silently in flight.
+fn check_ranges(
+    db: &Database,
+    map: &BusMap,
+    cal: &Calibration,
+    m: &mission_file::ResolvedMission,
+    max_throttle: f64,
+    file: &str,
+) -> Result<(), GatewayError> {
+    let err = |field: &str, msg: String| GatewayError::Profile(ProfileError::new(file, field, msg));
+    let name = |c: Channel| {
+        map.route(c).map_or(String::new(), |r| {
+            let msg = &db.messages[r.message];
+            format!("{}.{}", msg.name, msg.signals[r.signal].name)
+        })
+    };
+    let top = (0..m.mission.len())
+        .filter_map(|i| match m.mission.leg(i) {
+            Some(
+                Leg::Takeoff { altitude, .. }
+                | Leg::Waypoint { altitude, .. }
+                | Leg::Loiter { altitude, .. },
+            ) => Some(altitude),
+            _ => None,
+        })
+        .fold(0.0, f64::max);
+    let needs = [
+        (
+            Channel::BaroAlt,
+            -10.0,
+            top + 50.0,
+            "mission",
+            "the altitudes the mission flies above home",
+        ),
+        (
+            Channel::GnssAltAmsl,
+            m.home.alt_amsl - 10.0,
+            m.home.alt_amsl + top + 50.0,
+            "mission",
+            "the altitudes AMSL the mission flies",
+        ),
+        (
+            Channel::AirTas,
+            0.0,
+            1.5 * m.mission.cruise_airspeed,
+            "mission",
+            "1.5 × the cruise airspeed",
+        ),
+        (
+            Channel::AirIas,
+            0.0,
+            1.5 * m.mission.cruise_airspeed,
+            "mission",
+            "1.5 × the cruise airspeed",
+        ),
+        (
+            Channel::CmdThrottle,
+            0.0,
+            max_throttle,
+            "esc.max_throttle",
+            "the throttle the ESC may get",
+        ),
+    ];
+    for (c, lo, hi, field, what) in needs {
+        if let Some((a, b)) = si_range(db, map, c)
+            && (a > lo + 1e-9 || b < hi - 1e-9)
+        {
+            return Err(err(
+                field,
+                format!(
+                    "`{}` ({}) carries {a:.2}..{b:.2}, but {what} need {lo:.2}..{hi:.2} (SI units): it would saturate in flight",
+                    c.name(),
+                    name(c)
+                ),
+            ));
+        }
+    }
+    for s in Surface::ALL {
+        let k = &cal[s.index()];
+        let (f0, f1) = (k.feedback_of(k.min), k.feedback_of(k.max));
+        if let Some((a, b)) = si_range(db, map, s.position())
+            && (a > f0.min(f1) + 1e-9 || b < f0.max(f1) - 1e-9)
+        {
+            return Err(err(
+                &format!("surfaces.{}", s.name()),
+                format!(
+                    "its feedback {} carries {:.2}..{:.2}°, but the limits need {:.2}..{:.2}°",
+                    name(s.position()),
+                    a.to_degrees(),
+                    b.to_degrees(),
+                    f0.min(f1).to_degrees(),
+                    f0.max(f1).to_degrees()
                 ),
             ));
         }
@@ -533,6 +667,17 @@ fn add_safety_switch(sw: &SafetySwitchSpec, db: &Database, map: &mut BusMap) -> 
     let si = m
         .signal_index(&sw.signal)
         .ok_or_else(|| format!("message {} has no signal `{}`", sw.message, sw.signal))?;
+    if [
+        crate::bus::frames::GatewayStatus::MESSAGE,
+        crate::bus::frames::GatewaySetpoints::MESSAGE,
+    ]
+    .contains(&sw.message.as_str())
+    {
+        return Err(format!(
+            "{} is a message the gateway sends itself: it cannot be a switch",
+            sw.message
+        ));
+    }
     if let Some((c, _)) = map.routes().find(|(_, r)| r.message == mi) {
         return Err(format!(
             "message {} also carries `{}`: a safety switch needs a message of its own",
@@ -751,6 +896,24 @@ mod tests {
                 && e.contains("signal of its own"),
             "{e}"
         );
+        // a mission higher than the barometric signal can say
+        let e = load_edited("paper.toml", |t| t.replace("alt = 20.0", "alt = 400.0"));
+        assert!(
+            e.contains("p.toml: mission:") && e.contains("AIR_DATA.ADS_BaroAlt"),
+            "{e}"
+        );
+        // a command routed into a message the gateway receives
+        let e = load_edited("busmap.toml", |t| {
+            t.replace(
+                "\"cmd.elevator\" = { message = \"SERVO_CMD_EL\", signal = \"EL_PosCmd\"",
+                "\"cmd.elevator\" = { message = \"SERVO_FB_EL\", signal = \"FBEL_Pos\"",
+            )
+            .replace(
+                "\"fb.elevator.position\" = { message = \"SERVO_FB_EL\", signal = \"FBEL_Pos\"",
+                "\"fb.elevator.position\" = { message = \"SERVO_CMD_EL\", signal = \"EL_PosCmd\"",
+            )
+        });
+        assert!(e.contains("carries both a command"), "{e}");
         // a command signal narrower than the limits (8 bits of 0.01°: ±1.27°)
         let e = load_edited("hil.dbc", |t| {
             t.replace(

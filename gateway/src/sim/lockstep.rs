@@ -21,6 +21,9 @@ use crate::record::{FlightRecord, StateView};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::RunSpec;
 
+/// Most samples a flight keeps in memory for its plots (at 50 Hz, 2.8 h).
+pub const MAX_KEPT: usize = 500_000;
+
 /// `why_ended` of a flight the stop flag ended.
 pub const INTERRUPTED: &str = "interrupted by a signal";
 
@@ -209,7 +212,7 @@ pub fn fly_with(
             run.pace(sample.t);
         }
         if k.is_multiple_of(run.record_every) {
-            run.samples.push(sample);
+            run.keep(sample);
         }
         k += 1;
         if let Some(why) = run.why_ended(k as f64 * run.dt_control) {
@@ -276,7 +279,7 @@ impl<'a> Lockstep<'a> {
             },
             metrics: MetricAccumulator::new(MetricAccumulator::limits_of(&params)),
             samples: Vec::with_capacity(if recording {
-                (spec.max_time * opts.record_hz) as usize + 1
+                ((spec.max_time * opts.record_hz) as usize + 1).min(MAX_KEPT)
             } else {
                 0
             }),
@@ -288,6 +291,21 @@ impl<'a> Lockstep<'a> {
             node,
             bus,
         })
+    }
+
+    /// Keeps a recorded sample; past [`MAX_KEPT`] every other one is
+    /// dropped and the rate halved, so a long flight's memory stays
+    /// bounded (the logs stream every sample regardless).
+    fn keep(&mut self, sample: FlightRecord) {
+        if self.samples.len() >= MAX_KEPT {
+            let mut i = 0;
+            self.samples.retain(|_| {
+                i += 1;
+                i % 2 == 1
+            });
+            self.record_every *= 2;
+        }
+        self.samples.push(sample);
     }
 
     /// One step of the control path, through the bus or by direct calls.

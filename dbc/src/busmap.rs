@@ -314,9 +314,10 @@ impl BusMap {
 
     /// Loads and validates a bus-map file.
     pub fn load(path: &Path, db: &Database) -> Result<Self, DbcError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DbcError::Io {
-            path: path.display().to_string(),
-            source: e.into(),
+        let bytes = crate::database::read_bounded(path)?;
+        let text = String::from_utf8(bytes).map_err(|_| DbcError::BusMap {
+            file: path.display().to_string(),
+            message: "not text (invalid UTF-8)".into(),
         })?;
         Self::from_str_named(&text, &path.display().to_string(), db)
     }

@@ -190,6 +190,32 @@ pub struct Database {
     by_id: HashMap<(u32, bool), usize>,
 }
 
+/// The largest DBC or bus-map file read (bytes).
+const MAX_FILE: u64 = 64 << 20;
+
+/// Reads a regular file of at most [`MAX_FILE`] bytes: a FIFO or a device
+/// could block or never end.
+pub(crate) fn read_bounded(path: &Path) -> Result<Vec<u8>, DbcError> {
+    let io = |e: std::io::Error| DbcError::Io {
+        path: path.display().to_string(),
+        source: e.into(),
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a directory, FIFO or device)",
+        )));
+    }
+    if meta.len() > MAX_FILE {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "larger than 64 MiB: not a DBC",
+        )));
+    }
+    std::fs::read(path).map_err(io)
+}
+
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
@@ -224,10 +250,7 @@ fn attr_number(v: &can_dbc::AttributeValue) -> Option<f64> {
 impl Database {
     /// Loads and compiles a DBC file.
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let bytes = std::fs::read(path).map_err(|e| DbcError::Io {
-            path: path.display().to_string(),
-            source: e.into(),
-        })?;
+        let bytes = read_bounded(path)?;
         let text = String::from_utf8(bytes).map_err(|e| {
             let (line, column) = match std::str::from_utf8(e.as_bytes()) {
                 Err(u) => line_col(&String::from_utf8_lossy(&e.as_bytes()[..u.valid_up_to()]), u.valid_up_to()),

@@ -153,8 +153,7 @@ pub fn load_params(path: Option<&Path>) -> Result<AutopilotParams> {
     match path {
         None => Ok(AutopilotParams::default()),
         Some(p) => {
-            let s = std::fs::read_to_string(p)
-                .with_context(|| format!("reading parameter file {}", p.display()))?;
+            let s = ::gateway::profile::read_text(p, "cannot read the parameter file")?;
             AutopilotParams::from_toml_str(&s)
                 .with_context(|| format!("parameter file {}", p.display()))
         }

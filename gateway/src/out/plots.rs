@@ -85,6 +85,18 @@ fn desired_path(m: &Mission) -> Vec<Vec<(f64, f64)>> {
     out
 }
 
+/// East and north axis ranges on one scale (a circle looks like a
+/// circle): the larger span, times `margin`, about each range's centre.
+fn equal_axes(
+    (e0, e1): (f64, f64),
+    (n0, n1): (f64, f64),
+    margin: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let half = (e1 - e0).max(n1 - n0) * margin / 2.0;
+    let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    ((ec - half)..(ec + half), (nc - half)..(nc + half))
+}
+
 fn ground_trace(path: &Path, mission: &Mission, traces: &[(&str, &[FlightRecord])]) -> PlotResult {
     let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -93,18 +105,13 @@ fn ground_trace(path: &Path, mission: &Mission, traces: &[(&str, &[FlightRecord]
     let plan = || path_pts.iter().flatten();
     let (e0, e1) = range(pts().map(|s| s.state().pos[1]).chain(plan().map(|p| p.0)));
     let (n0, n1) = range(pts().map(|s| s.state().pos[0]).chain(plan().map(|p| p.1)));
-    // equal scale
-    let span = (e1 - e0).max(n1 - n0);
-    let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let (x, y) = equal_axes((e0, e1), (n0, n1), 1.0);
     let mut c = ChartBuilder::on(&root)
         .caption("Ground trace (desired path dashed)", ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(
-            (ec - span / 2.0)..(ec + span / 2.0),
-            (nc - span / 2.0)..(nc + span / 2.0),
-        )?;
+        .build_cartesian_2d(x, y)?;
     c.configure_mesh()
         .x_desc("east (m)")
         .y_desc("north (m)")
@@ -441,8 +448,7 @@ fn plan(path: &Path, mission: &Mission, name: &str) -> PlotResult {
     let segs = desired_path(mission);
     let (e0, e1) = range(segs.iter().flatten().map(|p| p.0).chain([0.0]));
     let (n0, n1) = range(segs.iter().flatten().map(|p| p.1).chain([0.0]));
-    let span = (e1 - e0).max(n1 - n0) * 1.1;
-    let (ec, nc) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let (x, y) = equal_axes((e0, e1), (n0, n1), 1.1);
     let title = if name.is_empty() {
         "Mission plan".to_string()
     } else {
@@ -453,10 +459,7 @@ fn plan(path: &Path, mission: &Mission, name: &str) -> PlotResult {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(
-            (ec - span / 2.0)..(ec + span / 2.0),
-            (nc - span / 2.0)..(nc + span / 2.0),
-        )?;
+        .build_cartesian_2d(x, y)?;
     c.configure_mesh()
         .x_desc("east of home (m)")
         .y_desc("north of home (m)")

@@ -89,8 +89,11 @@ pub enum RxOutcome {
     UnknownId,
     /// A length other than the message's DLC (rejected before decoding).
     WrongLength,
-    /// Rejected by the E2E checker.
+    /// Rejected by the E2E checker (DBC), or its transfer dropped for a
+    /// bad CRC, toggle bit, start frame or repeated transfer ID (DroneCAN).
     E2eRejected,
+    /// A frame of a DroneCAN transfer that is not complete yet.
+    Partial,
 }
 
 #[derive(Debug, Clone)]

@@ -157,8 +157,10 @@ fn preflight(a: &ActuatorTestArgs, profile: &gateway::profile::Profile) -> Resul
             );
         }
     }
-    if profile.map.route(dbc::Channel::EscStatus).is_none()
-        && profile.map.route(dbc::Channel::EscRpm).is_none()
+    let d = profile.dbc().context(
+        "hil actuator-test moves DBC servos only; with a DroneCAN airframe use `hil dronecan encode` and cansend",
+    )?;
+    if d.map.route(dbc::Channel::EscStatus).is_none() && d.map.route(dbc::Channel::EscRpm).is_none()
     {
         eprintln!(
             "warning: the bus map routes neither esc.status nor esc.rpm: the test cannot see whether the ESC is armed; remove the propeller"

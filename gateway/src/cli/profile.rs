@@ -34,8 +34,17 @@ pub fn run(a: ProfileCmd) -> Result<()> {
                 .with_context(|| format!("profile {} is not valid", file.display()))?;
             print!("{}", p.describe());
             println!();
-            print!("{}", gateway::bus::dbc_tool::busload(&p.db, bitrate));
-            let load = dbc::busload::bus_load(&p.db, bitrate).load;
+            let (load, warn_at) = match (p.dbc(), p.dronecan()) {
+                (_, Some(dc)) => {
+                    print!("{}", dc.busload_table(bitrate));
+                    (dc.bus_load(bitrate), 0.4)
+                }
+                (Ok(d), None) => {
+                    print!("{}", gateway::bus::dbc_tool::busload(&d.db, bitrate));
+                    (dbc::busload::bus_load(&d.db, bitrate).load, 0.5)
+                }
+                (Err(e), None) => return Err(e.into()),
+            };
             if load > 1.0 {
                 bail!(
                     "profile {}: the bus cannot carry these messages at {bitrate} bit/s ({:.1} % load); lower the cycle rates or raise the bit rate",
@@ -43,10 +52,11 @@ pub fn run(a: ProfileCmd) -> Result<()> {
                     load * 100.0
                 );
             }
-            if load > 0.5 {
+            if load > warn_at {
                 eprintln!(
-                    "warning: {:.1} % worst-case bus load at {bitrate} bit/s: above 50 % the lowest-priority frames wait (keep it under 40 %, see README)",
-                    load * 100.0
+                    "warning: {:.1} % worst-case bus load at {bitrate} bit/s: above {:.0} % the lowest-priority frames wait (keep it under 40 %, see README)",
+                    load * 100.0,
+                    warn_at * 100.0
                 );
             }
             println!("profile {} is valid", file.display());

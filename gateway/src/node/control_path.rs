@@ -6,8 +6,10 @@
 use controller::{ActuatorCommands, Autopilot, MapProjection, Measurements, Mode};
 use dbc::{Channel, GnssLayout, Surface};
 
-use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats, is_command};
+use crate::bus::codec::{ChannelValues, RxOutcome, RxStats, is_command};
+use crate::bus::dronecan_link::Role;
 use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
+use crate::bus::link::Link;
 use crate::bus::port::CanPort;
 use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
 use crate::node::estimator::{Estimator, SensorSample};
@@ -15,7 +17,7 @@ use crate::node::supervisor::{
     FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, SurfaceView, watched_channels,
     watched_cycle_times,
 };
-use crate::profile::Profile;
+use crate::profile::{Bus, Profile};
 
 /// How the GNSS position arrives: geodetic (projected about home) or in
 /// local metres (bench DBC 1.0).
@@ -32,7 +34,7 @@ const SWITCH_TIMEOUT: f64 = 0.5;
 pub struct ControlPath {
     ap: Autopilot,
     est: Estimator,
-    codec: BusCodec,
+    codec: Link,
     rx: ChannelValues,
     tx: ChannelValues,
     cmd_msgs: Vec<usize>,
@@ -75,15 +77,45 @@ impl ControlPath {
         profile: &Profile,
         sup: SupervisorConfig,
     ) -> Result<Self, dbc::DbcError> {
-        let (db, map) = (profile.db.clone(), &profile.map);
-        let cycle_times = watched_cycle_times(&db, map)?;
-        let gw_status_layout = GatewayStatus::layout(&db).ok();
-        let gw_setpoints_layout = GatewaySetpoints::layout(&db).ok();
-        let plant_status_layout = PlantStatus::layout(&db).ok();
-        let longest = db.widest_message();
-        let codec = BusCodec::new(db, map, |c| !is_command(c));
-        let cmd_msgs = codec.messages_with(is_command);
-        let gnss = match map.gnss_layout() {
+        let (watched, cycle_times, layouts, gnss_layout) = match &profile.bus {
+            Bus::Dbc(d) => (
+                watched_channels(&d.map),
+                watched_cycle_times(&d.db, &d.map)?,
+                (
+                    GatewayStatus::layout(&d.db).ok(),
+                    GatewaySetpoints::layout(&d.db).ok(),
+                    PlantStatus::layout(&d.db).ok(),
+                    d.db.widest_message(),
+                ),
+                d.map.gnss_layout(),
+            ),
+            Bus::DroneCan(dc) => {
+                let (a, g, air) = (
+                    1.0 / dc.rates.ahrs,
+                    1.0 / dc.rates.gnss,
+                    1.0 / dc.rates.air_data,
+                );
+                (
+                    [
+                        Channel::GyroP,
+                        Channel::AttRoll,
+                        Channel::AccelX,
+                        Channel::AirIas,
+                        Channel::GnssLat,
+                    ],
+                    [a, a, a, air, g],
+                    (None, None, None, 8),
+                    Some(GnssLayout::Geodetic),
+                )
+            }
+        };
+        let (gw_status_layout, gw_setpoints_layout, plant_status_layout, longest) = layouts;
+        let codec = Link::new(profile, Role::Gateway, |c| !is_command(c));
+        let cmd_msgs = match &codec {
+            Link::Dbc(c) => c.messages_with(is_command),
+            Link::DroneCan(_) => Vec::new(),
+        };
+        let gnss = match gnss_layout {
             Some(GnssLayout::Local) => GnssFrame::Local,
             _ => GnssFrame::Geodetic {
                 proj: MapProjection::new(profile.home.lat, profile.home.lon),
@@ -98,12 +130,7 @@ impl ControlPath {
             tx: ChannelValues::default(),
             cmd_msgs,
             last_gnss: f64::NEG_INFINITY,
-            sup: Supervisor::new(
-                sup,
-                watched_channels(map),
-                cycle_times,
-                profile.explicit_arming(),
-            ),
+            sup: Supervisor::new(sup, watched, cycle_times, profile.explicit_arming()),
             resume_mode: Mode::Mission,
             gw_status_layout,
             gw_setpoints_layout,
@@ -246,6 +273,11 @@ impl ControlPath {
         self.codec.stats()
     }
 
+    /// The DroneCAN link (node table, counters), if that is the protocol.
+    pub fn dronecan(&self) -> Option<&crate::bus::dronecan_link::DroneCanLink> {
+        self.codec.dronecan()
+    }
+
     /// The latest received channel values.
     pub fn channels(&self) -> &ChannelValues {
         &self.rx
@@ -333,7 +365,8 @@ impl ControlPath {
             if let RxOutcome::Ignored(i) = self.codec.receive(&f, &mut self.rx)
                 && let Some(ps) = self.plant_status_layout
                 && i == ps.message
-                && self.codec.decode_values(&f, &mut self.scratch).is_some()
+                && let Link::Dbc(codec) = &mut self.codec
+                && codec.decode_values(&f, &mut self.scratch).is_some()
             {
                 self.plant = PlantStatus::from_values(ps.read(&self.scratch));
             }
@@ -345,9 +378,12 @@ impl ControlPath {
         let view = SurfaceView {
             commanded: self.commanded,
             measured: self.surface_feedback(),
+            node_faults: self.codec.dronecan().map_or(0, |l| l.node_faults(now)),
         };
         let st = *self.sup.update(now, dt, &self.rx, &view, request);
-        if self.cycles.is_multiple_of(25) {
+        if let Link::DroneCan(_) = self.codec {
+            self.send_node_status(port, now);
+        } else if self.cycles.is_multiple_of(25) {
             self.send_status(port, now);
         }
         if !st.armed || self.disarmed {
@@ -393,8 +429,35 @@ impl ControlPath {
         pressed
     }
 
+    /// DroneCAN: the gateway's NodeStatus (health: OK, WARNING in
+    /// failsafe or with a faulty surface; mode: INITIALIZATION until armed;
+    /// the vendor code: the mission phase and leg), ArmingStatus and the
+    /// node-information service.
+    fn send_node_status(&mut self, port: &mut impl CanPort, now: f64) {
+        use dronecan_codec::dsdl::protocol::NodeStatus as Ns;
+        let st = *self.sup.state();
+        let t = self.ap.telemetry();
+        let health = if st.failsafe != FailsafeCause::None || st.faulty != 0 {
+            Ns::HEALTH_WARNING
+        } else {
+            Ns::HEALTH_OK
+        };
+        let mode = if st.armed && !self.disarmed {
+            Ns::MODE_OPERATIONAL
+        } else {
+            Ns::MODE_INITIALIZATION
+        };
+        let code = (u16::from(t.phase as u8) << 8) | (t.leg.min(255) as u16);
+        if let Link::DroneCan(l) = &mut self.codec {
+            l.tick_gateway(port, now, health, mode, code);
+        }
+    }
+
     fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
         let Some(layout) = self.gw_setpoints_layout else {
+            return;
+        };
+        let Link::Dbc(codec) = &mut self.codec else {
             return;
         };
         let t = self.ap.telemetry();
@@ -405,7 +468,7 @@ impl ControlPath {
             phase: t.phase as u8,
         };
         layout.fill(&mut self.scratch, sp.values());
-        if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
+        if let Some(f) = codec.encode_values(layout.message, &self.scratch) {
             port.send(&f, now);
         }
     }
@@ -441,7 +504,10 @@ impl ControlPath {
             e2e_errors: self.codec.stats().e2e.errors(),
         };
         layout.fill(&mut self.scratch, status.values());
-        if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
+        let Link::Dbc(codec) = &mut self.codec else {
+            return;
+        };
+        if let Some(f) = codec.encode_values(layout.message, &self.scratch) {
             port.send(&f, now);
         }
     }
@@ -460,10 +526,15 @@ impl ControlPath {
         }
         t.set(Channel::CmdThrottle, out.throttle, now);
         t.set(Channel::CmdEscArm, arm, now);
-        for k in 0..self.cmd_msgs.len() {
-            if let Some(f) = self.codec.encode(self.cmd_msgs[k], &self.tx) {
-                port.send(&f, now);
+        match &mut self.codec {
+            Link::Dbc(codec) => {
+                for k in 0..self.cmd_msgs.len() {
+                    if let Some(f) = codec.encode(self.cmd_msgs[k], &self.tx) {
+                        port.send(&f, now);
+                    }
+                }
             }
+            Link::DroneCan(l) => l.send_commands(&self.tx, port, now, arm == 0.0),
         }
     }
 }

@@ -6,11 +6,13 @@ use controller::{MapProjection, Ne};
 use dbc::{Channel, GnssLayout, Surface};
 
 use crate::bus::frames::{Layout, PlantStatus};
-use crate::profile::Profile;
 use crate::profile::calibration::Calibration;
+use crate::profile::{Bus, Profile};
 use plant_sim::{Plant, SurfaceCommands};
 
-use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, is_command};
+use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
+use crate::bus::dronecan_link::Role;
+use crate::bus::link::Link;
 use crate::bus::port::CanPort;
 
 /// A periodic transmission.
@@ -33,7 +35,7 @@ impl TxSlot {
 /// The plant behind its CAN interface.
 pub struct PlantNode {
     plant: Plant,
-    codec: BusCodec,
+    codec: Link,
     rx: ChannelValues,
     out: ChannelValues,
     tx: Vec<TxSlot>,
@@ -69,34 +71,40 @@ impl PlantNode {
     /// servos' calibration (the plant's truth: a profile that differs from
     /// the gateway's is a mis-configured airframe), home and safety switch.
     pub fn new(plant: Plant, profile: &Profile) -> Self {
-        let map = &profile.map;
-        let codec = BusCodec::new(profile.db.clone(), map, is_command);
+        let codec = Link::new(profile, Role::Plant, is_command);
         let dt_ms = plant.dt() * 1000.0;
         let mut tx = Vec::new();
-        for i in codec.messages_with(|c| !is_command(c)) {
-            let m = &codec.database().messages[i];
-            let Some(cyc) = m.cycle_ms else { continue };
-            let period_ticks = ((cyc / dt_ms).round() as u64).max(1);
-            let servo = m
-                .signals
-                .iter()
-                .filter_map(|s| {
-                    map.routes()
-                        .find(|(_, r)| r.message == i && m.signals[r.signal].name == s.name)
-                        .map(|(c, _)| c)
-                })
-                .find_map(Surface::of_feedback);
-            // spread the slow messages over the ticks of their period
-            let phase = (tx.len() as u64) % period_ticks;
-            tx.push(TxSlot {
-                message: i,
-                period_ticks,
-                servo,
-                phase,
-            });
+        let mut status = None;
+        let mut longest = 8;
+        let mut gnss_layout = Some(GnssLayout::Geodetic);
+        if let (Link::Dbc(codec), Bus::Dbc(d)) = (&codec, &profile.bus) {
+            let map = &d.map;
+            for i in codec.messages_with(|c| !is_command(c)) {
+                let m = &codec.database().messages[i];
+                let Some(cyc) = m.cycle_ms else { continue };
+                let period_ticks = ((cyc / dt_ms).round() as u64).max(1);
+                let servo = m
+                    .signals
+                    .iter()
+                    .filter_map(|s| {
+                        map.routes()
+                            .find(|(_, r)| r.message == i && m.signals[r.signal].name == s.name)
+                            .map(|(c, _)| c)
+                    })
+                    .find_map(Surface::of_feedback);
+                // spread the slow messages over the ticks of their period
+                let phase = (tx.len() as u64) % period_ticks;
+                tx.push(TxSlot {
+                    message: i,
+                    period_ticks,
+                    servo,
+                    phase,
+                });
+            }
+            status = PlantStatus::layout(codec.database()).ok();
+            longest = codec.database().widest_message();
+            gnss_layout = map.gnss_layout();
         }
-        let status = PlantStatus::layout(codec.database()).ok();
-        let longest = codec.database().widest_message();
         Self {
             plant,
             codec,
@@ -111,7 +119,7 @@ impl PlantNode {
             status,
             scratch: vec![0.0; longest],
             cal: profile.calibration,
-            geodetic: match map.gnss_layout() {
+            geodetic: match gnss_layout {
                 Some(GnssLayout::Local) => None,
                 _ => Some((
                     MapProjection::new(profile.home.lat, profile.home.lon),
@@ -159,6 +167,18 @@ impl PlantNode {
     /// What the plant node received of the command frames.
     pub fn rx_stats(&self) -> &crate::bus::codec::RxStats {
         self.codec.stats()
+    }
+
+    /// Silences (or restores) the heartbeat of DroneCAN node `id`, as if
+    /// it had stopped; `false` on a DBC bus, which has no heartbeats.
+    pub fn set_heartbeat(&mut self, id: u8, on: bool) -> bool {
+        match &mut self.codec {
+            Link::DroneCan(l) => {
+                l.set_heartbeat(id, on);
+                true
+            }
+            Link::Dbc(_) => false,
+        }
     }
 
     /// One physics step: take commands, step, send what is due.
@@ -215,7 +235,9 @@ impl PlantNode {
                 standby: st.standby,
             };
             layout.fill(&mut self.scratch, status.values());
-            if let Some(f) = self.codec.encode_values(layout.message, &self.scratch) {
+            if let Link::Dbc(codec) = &mut self.codec
+                && let Some(f) = codec.encode_values(layout.message, &self.scratch)
+            {
                 port.send(&f, now);
             }
         }
@@ -223,6 +245,29 @@ impl PlantNode {
     }
 
     fn publish(&mut self, port: &mut impl CanPort, now: f64) {
+        if let Link::DroneCan(l) = &self.codec {
+            if !l.anything_due(now) {
+                return;
+            }
+            let fb_due = l.feedback_due(now);
+            self.fill_sensors(now);
+            let mut valid = 0u8;
+            if fb_due {
+                let fb = self.plant.servo_feedback();
+                for s in Surface::ALL {
+                    let f = fb[s.index()];
+                    if f.valid {
+                        valid |= 1 << s.index();
+                        let v = self.cal[s.index()].feedback_of(f.position);
+                        self.out.set(s.position(), v, now);
+                    }
+                }
+            }
+            if let Link::DroneCan(l) = &mut self.codec {
+                l.publish_plant(&self.out, valid, port, now);
+            }
+            return;
+        }
         let tick = self.tick;
         if !self.tx.iter().any(|s| s.due(tick)) {
             return;
@@ -251,7 +296,9 @@ impl PlantNode {
                 self.out.set(surface.temperature(), f.temperature, now);
                 self.out.set(surface.status(), f64::from(f.status), now);
             }
-            if let Some(frame) = self.codec.encode(s.message, &self.out) {
+            if let Link::Dbc(codec) = &mut self.codec
+                && let Some(frame) = codec.encode(s.message, &self.out)
+            {
                 port.send(&frame, now);
             }
         }

@@ -172,6 +172,10 @@ pub struct SurfaceView {
     pub commanded: [f64; 4],
     /// What the servos' feedback says.
     pub measured: [f64; 4],
+    /// Surfaces whose servo node reports trouble (DroneCAN: its
+    /// NodeStatus stopped, or its health is not OK): flagged faulty like a
+    /// stuck surface, and not ready to arm (bit per surface).
+    pub node_faults: u8,
 }
 
 impl Supervisor {
@@ -222,9 +226,13 @@ impl Supervisor {
             }
         }
         self.state.missing_feedback = missing;
-        self.state.ready_to_arm = missing == 0;
+        if self.state.armed {
+            self.state.faulty |= surfaces.node_faults;
+        }
+        let ready = missing == 0 && surfaces.node_faults == 0;
+        self.state.ready_to_arm = ready;
         if !self.state.armed {
-            if missing == 0 && (arm_request || !self.explicit) {
+            if ready && (arm_request || !self.explicit) {
                 self.state.armed = true;
             } else if arm_request {
                 self.state.arm_refusals += 1;

@@ -147,7 +147,8 @@ pub fn run_actuator_test(o: &ActuatorTestOptions) -> Result<ActuatorTestReport, 
     let mut ids = ids_of(p, false);
     ids.extend(ids_of(p, true));
     let mut port = open_can(&o.can, &ids)?;
-    let mut codec = BusCodec::new(p.db.clone(), &p.map, |c| !is_command(c));
+    let d = p.dbc()?;
+    let mut codec = BusCodec::new(d.db.clone(), &d.map, |c| !is_command(c));
     let cmd_msgs = codec.messages_with(is_command);
     let mut rx = ChannelValues::default();
     let mut tx = ChannelValues::default();
@@ -243,7 +244,9 @@ pub fn run_actuator_test(o: &ActuatorTestOptions) -> Result<ActuatorTestReport, 
 /// A warning when the bus map routes ESC telemetry but none was heard.
 fn esc_unheard(rx: &ChannelValues, p: &Profile) -> Option<String> {
     let esc = [Channel::EscStatus, Channel::EscRpm];
-    (esc.iter().any(|c| p.map.route(*c).is_some())
+    (esc
+        .iter()
+        .any(|c| p.dbc().is_ok_and(|d| d.map.route(*c).is_some()))
         && esc.iter().all(|c| rx.time(*c) == f64::NEG_INFINITY))
     .then(|| {
         format!(
@@ -255,7 +258,8 @@ fn esc_unheard(rx: &ChannelValues, p: &Profile) -> Option<String> {
 /// Why the test may not move anything, if it may not.
 fn refuse(rx: &ChannelValues, now: f64, foreign: u64, p: &Profile) -> Option<String> {
     let fresh = |c: Channel| now - rx.time(c) <= FEEDBACK_TIMEOUT;
-    if p.map.route(Channel::EscStatus).is_some()
+    if p.dbc()
+        .is_ok_and(|d| d.map.route(Channel::EscStatus).is_some())
         && fresh(Channel::EscStatus)
         && (rx.get(Channel::EscStatus) as u32) & 1 != 0
     {

@@ -22,9 +22,13 @@ use crate::error::GatewayError;
 /// receives). Decided by the bus map, not by the DBC's node names, which
 /// are the airframe maker's.
 fn ids_of(profile: &crate::profile::Profile, commands: bool) -> Vec<(u32, bool)> {
+    // DroneCAN IDs carry the source node and priority: receive every
+    // frame and let the link keep the transfers it decodes.
+    let Ok(d) = profile.dbc() else {
+        return Vec::new();
+    };
     let carries_command = |i: usize| {
-        profile
-            .map
+        d.map
             .routes()
             .any(|(c, r)| r.message == i && crate::bus::codec::is_command(c))
     };
@@ -32,9 +36,7 @@ fn ids_of(profile: &crate::profile::Profile, commands: bool) -> Vec<(u32, bool)>
         crate::bus::frames::GatewayStatus::MESSAGE,
         crate::bus::frames::GatewaySetpoints::MESSAGE,
     ];
-    profile
-        .db
-        .messages
+    d.db.messages
         .iter()
         .enumerate()
         .filter(|(i, m)| {

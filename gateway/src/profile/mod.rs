@@ -10,6 +10,7 @@
 //! airframe with its own servo DBC.
 
 pub mod calibration;
+pub mod dronecan;
 pub mod mission_file;
 
 use std::collections::BTreeMap;
@@ -57,7 +58,7 @@ impl ProfileError {
 pub enum Protocol {
     /// Frames described by a DBC file and a bus map.
     Dbc,
-    /// DroneCAN (UAVCAN v0): not supported yet.
+    /// DroneCAN (UAVCAN v0): node and actuator IDs in `[dronecan]`.
     Dronecan,
 }
 
@@ -152,10 +153,15 @@ pub struct ProfileFile {
     pub example: bool,
     /// The bus protocol.
     pub protocol: Protocol,
-    /// The DBC file.
-    pub dbc: PathBuf,
-    /// The bus-map file.
-    pub busmap: PathBuf,
+    /// The DBC file (protocol `dbc`).
+    #[serde(default)]
+    pub dbc: Option<PathBuf>,
+    /// The bus-map file (protocol `dbc`).
+    #[serde(default)]
+    pub busmap: Option<PathBuf>,
+    /// `[dronecan]` (protocol `dronecan`).
+    #[serde(default)]
+    pub dronecan: Option<dronecan::DroneCanSpec>,
     /// The mission file.
     pub mission: PathBuf,
     /// Home, if not the mission file's.
@@ -180,16 +186,10 @@ pub struct Profile {
     pub file: String,
     /// What the file says, paths as written.
     pub spec: ProfileFile,
-    /// The DBC file as resolved.
-    pub dbc_file: String,
-    /// The bus-map file as resolved.
-    pub busmap_file: String,
+    /// What is on the wire.
+    pub bus: Bus,
     /// The mission file as resolved.
     pub mission_file: String,
-    /// The compiled DBC.
-    pub db: Database,
-    /// The bus map, the safety switch's route added.
-    pub map: BusMap,
     /// Each surface's calibration, in bus order.
     pub calibration: Calibration,
     /// The safety switch's "arm" value, if there is a switch.
@@ -198,6 +198,28 @@ pub struct Profile {
     pub home: GeoPoint,
     /// The mission, local about home.
     pub mission: Mission,
+}
+
+/// The DBC side of a profile.
+#[derive(Debug, Clone)]
+pub struct DbcBus {
+    /// The DBC file as resolved.
+    pub dbc_file: String,
+    /// The bus-map file as resolved.
+    pub busmap_file: String,
+    /// The compiled DBC.
+    pub db: Database,
+    /// The bus map, the safety switch's route added.
+    pub map: BusMap,
+}
+
+/// What is on the wire: DBC frames or DroneCAN transfers.
+#[derive(Debug, Clone)]
+pub enum Bus {
+    /// Frames of a DBC, through a bus map.
+    Dbc(DbcBus),
+    /// DroneCAN nodes.
+    DroneCan(dronecan::DroneCanSetup),
 }
 
 /// The largest profile, DBC, bus-map or mission file read (bytes).
@@ -274,37 +296,32 @@ impl Profile {
     fn from_text(text: &str, file: &str, base: &Path, read: Reader) -> Result<Self, GatewayError> {
         let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
         let spec: ProfileFile = toml::from_str(text).map_err(|e| err("", e.to_string()))?;
-        if spec.protocol == Protocol::Dronecan {
-            return Err(err(
-                "protocol",
-                "`dronecan` is not supported yet (issue I); use `dbc`".into(),
-            ));
-        }
         let resolve = |p: &Path| base.join(p);
-        let (dbc_path, busmap_path, mission_path) = (
-            resolve(&spec.dbc),
-            resolve(&spec.busmap),
-            resolve(&spec.mission),
-        );
-        let db = Database::from_str_named(&read(&dbc_path)?, &dbc_path.display().to_string())?;
-        let mut map = BusMap::from_str_named(
-            &read(&busmap_path)?,
-            &busmap_path.display().to_string(),
-            &db,
-        )?;
-        check_bus(&db, &map, file)?;
-        let calibration = calibration_of(&spec, &db, &map, file)?;
-        let safety_switch = match &spec.arming.safety_switch {
-            None => None,
-            Some(_) if spec.arming.policy == ArmingPolicy::Auto => {
-                return Err(err(
-                    "arming.safety_switch",
-                    "a safety switch needs `policy = \"explicit\"` (automatic arming would not wait for it)".into(),
-                ));
-            }
-            Some(sw) => {
-                add_safety_switch(sw, &db, &mut map).map_err(|m| err("arming.safety_switch", m))?;
-                Some(sw.armed_value)
+        let mission_path = resolve(&spec.mission);
+        let (bus, calibration, safety_switch) = match spec.protocol {
+            Protocol::Dbc => Self::dbc_bus(&spec, file, base, read)?,
+            Protocol::Dronecan => {
+                for (field, set) in [
+                    ("dbc", spec.dbc.is_some()),
+                    ("busmap", spec.busmap.is_some()),
+                ] {
+                    if set {
+                        return Err(err(
+                            field,
+                            "a DroneCAN profile names no DBC or bus map (its types are DroneCAN's)"
+                                .into(),
+                        ));
+                    }
+                }
+                let Some(dc) = &spec.dronecan else {
+                    return Err(err("dronecan", "protocol `dronecan` needs a `[dronecan]` table: the gateway's node ID, each servo's node and actuator IDs, the ESC's and the sensor node's".into()));
+                };
+                let setup = dronecan::DroneCanSetup::from_spec(dc).map_err(|(f, m)| err(&f, m))?;
+                if spec.arming.safety_switch.is_some() {
+                    return Err(err("arming.safety_switch", "a safety switch is a DBC signal; over DroneCAN arm with `arm` on standard input".into()));
+                }
+                let calibration = calibration_of(&spec, None, file)?;
+                (Bus::DroneCan(setup), calibration, None)
             }
         };
         if !(spec.esc.max_throttle > 0.0 && spec.esc.max_throttle <= 1.0) {
@@ -334,27 +351,97 @@ impl Profile {
         let mf = MissionFile::parse(&read(&mission_path)?, &mission_label)?;
         let home = spec.home.unwrap_or(mf.home);
         let resolved = mf.resolve(&mission_label, home)?;
-        check_ranges(
-            &db,
-            &map,
-            &calibration,
-            &resolved,
-            spec.esc.max_throttle,
-            file,
-        )?;
+        if let Bus::Dbc(d) = &bus {
+            check_ranges(
+                &d.db,
+                &d.map,
+                &calibration,
+                &resolved,
+                spec.esc.max_throttle,
+                file,
+            )?;
+        }
         Ok(Self {
             file: file.to_string(),
-            dbc_file: dbc_path.display().to_string(),
-            busmap_file: busmap_path.display().to_string(),
+            bus,
             mission_file: mission_label,
             spec,
-            db,
-            map,
             calibration,
             safety_switch,
             home,
             mission: resolved.mission,
         })
+    }
+
+    /// The DBC, bus map, calibration and safety switch of a DBC profile.
+    fn dbc_bus(
+        spec: &ProfileFile,
+        file: &str,
+        base: &Path,
+        read: Reader,
+    ) -> Result<(Bus, Calibration, Option<f64>), GatewayError> {
+        let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
+        if spec.dronecan.is_some() {
+            return Err(err(
+                "dronecan",
+                "a `[dronecan]` table needs `protocol = \"dronecan\"`".into(),
+            ));
+        }
+        let (Some(dbc_rel), Some(busmap_rel)) = (&spec.dbc, &spec.busmap) else {
+            return Err(err(
+                if spec.dbc.is_none() { "dbc" } else { "busmap" },
+                "protocol `dbc` needs both `dbc` (the DBC file) and `busmap` (the bus map)".into(),
+            ));
+        };
+        let (dbc_path, busmap_path) = (base.join(dbc_rel), base.join(busmap_rel));
+        let db = Database::from_str_named(&read(&dbc_path)?, &dbc_path.display().to_string())?;
+        let mut map = BusMap::from_str_named(
+            &read(&busmap_path)?,
+            &busmap_path.display().to_string(),
+            &db,
+        )?;
+        check_bus(&db, &map, file)?;
+        let calibration = calibration_of(spec, Some((&db, &map)), file)?;
+        let safety_switch = match &spec.arming.safety_switch {
+            None => None,
+            Some(_) if spec.arming.policy == ArmingPolicy::Auto => {
+                return Err(err(
+                    "arming.safety_switch",
+                    "a safety switch needs `policy = \"explicit\"` (automatic arming would not wait for it)".into(),
+                ));
+            }
+            Some(sw) => {
+                add_safety_switch(sw, &db, &mut map).map_err(|m| err("arming.safety_switch", m))?;
+                Some(sw.armed_value)
+            }
+        };
+        let bus = Bus::Dbc(DbcBus {
+            dbc_file: dbc_path.display().to_string(),
+            busmap_file: busmap_path.display().to_string(),
+            db,
+            map,
+        });
+        Ok((bus, calibration, safety_switch))
+    }
+
+    /// The DBC side, for the commands that speak only DBC frames.
+    pub fn dbc(&self) -> Result<&DbcBus, GatewayError> {
+        match &self.bus {
+            Bus::Dbc(d) => Ok(d),
+            Bus::DroneCan(_) => Err(GatewayError::Profile(ProfileError::new(
+                &self.file,
+                "protocol",
+                "this command speaks DBC frames only; the profile is DroneCAN".into(),
+            ))),
+        }
+    }
+
+    /// The DroneCAN setup, if the profile is DroneCAN.
+    pub fn dronecan(&self) -> Option<&dronecan::DroneCanSetup> {
+        match &self.bus {
+            Bus::DroneCan(d) => Some(d),
+            Bus::Dbc(_) => None,
+        }
     }
 
     /// Whether arming waits for an explicit request.
@@ -425,14 +512,46 @@ impl Profile {
             "protocol  {}",
             format!("{:?}", s.protocol).to_lowercase()
         );
-        let _ = writeln!(
-            o,
-            "dbc       {} ({} messages, version {:?})",
-            self.dbc_file,
-            self.db.messages.len(),
-            self.db.version
-        );
-        let _ = writeln!(o, "bus map   {}", self.busmap_file);
+        match &self.bus {
+            Bus::Dbc(d) => {
+                let _ = writeln!(
+                    o,
+                    "dbc       {} ({} messages, version {:?})",
+                    d.dbc_file,
+                    d.db.messages.len(),
+                    d.db.version
+                );
+                let _ = writeln!(o, "bus map   {}", d.busmap_file);
+            }
+            Bus::DroneCan(d) => {
+                let _ = writeln!(
+                    o,
+                    "dronecan  gateway node {}, {} kbit/s",
+                    d.node_id,
+                    d.bitrate / 1000
+                );
+                for s in Surface::ALL {
+                    let sv = d.servos[s.index()];
+                    let _ = writeln!(
+                        o,
+                        "          {:<14} node {:>3}, actuator {:>3}",
+                        s.name(),
+                        sv.node_id,
+                        sv.actuator_id
+                    );
+                }
+                let _ = writeln!(
+                    o,
+                    "          esc            node {:>3}, index {:>3}",
+                    d.esc.node_id, d.esc.index
+                );
+                let _ = writeln!(
+                    o,
+                    "          sensors        node {:>3} (AHRS, GNSS, air data)",
+                    d.sensors.node_id
+                );
+            }
+        }
         let _ = writeln!(
             o,
             "arming    {}{}",
@@ -468,9 +587,12 @@ impl Profile {
         for surface in Surface::ALL {
             let c = &self.calibration[surface.index()];
             let (lo, hi) = c.servo_range();
-            let range = command_range(&self.db, &self.map, surface)
-                .map(|(a, b, unit)| format!("{a} .. {b} {unit}"))
-                .unwrap_or_default();
+            let range = match &self.bus {
+                Bus::Dbc(d) => command_range(&d.db, &d.map, surface)
+                    .map(|(a, b, unit)| format!("{a} .. {b} {unit}"))
+                    .unwrap_or_default(),
+                Bus::DroneCan(_) => "float16 rad".into(),
+            };
             let _ = writeln!(
                 o,
                 "          {:<14} {:>4} {:>4} {:>6.2} {:>7.2} {:>7.1} {:>6.1} {:>5.0}  {:.2}..{:.2}° ({range})",
@@ -715,8 +837,7 @@ fn add_safety_switch(sw: &SafetySwitchSpec, db: &Database, map: &mut BusMap) -> 
 /// Every surface's calibration, checked against the DBC's command ranges.
 fn calibration_of(
     spec: &ProfileFile,
-    db: &Database,
-    map: &BusMap,
+    dbc: Option<(&Database, &BusMap)>,
     file: &str,
 ) -> Result<Calibration, GatewayError> {
     let err = |field: String, m: String| GatewayError::Profile(ProfileError::new(file, &field, m));
@@ -744,8 +865,9 @@ fn calibration_of(
         let c = SurfaceCalibration::from_spec(entry)
             .map_err(|(field, m)| err(format!("surfaces.{}.{field}", s.name()), m))?;
         // The commands the limits allow must fit the servo's DBC signal.
-        if let (Some(route), Some((lo, hi, unit))) =
-            (map.route(s.command()), command_range(db, map, s))
+        if let Some((db, map)) = dbc
+            && let (Some(route), Some((lo, hi, unit))) =
+                (map.route(s.command()), command_range(db, map, s))
         {
             let (a, b) = c.servo_range();
             let (a, b) = (route.from_si(a), route.from_si(b));

@@ -34,9 +34,10 @@ struct Tap {
 
 impl Tap {
     fn of(profile: &Profile, c: Channel) -> Result<Self, GatewayError> {
-        let route = profile.map.route(c).ok_or_else(|| {
+        let d = profile.dbc()?;
+        let route = d.map.route(c).ok_or_else(|| {
             GatewayError::Dbc(dbc::DbcError::Invalid {
-                file: profile.busmap_file.clone(),
+                file: d.busmap_file.clone(),
                 message: format!("replay needs the channel `{}`", c.name()),
             })
         })?;
@@ -134,12 +135,10 @@ pub struct Replayer<'a> {
 impl<'a> Replayer<'a> {
     /// A replay of a flight of `profile`'s airframe and mission.
     pub fn new(profile: &'a Profile) -> Result<Self, GatewayError> {
-        let db = &profile.db;
+        let d = profile.dbc()?;
+        let db = &d.db;
         let tap = |c| Tap::of(profile, c);
-        let geodetic = match (
-            profile.map.route(Channel::GnssLat),
-            profile.map.route(Channel::GnssLon),
-        ) {
+        let geodetic = match (d.map.route(Channel::GnssLat), d.map.route(Channel::GnssLon)) {
             (Some(_), Some(_)) => Some((
                 [tap(Channel::GnssLat)?, tap(Channel::GnssLon)?],
                 MapProjection::new(profile.home.lat, profile.home.lon),
@@ -147,8 +146,8 @@ impl<'a> Replayer<'a> {
             _ => None,
         };
         let local = match (
-            profile.map.route(Channel::GnssNorth),
-            profile.map.route(Channel::GnssEast),
+            d.map.route(Channel::GnssNorth),
+            d.map.route(Channel::GnssEast),
         ) {
             (Some(_), Some(_)) => Some([tap(Channel::GnssNorth)?, tap(Channel::GnssEast)?]),
             _ => None,
@@ -403,7 +402,7 @@ mod tests {
     #[test]
     fn replay_rejects_frames_with_a_bad_crc() {
         let p = Profile::bench().expect("bench profile");
-        let db = &p.db;
+        let db = &p.dbc().expect("dbc").db;
         let mi = db.index_of_name("ATTITUDE").unwrap_or(0);
         let m = &db.messages[mi];
         let mut vals = vec![0.0; m.signals.len()];

@@ -1,0 +1,915 @@
+//! Logical channels ↔ DroneCAN transfers, for the gateway and for the
+//! plant's emulated nodes: the DroneCAN counterpart of [`super::codec`].
+//! The control path and the plant node see the same channel values
+//! whichever protocol is on the wire. Built once; a frame in or out
+//! allocates nothing.
+
+use dbc::{Channel, Surface};
+use dronecan_codec::dsdl::{actuator, ahrs, air_data, esc, gnss, protocol, safety};
+use dronecan_codec::{
+    BitWriter, BoundedText, BoundedVec, CanFrame, DsdlType, MAX_PAYLOAD, Reassembler, RxCounters,
+    TransferHeader, TransferKind, for_each_frame,
+};
+use serde::Serialize;
+
+use crate::bus::codec::{ChannelValues, RxOutcome, RxStats};
+use crate::bus::port::{CanPort, RxFrame};
+use crate::profile::dronecan::{ARMING_STATUS_HZ, DroneCanSetup, NODE_STATUS_HZ};
+
+/// Priorities (0 highest): commands, sensors, status, heartbeats.
+const PRIO_COMMAND: u8 = 8;
+const PRIO_SENSOR: u8 = 12;
+const PRIO_STATUS: u8 = 20;
+const PRIO_NODE: u8 = 24;
+const PRIO_SERVICE: u8 = 28;
+
+/// ISA: static pressure ↔ pressure altitude.
+const P0: f64 = 101_325.0;
+const ISA_K: f64 = 2.255_77e-5;
+const ISA_N: f64 = 5.255_88;
+
+/// Static pressure (Pa) at pressure altitude `h` (m).
+pub fn pressure_of_altitude(h: f64) -> f64 {
+    P0 * (1.0 - ISA_K * h).max(1e-6).powf(ISA_N)
+}
+
+/// Pressure altitude (m) of static pressure `p` (Pa).
+pub fn altitude_of_pressure(p: f64) -> f64 {
+    (1.0 - (p.max(1.0) / P0).powf(1.0 / ISA_N)) / ISA_K
+}
+
+/// One node as the gateway last heard it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NodeEntry {
+    /// Node ID.
+    pub id: u8,
+    /// Name from its GetNodeInfo response (empty until it answers).
+    pub name: BoundedText<80>,
+    /// `NodeStatus.health` (0 OK … 3 critical).
+    pub health: u8,
+    /// `NodeStatus.mode` (0 operational …).
+    pub mode: u8,
+    /// `NodeStatus.uptime_sec`.
+    pub uptime_sec: u32,
+    /// When its NodeStatus last arrived (s).
+    pub last_seen: f64,
+    /// Whether its GetNodeInfo was asked.
+    #[serde(skip)]
+    asked: bool,
+}
+
+/// The nodes heard on the bus (at most 127, a fixed table).
+#[derive(Debug, Clone)]
+pub struct NodeTable {
+    entries: Box<[Option<NodeEntry>; 128]>,
+}
+
+impl Default for NodeTable {
+    fn default() -> Self {
+        Self {
+            entries: Box::new([None; 128]),
+        }
+    }
+}
+
+impl NodeTable {
+    /// A node's entry.
+    pub fn get(&self, id: u8) -> Option<&NodeEntry> {
+        self.entries.get(usize::from(id)).and_then(|e| e.as_ref())
+    }
+
+    /// Every node heard, by ID.
+    pub fn iter(&self) -> impl Iterator<Item = &NodeEntry> {
+        self.entries.iter().flatten()
+    }
+
+    /// Whether node `id` is online and healthy at `now`: its NodeStatus
+    /// heard within the offline timeout, health OK and mode operational.
+    pub fn healthy(&self, id: u8, now: f64) -> bool {
+        self.get(id).is_some_and(|e| {
+            now - e.last_seen <= protocol::NodeStatus::OFFLINE_TIMEOUT
+                && e.health == protocol::NodeStatus::HEALTH_OK
+                && e.mode == protocol::NodeStatus::MODE_OPERATIONAL
+        })
+    }
+
+    fn update(&mut self, id: u8, st: &protocol::NodeStatus, now: f64) {
+        if let Some(slot) = self.entries.get_mut(usize::from(id)) {
+            let e = slot.get_or_insert(NodeEntry {
+                id,
+                name: BoundedText::default(),
+                health: 0,
+                mode: 0,
+                uptime_sec: 0,
+                last_seen: now,
+                asked: false,
+            });
+            e.health = st.health;
+            e.mode = st.mode;
+            e.uptime_sec = st.uptime_sec;
+            e.last_seen = now;
+        }
+    }
+}
+
+/// Which end of the bus this link is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The gateway: commands out, sensors and feedback in.
+    Gateway,
+    /// The plant: the airframe's servo, ESC and sensor nodes.
+    Plant,
+}
+
+/// A transmit schedule slot.
+#[derive(Debug, Clone, Copy)]
+struct Due {
+    next: f64,
+    period: f64,
+}
+
+impl Due {
+    fn new(rate: f64, phase: f64) -> Self {
+        Self {
+            next: phase,
+            period: 1.0 / rate,
+        }
+    }
+    /// Whether it is due at `now` (then schedules the next one).
+    fn take(&mut self, now: f64) -> bool {
+        if now + 1e-9 < self.next {
+            return false;
+        }
+        self.next += self.period;
+        if self.next < now {
+            self.next = now + self.period;
+        }
+        true
+    }
+}
+
+/// Transfer-ID counters, one per (source node, data type).
+#[derive(Debug, Clone, Default)]
+struct TransferIds {
+    ids: Vec<(u8, u16, u8)>,
+}
+
+impl TransferIds {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            ids: Vec::with_capacity(n),
+        }
+    }
+    fn next(&mut self, node: u8, type_id: u16) -> u8 {
+        if let Some(e) = self.ids.iter_mut().find(|e| e.0 == node && e.1 == type_id) {
+            e.2 = (e.2 + 1) & 0x1F;
+            return e.2;
+        }
+        if self.ids.len() < self.ids.capacity() {
+            self.ids.push((node, type_id, 0));
+        }
+        0
+    }
+}
+
+/// A GetNodeInfo request waiting for its response.
+#[derive(Debug, Clone, Copy, Default)]
+struct Pending {
+    /// Who asked.
+    from: u8,
+    /// Which of our nodes was asked.
+    to: u8,
+    transfer_id: u8,
+}
+
+/// What this link counts beyond [`RxStats`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct DroneCanStats {
+    /// The reassembler's counters.
+    pub rx: RxCounters,
+    /// Transfers that did not decode as their type.
+    pub decode_errors: u64,
+    /// Command entries for no known actuator, or not of type POSITION.
+    pub foreign_commands: u64,
+    /// GetNodeInfo requests answered.
+    pub node_info_served: u64,
+}
+
+/// Which transfers a node of `role` decodes, by their signature.
+fn subscribed(role: Role, setup: &DroneCanSetup, h: &TransferHeader) -> Option<u64> {
+    use TransferKind::*;
+    let t = h.data_type_id;
+    let plant_node = |id: u8| {
+        id == setup.esc.node_id
+            || id == setup.sensors.node_id
+            || setup.servos.iter().any(|s| s.node_id == id)
+    };
+    let info = t == protocol::GetNodeInfoRequest::ID;
+    match (role, h.kind) {
+        (_, Message) if t == protocol::NodeStatus::ID => Some(protocol::NodeStatus::SIGNATURE),
+        (Role::Gateway, Message) => match t {
+            ahrs::Solution::ID => Some(ahrs::Solution::SIGNATURE),
+            gnss::Fix2::ID => Some(gnss::Fix2::SIGNATURE),
+            air_data::TrueAirspeed::ID => Some(air_data::TrueAirspeed::SIGNATURE),
+            air_data::IndicatedAirspeed::ID => Some(air_data::IndicatedAirspeed::SIGNATURE),
+            air_data::StaticPressure::ID => Some(air_data::StaticPressure::SIGNATURE),
+            actuator::Status::ID => Some(actuator::Status::SIGNATURE),
+            esc::Status::ID => Some(esc::Status::SIGNATURE),
+            _ => None,
+        },
+        (Role::Plant, Message) => match t {
+            actuator::ArrayCommand::ID => Some(actuator::ArrayCommand::SIGNATURE),
+            esc::RawCommand::ID => Some(esc::RawCommand::SIGNATURE),
+            safety::ArmingStatus::ID => Some(safety::ArmingStatus::SIGNATURE),
+            _ => None,
+        },
+        (Role::Gateway, Request { dest } | Response { dest }) if info && dest == setup.node_id => {
+            Some(protocol::GetNodeInfoRequest::SIGNATURE)
+        }
+        (Role::Plant, Request { dest }) if info && plant_node(dest) => {
+            Some(protocol::GetNodeInfoRequest::SIGNATURE)
+        }
+        _ => None,
+    }
+}
+
+/// Channel values ↔ DroneCAN transfers for one role.
+pub struct DroneCanLink {
+    role: Role,
+    setup: DroneCanSetup,
+    reasm: Reassembler,
+    w: BitWriter,
+    payload: Box<[u8; MAX_PAYLOAD]>,
+    tids: TransferIds,
+    nodes: NodeTable,
+    stats: RxStats,
+    dc: DroneCanStats,
+    pending: BoundedVec<Pending, 8>,
+    /// Gateway: command, ESC command, arming status, node status.
+    /// Plant: servo status, ESC status, AHRS, GNSS, air data, node status.
+    due: [Due; 6],
+    armed_sent: Option<bool>,
+    /// Plant: nodes whose heartbeat is silenced (bit per node ID).
+    silent: u128,
+    expected_rate: f64,
+}
+
+impl DroneCanLink {
+    /// The link of `role` for `setup`.
+    pub fn new(role: Role, setup: DroneCanSetup) -> Self {
+        let r = setup.rates;
+        let due = match role {
+            Role::Gateway => [
+                Due::new(r.command, 0.0),
+                Due::new(r.esc_command, 0.0),
+                Due::new(ARMING_STATUS_HZ, 0.0),
+                Due::new(NODE_STATUS_HZ, 0.0),
+                Due::new(1.0, 0.0),
+                Due::new(1.0, 0.0),
+            ],
+            Role::Plant => [
+                Due::new(r.servo_status, 0.0),
+                Due::new(r.esc_status, 0.002),
+                Due::new(r.ahrs, 0.0),
+                Due::new(r.gnss, 0.003),
+                Due::new(r.air_data, 0.001),
+                Due::new(NODE_STATUS_HZ, 0.0),
+            ],
+        };
+        let expected_rate = match role {
+            Role::Gateway => {
+                r.ahrs * 5.0
+                    + r.gnss * 8.0
+                    + r.air_data * 3.0
+                    + r.servo_status * 8.0
+                    + r.esc_status * 3.0
+                    + 10.0
+            }
+            Role::Plant => r.command * 3.0 + r.esc_command + ARMING_STATUS_HZ + 2.0,
+        };
+        Self {
+            role,
+            setup,
+            reasm: Reassembler::new(),
+            w: BitWriter::new(),
+            payload: Box::new([0; MAX_PAYLOAD]),
+            tids: TransferIds::with_capacity(64),
+            nodes: NodeTable::default(),
+            stats: RxStats::default(),
+            dc: DroneCanStats::default(),
+            pending: BoundedVec::new(),
+            due,
+            armed_sent: None,
+            silent: 0,
+            expected_rate,
+        }
+    }
+
+    /// The setup.
+    pub fn setup(&self) -> &DroneCanSetup {
+        &self.setup
+    }
+
+    /// Receive statistics in the DBC codec's terms: CRC errors as E2E CRC
+    /// errors, repeated transfer IDs as repeated counters, toggle errors,
+    /// missing start frames and abandoned transfers as wrong sequences.
+    pub fn stats(&self) -> &RxStats {
+        &self.stats
+    }
+
+    /// DroneCAN's own counters.
+    pub fn dronecan_stats(&self) -> &DroneCanStats {
+        &self.dc
+    }
+
+    /// The nodes heard.
+    pub fn nodes(&self) -> &NodeTable {
+        &self.nodes
+    }
+
+    /// Frames per second expected in.
+    pub fn expected_rx_rate(&self) -> f64 {
+        self.expected_rate
+    }
+
+    /// Counts a receive cycle that hit its frame budget.
+    pub fn note_budget_exhausted(&mut self) {
+        self.stats.budget_exhausted += 1;
+    }
+
+    /// Plant: silences (or restores) node `id`'s heartbeat.
+    pub fn set_heartbeat(&mut self, id: u8, on: bool) {
+        let bit = 1u128 << (id & 0x7F);
+        if on {
+            self.silent &= !bit;
+        } else {
+            self.silent |= bit;
+        }
+    }
+
+    fn is_silent(&self, id: u8) -> bool {
+        self.silent & (1u128 << (id & 0x7F)) != 0
+    }
+
+    /// Bit per surface whose servo node is offline, unhealthy or not
+    /// operational (gateway).
+    pub fn node_faults(&self, now: f64) -> u8 {
+        Surface::ALL.iter().fold(0u8, |m, s| {
+            let id = self.setup.servos[s.index()].node_id;
+            m | (u8::from(!self.nodes.healthy(id, now)) << s.index())
+        })
+    }
+
+    /// Offers one received frame; a completed transfer updates `out`.
+    pub fn receive(&mut self, rx: &RxFrame, out: &mut ChannelValues) -> RxOutcome {
+        self.stats.frames += 1;
+        let f = CanFrame::new(rx.frame.id, rx.frame.payload());
+        let before = *self.reasm.counters();
+        let (role, setup) = (self.role, self.setup);
+        let done = self
+            .reasm
+            .push(&f, rx.frame.extended, rx.time, |h| {
+                subscribed(role, &setup, h)
+            })
+            .map(|t| {
+                let n = t.payload.len().min(MAX_PAYLOAD);
+                self.payload[..n].copy_from_slice(&t.payload[..n]);
+                (t.header, t.transfer_id, n)
+            });
+        let after = *self.reasm.counters();
+        self.dc.rx = after;
+        let e = &mut self.stats.e2e;
+        e.crc_error += after.crc_errors - before.crc_errors;
+        e.repeated += after.repeated_transfer_id - before.repeated_transfer_id;
+        e.wrong_sequence += (after.toggle_errors - before.toggle_errors)
+            + (after.missing_start - before.missing_start)
+            + (after.incomplete - before.incomplete)
+            + (after.too_long - before.too_long);
+        if after.unknown_type > before.unknown_type || after.not_dronecan > before.not_dronecan {
+            self.stats.ignored += 1;
+            return RxOutcome::Ignored(0);
+        }
+        let Some((header, transfer_id, n)) = done else {
+            return if after.errors() > before.errors() {
+                RxOutcome::E2eRejected
+            } else {
+                RxOutcome::Partial
+            };
+        };
+        let ok = self.apply(&header, transfer_id, n, rx.time, out);
+        if ok {
+            self.stats.accepted += 1;
+            RxOutcome::Accepted(usize::from(header.data_type_id))
+        } else {
+            self.dc.decode_errors += 1;
+            self.stats.wrong_length += 1;
+            RxOutcome::WrongLength
+        }
+    }
+
+    /// A completed transfer into channel values (or the node table).
+    fn apply(
+        &mut self,
+        h: &TransferHeader,
+        transfer_id: u8,
+        n: usize,
+        now: f64,
+        out: &mut ChannelValues,
+    ) -> bool {
+        use Channel::*;
+        let p = &self.payload[..n];
+        let t = h.data_type_id;
+        if h.kind.is_service() {
+            return match h.kind {
+                TransferKind::Request { dest } => {
+                    if protocol::GetNodeInfoRequest::decode(p).is_err() {
+                        return false;
+                    }
+                    self.pending.push(Pending {
+                        from: h.source_node,
+                        to: dest,
+                        transfer_id,
+                    });
+                    true
+                }
+                _ => match protocol::GetNodeInfoResponse::decode(p) {
+                    Ok(r) => {
+                        if let Some(Some(e)) =
+                            self.nodes.entries.get_mut(usize::from(h.source_node))
+                        {
+                            e.name = r.name;
+                        }
+                        true
+                    }
+                    Err(_) => false,
+                },
+            };
+        }
+        macro_rules! dec {
+            ($ty:ty) => {
+                match <$ty>::decode(p) {
+                    Ok(v) => v,
+                    Err(_) => return false,
+                }
+            };
+        }
+        match t {
+            protocol::NodeStatus::ID => {
+                let st = dec!(protocol::NodeStatus);
+                self.nodes.update(h.source_node, &st, now);
+            }
+            ahrs::Solution::ID => {
+                let s = dec!(ahrs::Solution);
+                let [x, y, z, w] = s.orientation_xyzw.map(f64::from);
+                let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+                let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+                let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+                for (c, v) in [(AttRoll, roll), (AttPitch, pitch), (AttYaw, yaw)] {
+                    out.set(c, v, now);
+                }
+                for (c, v) in [GyroP, GyroQ, GyroR].into_iter().zip(s.angular_velocity) {
+                    out.set(c, f64::from(v), now);
+                }
+                for (c, v) in [AccelX, AccelY, AccelZ]
+                    .into_iter()
+                    .zip(s.linear_acceleration)
+                {
+                    out.set(c, f64::from(v), now);
+                }
+            }
+            gnss::Fix2::ID => {
+                let g = dec!(gnss::Fix2);
+                if g.status < gnss::Fix2::STATUS_3D_FIX {
+                    return true; // no fix: nothing to take
+                }
+                out.set(
+                    GnssLat,
+                    (g.latitude_deg_1e8 as f64 * 1e-8).to_radians(),
+                    now,
+                );
+                out.set(
+                    GnssLon,
+                    (g.longitude_deg_1e8 as f64 * 1e-8).to_radians(),
+                    now,
+                );
+                out.set(GnssAltAmsl, f64::from(g.height_msl_mm) * 1e-3, now);
+                for (c, v) in [GnssVelN, GnssVelE, GnssVelD]
+                    .into_iter()
+                    .zip(g.ned_velocity)
+                {
+                    out.set(c, f64::from(v), now);
+                }
+            }
+            air_data::TrueAirspeed::ID => {
+                out.set(
+                    AirTas,
+                    f64::from(dec!(air_data::TrueAirspeed).true_airspeed),
+                    now,
+                );
+            }
+            air_data::IndicatedAirspeed::ID => {
+                let v = dec!(air_data::IndicatedAirspeed).indicated_airspeed;
+                out.set(AirIas, f64::from(v), now);
+            }
+            air_data::StaticPressure::ID => {
+                let v = dec!(air_data::StaticPressure).static_pressure;
+                out.set(BaroAlt, altitude_of_pressure(f64::from(v)), now);
+            }
+            actuator::Status::ID => {
+                let s = dec!(actuator::Status);
+                if let Some(i) = self.actuator_index(s.actuator_id)
+                    && self.setup.servos[i].node_id == h.source_node
+                    && s.position.is_finite()
+                {
+                    out.set(Surface::ALL[i].position(), f64::from(s.position), now);
+                }
+            }
+            esc::Status::ID => {
+                let s = dec!(esc::Status);
+                if s.esc_index == self.setup.esc.index {
+                    out.set(EscRpm, f64::from(s.rpm), now);
+                    out.set(EscCurrent, f64::from(s.current), now);
+                }
+            }
+            actuator::ArrayCommand::ID => {
+                let a = dec!(actuator::ArrayCommand);
+                for c in a.commands.as_slice() {
+                    match self.actuator_index(c.actuator_id) {
+                        Some(i) if c.command_type == actuator::Command::COMMAND_TYPE_POSITION => {
+                            out.set(Surface::ALL[i].command(), f64::from(c.command_value), now);
+                        }
+                        _ => self.dc.foreign_commands += 1,
+                    }
+                }
+            }
+            esc::RawCommand::ID => {
+                let r = dec!(esc::RawCommand);
+                if let Some(&c) = r.cmd.as_slice().get(usize::from(self.setup.esc.index)) {
+                    let v = f64::from(c.max(0)) / f64::from(esc::RawCommand::MAX);
+                    out.set(CmdThrottle, v, now);
+                }
+            }
+            safety::ArmingStatus::ID => {
+                let a = dec!(safety::ArmingStatus);
+                let armed = a.status == safety::ArmingStatus::STATUS_FULLY_ARMED;
+                out.set(CmdEscArm, f64::from(u8::from(armed)), now);
+            }
+            _ => return false,
+        }
+        true
+    }
+
+    fn actuator_index(&self, id: u8) -> Option<usize> {
+        self.setup.servos.iter().position(|s| s.actuator_id == id)
+    }
+
+    fn send<T: DsdlType>(
+        &mut self,
+        v: &T,
+        kind: TransferKind,
+        prio: u8,
+        src: u8,
+        port: &mut impl CanPort,
+        now: f64,
+    ) {
+        let tid = match kind {
+            TransferKind::Response { .. } => 0,
+            _ => self.tids.next(src, T::ID),
+        };
+        self.send_tid(v, kind, prio, src, tid, port, now);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn send_tid<T: DsdlType>(
+        &mut self,
+        v: &T,
+        kind: TransferKind,
+        prio: u8,
+        src: u8,
+        tid: u8,
+        port: &mut impl CanPort,
+        now: f64,
+    ) {
+        let h = TransferHeader {
+            priority: prio,
+            data_type_id: T::ID,
+            kind,
+            source_node: src,
+        };
+        v.encode(&mut self.w);
+        for_each_frame(&h, tid, self.w.bytes(), T::SIGNATURE, |f| {
+            port.send(&dbc::Frame::new(f.id, true, f.payload()), now);
+        });
+    }
+
+    fn node_status(&self, now: f64, health: u8, mode: u8, code: u16) -> protocol::NodeStatus {
+        protocol::NodeStatus {
+            uptime_sec: now.max(0.0) as u32,
+            health,
+            mode,
+            sub_mode: 0,
+            vendor_specific_status_code: code,
+        }
+    }
+
+    fn serve_node_info(&mut self, port: &mut impl CanPort, now: f64, health: u8, mode: u8) {
+        for k in 0..self.pending.len() {
+            let p = self.pending.as_slice()[k];
+            let mut name = BoundedText::<80>::new(match (self.role, p.to) {
+                (Role::Gateway, _) => "org.hil.gateway",
+                (Role::Plant, id) if id == self.setup.esc.node_id => "org.hil.plant.esc",
+                (Role::Plant, id) if id == self.setup.sensors.node_id => "org.hil.plant.sensors",
+                (Role::Plant, _) => "org.hil.plant.servo",
+            });
+            if self.role == Role::Plant && self.setup.servos.iter().any(|s| s.node_id == p.to) {
+                for d in [p.to / 100, (p.to / 10) % 10, p.to % 10] {
+                    name.0.push(b'0' + d);
+                }
+            }
+            let r = protocol::GetNodeInfoResponse {
+                status: self.node_status(now, health, mode, 0),
+                software_version: protocol::SoftwareVersion {
+                    major: 0,
+                    minor: 1,
+                    ..Default::default()
+                },
+                hardware_version: protocol::HardwareVersion {
+                    unique_id: [p.to; 16],
+                    ..Default::default()
+                },
+                name,
+            };
+            let kind = TransferKind::Response { dest: p.from };
+            self.send_tid(&r, kind, PRIO_SERVICE, p.to, p.transfer_id, port, now);
+            self.dc.node_info_served += 1;
+        }
+        self.pending.clear();
+    }
+
+    /// Gateway, every cycle: NodeStatus (1 Hz, `health` and `mode`, the
+    /// vendor code carrying `code`), ArmingStatus (2 Hz), GetNodeInfo
+    /// answers, and one GetNodeInfo request to a node not asked yet.
+    pub fn tick_gateway(
+        &mut self,
+        port: &mut impl CanPort,
+        now: f64,
+        health: u8,
+        mode: u8,
+        code: u16,
+    ) {
+        if self.due[3].take(now) {
+            let st = self.node_status(now, health, mode, code);
+            self.send(
+                &st,
+                TransferKind::Message,
+                PRIO_NODE,
+                self.setup.node_id,
+                port,
+                now,
+            );
+        }
+        if self.due[2].take(now) {
+            let armed = self.armed_sent.unwrap_or(false);
+            self.send_arming(armed, port, now);
+        }
+        self.serve_node_info(port, now, health, mode);
+        let ask = self.nodes.iter().find(|e| !e.asked).map(|e| e.id);
+        if let Some(id) = ask {
+            if let Some(Some(e)) = self.nodes.entries.get_mut(usize::from(id)) {
+                e.asked = true;
+            }
+            let req = protocol::GetNodeInfoRequest {};
+            self.send(
+                &req,
+                TransferKind::Request { dest: id },
+                PRIO_SERVICE,
+                self.setup.node_id,
+                port,
+                now,
+            );
+        }
+    }
+
+    fn send_arming(&mut self, armed: bool, port: &mut impl CanPort, now: f64) {
+        let a = safety::ArmingStatus {
+            status: if armed {
+                safety::ArmingStatus::STATUS_FULLY_ARMED
+            } else {
+                safety::ArmingStatus::STATUS_DISARMED
+            },
+        };
+        self.armed_sent = Some(armed);
+        self.send(
+            &a,
+            TransferKind::Message,
+            PRIO_STATUS,
+            self.setup.node_id,
+            port,
+            now,
+        );
+    }
+
+    /// Gateway: the servo commands (`cmd.*` channels, rad) as one
+    /// ArrayCommand, the throttle as RawCommand, each at its rate, and
+    /// ArmingStatus at once when `cmd.esc_arm` changes. `now_all`: send
+    /// everything now (the disarm).
+    pub fn send_commands(
+        &mut self,
+        v: &ChannelValues,
+        port: &mut impl CanPort,
+        now: f64,
+        now_all: bool,
+    ) {
+        let armed = v.get(Channel::CmdEscArm) > 0.5;
+        if self.armed_sent != Some(armed) || now_all {
+            self.send_arming(armed, port, now);
+        }
+        let cmd_due = self.due[0].take(now);
+        if cmd_due || now_all {
+            let mut a = actuator::ArrayCommand::default();
+            for s in Surface::ALL {
+                a.commands.push(actuator::Command {
+                    actuator_id: self.setup.servos[s.index()].actuator_id,
+                    command_type: actuator::Command::COMMAND_TYPE_POSITION,
+                    command_value: v.get(s.command()) as f32,
+                });
+            }
+            self.send(
+                &a,
+                TransferKind::Message,
+                PRIO_COMMAND,
+                self.setup.node_id,
+                port,
+                now,
+            );
+        }
+        let esc_due = self.due[1].take(now);
+        if esc_due || now_all {
+            let mut r = esc::RawCommand::default();
+            let throttle = if armed {
+                v.get(Channel::CmdThrottle)
+            } else {
+                0.0
+            };
+            let raw = (throttle.clamp(0.0, 1.0) * f64::from(esc::RawCommand::MAX)).round() as i16;
+            for i in 0..=self.setup.esc.index {
+                r.cmd.push(if i == self.setup.esc.index { raw } else { 0 });
+            }
+            self.send(
+                &r,
+                TransferKind::Message,
+                PRIO_COMMAND,
+                self.setup.node_id,
+                port,
+                now,
+            );
+        }
+    }
+
+    /// Plant: whether servo feedback goes out at `now` (sample it first).
+    pub fn feedback_due(&self, now: f64) -> bool {
+        now + 1e-9 >= self.due[0].next
+    }
+
+    /// Plant: whether anything goes out at `now`.
+    pub fn anything_due(&self, now: f64) -> bool {
+        self.due.iter().any(|d| now + 1e-9 >= d.next) || !self.pending.is_empty()
+    }
+
+    /// Plant, every physics step: what is due of the emulated nodes'
+    /// transfers from the channel values in `v` (sensors in SI, servo
+    /// feedback positions in rad; a servo whose `valid` bit is clear stays
+    /// silent), their heartbeats, and GetNodeInfo answers. `feedback_due`
+    /// tells the caller whether to sample servo feedback before the call.
+    pub fn publish_plant(
+        &mut self,
+        v: &ChannelValues,
+        valid: u8,
+        port: &mut impl CanPort,
+        now: f64,
+    ) {
+        use Channel::*;
+        let setup = self.setup;
+        if self.due[0].take(now) {
+            for s in Surface::ALL {
+                if valid & (1 << s.index()) == 0 {
+                    continue;
+                }
+                let st = actuator::Status {
+                    actuator_id: setup.servos[s.index()].actuator_id,
+                    position: v.get(s.position()) as f32,
+                    force: f32::NAN,
+                    speed: f32::NAN,
+                    power_rating_pct: actuator::Status::POWER_RATING_PCT_UNKNOWN,
+                };
+                self.send(
+                    &st,
+                    TransferKind::Message,
+                    PRIO_STATUS,
+                    setup.servos[s.index()].node_id,
+                    port,
+                    now,
+                );
+            }
+        }
+        if self.due[1].take(now) {
+            let st = esc::Status {
+                error_count: 0,
+                voltage: f32::NAN,
+                current: v.get(EscCurrent) as f32,
+                temperature: f32::NAN,
+                rpm: v.get(EscRpm).round() as i32,
+                power_rating_pct: 0,
+                esc_index: setup.esc.index,
+            };
+            self.send(
+                &st,
+                TransferKind::Message,
+                PRIO_STATUS,
+                setup.esc.node_id,
+                port,
+                now,
+            );
+        }
+        let sensors = setup.sensors.node_id;
+        let usec = (now.max(0.0) * 1e6) as u64;
+        if self.due[2].take(now) {
+            let s = ahrs::Solution {
+                timestamp: dronecan_codec::dsdl::timestamp::Timestamp { usec },
+                orientation_xyzw: quaternion_xyzw(v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)),
+                angular_velocity: [GyroP, GyroQ, GyroR].map(|c| v.get(c) as f32),
+                linear_acceleration: [AccelX, AccelY, AccelZ].map(|c| v.get(c) as f32),
+                ..Default::default()
+            };
+            self.send(&s, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+        }
+        if self.due[3].take(now) {
+            let g = gnss::Fix2 {
+                timestamp: dronecan_codec::dsdl::timestamp::Timestamp { usec },
+                latitude_deg_1e8: (v.get(GnssLat).to_degrees() * 1e8).round() as i64,
+                longitude_deg_1e8: (v.get(GnssLon).to_degrees() * 1e8).round() as i64,
+                height_msl_mm: (v.get(GnssAltAmsl) * 1e3).round() as i32,
+                height_ellipsoid_mm: (v.get(GnssAltAmsl) * 1e3).round() as i32,
+                ned_velocity: [GnssVelN, GnssVelE, GnssVelD].map(|c| v.get(c) as f32),
+                sats_used: 12,
+                status: gnss::Fix2::STATUS_3D_FIX,
+                pdop: 1.0,
+                ..Default::default()
+            };
+            self.send(&g, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+        }
+        if self.due[4].take(now) {
+            let tas = air_data::TrueAirspeed {
+                true_airspeed: v.get(AirTas) as f32,
+                true_airspeed_variance: 0.0,
+            };
+            self.send(&tas, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            let ias = air_data::IndicatedAirspeed {
+                indicated_airspeed: v.get(AirIas) as f32,
+                indicated_airspeed_variance: 0.0,
+            };
+            self.send(&ias, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            let sp = air_data::StaticPressure {
+                static_pressure: pressure_of_altitude(v.get(BaroAlt)) as f32,
+                static_pressure_variance: 0.0,
+            };
+            self.send(&sp, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+        }
+        if self.due[5].take(now) {
+            let ok = protocol::NodeStatus::HEALTH_OK;
+            let op = protocol::NodeStatus::MODE_OPERATIONAL;
+            for k in 0..4 {
+                let id = setup.servos[k].node_id;
+                if setup.servos[..k].iter().any(|s| s.node_id == id) || self.is_silent(id) {
+                    continue;
+                }
+                let st = self.node_status(now, ok, op, 0);
+                self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
+            }
+            for id in [setup.esc.node_id, sensors] {
+                if !self.is_silent(id) {
+                    let st = self.node_status(now, ok, op, 0);
+                    self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
+                }
+            }
+        }
+        let (ok, op) = (
+            protocol::NodeStatus::HEALTH_OK,
+            protocol::NodeStatus::MODE_OPERATIONAL,
+        );
+        self.serve_node_info(port, now, ok, op);
+    }
+}
+
+/// The attitude quaternion (x, y, z, w) of roll, pitch and yaw (ZYX).
+pub fn quaternion_xyzw(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
+    let (sr, cr) = (roll * 0.5).sin_cos();
+    let (sp, cp) = (pitch * 0.5).sin_cos();
+    let (sy, cy) = (yaw * 0.5).sin_cos();
+    [
+        (sr * cp * cy - cr * sp * sy) as f32,
+        (cr * sp * cy + sr * cp * sy) as f32,
+        (cr * cp * sy - sr * sp * cy) as f32,
+        (cr * cp * cy + sr * sp * sy) as f32,
+    ]
+}

@@ -1,0 +1,70 @@
+//! One node's codec, whichever protocol the profile puts on the wire: the
+//! DBC codec ([`super::codec`]) or DroneCAN ([`super::dronecan_link`]).
+//! Both turn frames into the same logical channel values, so the control
+//! path and the plant node do not know which protocol they speak.
+
+use dbc::Channel;
+
+use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats};
+use crate::bus::dronecan_link::{DroneCanLink, Role};
+use crate::bus::port::RxFrame;
+use crate::profile::{Bus, Profile};
+
+/// A node's codec.
+pub enum Link {
+    /// DBC frames.
+    Dbc(BusCodec),
+    /// DroneCAN transfers.
+    DroneCan(Box<DroneCanLink>),
+}
+
+impl Link {
+    /// The codec of `role` for `profile`; a DBC node decodes the messages
+    /// that carry a channel for which `listens` holds.
+    pub fn new(profile: &Profile, role: Role, listens: impl Fn(Channel) -> bool) -> Self {
+        match &profile.bus {
+            Bus::Dbc(d) => Self::Dbc(BusCodec::new(d.db.clone(), &d.map, listens)),
+            Bus::DroneCan(s) => Self::DroneCan(Box::new(DroneCanLink::new(role, *s))),
+        }
+    }
+
+    /// Decodes one frame into `out`.
+    pub fn receive(&mut self, rx: &RxFrame, out: &mut ChannelValues) -> RxOutcome {
+        match self {
+            Self::Dbc(c) => c.receive(rx, out),
+            Self::DroneCan(l) => l.receive(rx, out),
+        }
+    }
+
+    /// What was received, accepted and rejected so far.
+    pub fn stats(&self) -> &RxStats {
+        match self {
+            Self::Dbc(c) => c.stats(),
+            Self::DroneCan(l) => l.stats(),
+        }
+    }
+
+    /// Frames per second this node expects to receive.
+    pub fn expected_rx_rate(&self) -> f64 {
+        match self {
+            Self::Dbc(c) => c.expected_rx_rate(),
+            Self::DroneCan(l) => l.expected_rx_rate(),
+        }
+    }
+
+    /// Counts a receive cycle that hit its frame budget.
+    pub fn note_budget_exhausted(&mut self) {
+        match self {
+            Self::Dbc(c) => c.note_budget_exhausted(),
+            Self::DroneCan(l) => l.note_budget_exhausted(),
+        }
+    }
+
+    /// The DroneCAN link, if that is the protocol.
+    pub fn dronecan(&self) -> Option<&DroneCanLink> {
+        match self {
+            Self::DroneCan(l) => Some(l),
+            Self::Dbc(_) => None,
+        }
+    }
+}

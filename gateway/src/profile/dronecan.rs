@@ -1,0 +1,423 @@
+//! `[dronecan]`: an airframe whose servos, ESC and sensors speak DroneCAN
+//! (UAVCAN v0). Node IDs, actuator IDs and rates; the bus load of those
+//! rates, computed frame by frame as `hil dbc busload` does.
+
+use std::collections::BTreeMap;
+
+use dbc::Surface;
+use dbc::busload::worst_case_bits;
+use dronecan_codec::dsdl::{actuator, ahrs, air_data, esc, gnss, protocol, safety};
+use dronecan_codec::{BitWriter, DsdlType, frame_count};
+use serde::{Deserialize, Serialize};
+
+/// One servo: the node that carries it and its actuator ID.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoNode {
+    /// The servo's node ID (1–127; several servos may share a node).
+    pub node_id: u8,
+    /// The actuator ID in `ArrayCommand` and `actuator.Status` (0–255).
+    pub actuator_id: u8,
+}
+
+/// The ESC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EscNode {
+    /// The ESC's node ID.
+    pub node_id: u8,
+    /// Its index in `RawCommand.cmd` (0–19).
+    #[serde(default)]
+    pub index: u8,
+}
+
+/// The node that sends attitude, GNSS and air data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNode {
+    /// Its node ID.
+    pub node_id: u8,
+}
+
+/// Transmission rates (Hz).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rates {
+    /// `actuator.ArrayCommand`, from the gateway (at most the control rate, 250 Hz).
+    pub command: f64,
+    /// `esc.RawCommand`, from the gateway.
+    pub esc_command: f64,
+    /// `actuator.Status`, per servo.
+    pub servo_status: f64,
+    /// `esc.Status`.
+    pub esc_status: f64,
+    /// `ahrs.Solution` (attitude, rates, acceleration).
+    pub ahrs: f64,
+    /// `gnss.Fix2`.
+    pub gnss: f64,
+    /// `air_data.TrueAirspeed`, `IndicatedAirspeed` and `StaticPressure`.
+    pub air_data: f64,
+}
+
+impl Default for Rates {
+    fn default() -> Self {
+        Self {
+            command: 250.0,
+            esc_command: 50.0,
+            servo_status: 25.0,
+            esc_status: 20.0,
+            ahrs: 250.0,
+            gnss: 10.0,
+            air_data: 50.0,
+        }
+    }
+}
+
+/// `NodeStatus` every second; `ArmingStatus` twice a second (and at once
+/// when it changes).
+pub const NODE_STATUS_HZ: f64 = 1.0;
+/// See [`NODE_STATUS_HZ`].
+pub const ARMING_STATUS_HZ: f64 = 2.0;
+
+/// `[dronecan]` as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroneCanSpec {
+    /// The gateway's node ID.
+    pub node_id: u8,
+    /// Bus bit rate (bit/s), for the bus load.
+    #[serde(default = "default_bitrate")]
+    pub bitrate: u32,
+    /// Rates.
+    #[serde(default)]
+    pub rates: Rates,
+    /// `[dronecan.servos]`: one entry per surface.
+    pub servos: BTreeMap<String, ServoNode>,
+    /// `[dronecan.esc]`.
+    pub esc: EscNode,
+    /// `[dronecan.sensors]`.
+    pub sensors: SensorNode,
+}
+
+fn default_bitrate() -> u32 {
+    1_000_000
+}
+
+/// The validated setup, surfaces in bus order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroneCanSetup {
+    /// The gateway's node ID.
+    pub node_id: u8,
+    /// Bit rate.
+    pub bitrate: u32,
+    /// Rates.
+    pub rates: Rates,
+    /// Each surface's servo, in [`Surface::ALL`] order.
+    pub servos: [ServoNode; 4],
+    /// The ESC.
+    pub esc: EscNode,
+    /// The sensor node.
+    pub sensors: SensorNode,
+}
+
+impl DroneCanSetup {
+    /// Checks `spec`; errors name the field.
+    pub fn from_spec(spec: &DroneCanSpec) -> Result<Self, (String, String)> {
+        let e = |f: &str, m: String| Err((format!("dronecan.{f}"), m));
+        let node_ok = |n: u8| (1..=127).contains(&n);
+        if !node_ok(spec.node_id) {
+            return e(
+                "node_id",
+                format!("{} is not a node ID (1..=127)", spec.node_id),
+            );
+        }
+        let mut servos = [ServoNode {
+            node_id: 0,
+            actuator_id: 0,
+        }; 4];
+        for name in spec.servos.keys() {
+            if Surface::from_name(name).is_none() {
+                return e(
+                    &format!("servos.{name}"),
+                    "not a surface (left_aileron, right_aileron, elevator, rudder)".into(),
+                );
+            }
+        }
+        for s in Surface::ALL {
+            let Some(sv) = spec.servos.get(s.name()) else {
+                return e(
+                    &format!("servos.{}", s.name()),
+                    "missing: every surface needs its servo's node ID and actuator ID".into(),
+                );
+            };
+            if !node_ok(sv.node_id) {
+                return e(
+                    &format!("servos.{}.node_id", s.name()),
+                    format!("{} is not a node ID (1..=127)", sv.node_id),
+                );
+            }
+            servos[s.index()] = *sv;
+        }
+        for (i, a) in servos.iter().enumerate() {
+            if let Some(b) = servos[..i].iter().find(|b| b.actuator_id == a.actuator_id) {
+                let _ = b;
+                return e(
+                    &format!("servos.{}.actuator_id", Surface::ALL[i].name()),
+                    format!("actuator ID {} is used by two surfaces", a.actuator_id),
+                );
+            }
+        }
+        if !node_ok(spec.esc.node_id) {
+            return e(
+                "esc.node_id",
+                format!("{} is not a node ID (1..=127)", spec.esc.node_id),
+            );
+        }
+        if spec.esc.index > 19 {
+            return e(
+                "esc.index",
+                format!(
+                    "{} exceeds RawCommand's 20 entries (0..=19)",
+                    spec.esc.index
+                ),
+            );
+        }
+        if !node_ok(spec.sensors.node_id) {
+            return e(
+                "sensors.node_id",
+                format!("{} is not a node ID (1..=127)", spec.sensors.node_id),
+            );
+        }
+        let servo_nodes: Vec<u8> = servos.iter().map(|s| s.node_id).collect();
+        let roles = [
+            ("node_id", spec.node_id, "the gateway"),
+            ("esc.node_id", spec.esc.node_id, "the ESC"),
+            ("sensors.node_id", spec.sensors.node_id, "the sensor node"),
+        ];
+        for (i, (field, id, what)) in roles.iter().enumerate() {
+            if let Some((_, _, other)) = roles[..i].iter().find(|r| r.1 == *id) {
+                return e(
+                    field,
+                    format!("node ID {id} is also {other}'s: {what} needs its own"),
+                );
+            }
+            if servo_nodes.contains(id) {
+                return e(
+                    field,
+                    format!("node ID {id} is also a servo node's: {what} needs its own"),
+                );
+            }
+        }
+        let r = spec.rates;
+        for (name, v, max) in [
+            ("command", r.command, 250.0),
+            ("esc_command", r.esc_command, 250.0),
+            ("servo_status", r.servo_status, 1000.0),
+            ("esc_status", r.esc_status, 1000.0),
+            ("ahrs", r.ahrs, 1000.0),
+            ("gnss", r.gnss, 100.0),
+            ("air_data", r.air_data, 1000.0),
+        ] {
+            if !(v.is_finite() && v >= 1.0 && v <= max) {
+                return e(
+                    &format!("rates.{name}"),
+                    format!("{v} Hz is not within 1..={max} Hz"),
+                );
+            }
+        }
+        if spec.bitrate < 10_000 || spec.bitrate > 1_000_000 {
+            return e(
+                "bitrate",
+                format!(
+                    "{} bit/s is not a classic CAN bit rate (10 k .. 1 M)",
+                    spec.bitrate
+                ),
+            );
+        }
+        Ok(Self {
+            node_id: spec.node_id,
+            bitrate: spec.bitrate,
+            rates: spec.rates,
+            servos,
+            esc: spec.esc,
+            sensors: spec.sensors,
+        })
+    }
+
+    /// The distinct servo node IDs, in order of first appearance.
+    pub fn servo_nodes(&self) -> Vec<u8> {
+        let mut v: Vec<u8> = Vec::new();
+        for s in self.servos {
+            if !v.contains(&s.node_id) {
+                v.push(s.node_id);
+            }
+        }
+        v
+    }
+
+    /// Every transfer on the bus, with its rate and frames.
+    pub fn traffic(&self) -> Vec<TrafficLine> {
+        let r = self.rates;
+        let mut w = BitWriter::new();
+        let line = |name: &str, count: usize, rate: f64, bytes: usize| TrafficLine {
+            name: name.to_string(),
+            transfers_per_s: rate * count as f64,
+            frames: frame_count(bytes),
+            bits: transfer_bits(bytes),
+        };
+        let cmd = actuator::ArrayCommand {
+            commands: dronecan_codec::BoundedVec::from_slice(&[actuator::Command::default(); 4]),
+        };
+        let size = |w: &mut BitWriter, f: &dyn Fn(&mut BitWriter)| {
+            f(w);
+            w.bytes().len()
+        };
+        let n_nodes = 3 + self.servo_nodes().len();
+        vec![
+            line(
+                actuator::ArrayCommand::NAME,
+                1,
+                r.command,
+                size(&mut w, &|w| cmd.encode(w)),
+            ),
+            line(
+                esc::RawCommand::NAME,
+                1,
+                r.esc_command,
+                size(&mut w, &|w| {
+                    esc::RawCommand {
+                        cmd: dronecan_codec::BoundedVec::from_slice(&vec![
+                            0;
+                            usize::from(
+                                self.esc.index
+                            ) + 1
+                        ]),
+                    }
+                    .encode(w)
+                }),
+            ),
+            line(
+                actuator::Status::NAME,
+                4,
+                r.servo_status,
+                size(&mut w, &|w| actuator::Status::default().encode(w)),
+            ),
+            line(
+                esc::Status::NAME,
+                1,
+                r.esc_status,
+                size(&mut w, &|w| esc::Status::default().encode(w)),
+            ),
+            line(
+                ahrs::Solution::NAME,
+                1,
+                r.ahrs,
+                size(&mut w, &|w| ahrs::Solution::default().encode(w)),
+            ),
+            line(
+                gnss::Fix2::NAME,
+                1,
+                r.gnss,
+                size(&mut w, &|w| gnss::Fix2::default().encode(w)),
+            ),
+            line(
+                air_data::TrueAirspeed::NAME,
+                1,
+                r.air_data,
+                size(&mut w, &|w| air_data::TrueAirspeed::default().encode(w)),
+            ),
+            line(
+                air_data::IndicatedAirspeed::NAME,
+                1,
+                r.air_data,
+                size(&mut w, &|w| {
+                    air_data::IndicatedAirspeed::default().encode(w)
+                }),
+            ),
+            line(
+                air_data::StaticPressure::NAME,
+                1,
+                r.air_data,
+                size(&mut w, &|w| air_data::StaticPressure::default().encode(w)),
+            ),
+            line(
+                safety::ArmingStatus::NAME,
+                1,
+                ARMING_STATUS_HZ,
+                size(&mut w, &|w| safety::ArmingStatus::default().encode(w)),
+            ),
+            line(
+                protocol::NodeStatus::NAME,
+                n_nodes,
+                NODE_STATUS_HZ,
+                size(&mut w, &|w| protocol::NodeStatus::default().encode(w)),
+            ),
+        ]
+    }
+
+    /// Worst-case load of [`DroneCanSetup::traffic`] at `bitrate` (fraction).
+    pub fn bus_load(&self, bitrate: u32) -> f64 {
+        self.traffic()
+            .iter()
+            .map(|l| l.transfers_per_s * f64::from(l.bits))
+            .sum::<f64>()
+            / f64::from(bitrate.max(1))
+    }
+
+    /// The table `hil profile check` prints.
+    pub fn busload_table(&self, bitrate: u32) -> String {
+        use std::fmt::Write;
+        let mut o = String::new();
+        let _ = writeln!(
+            o,
+            "{:<44} {:>9} {:>7} {:>10} {:>12}",
+            "DroneCAN transfer", "per s", "frames", "bits", "bit/s"
+        );
+        for l in self.traffic() {
+            let _ = writeln!(
+                o,
+                "{:<44} {:>9.1} {:>7} {:>10} {:>12.0}",
+                l.name,
+                l.transfers_per_s,
+                l.frames,
+                l.bits,
+                l.transfers_per_s * f64::from(l.bits)
+            );
+        }
+        let _ = writeln!(
+            o,
+            "worst-case load at {} kbit/s: {:.1} %",
+            bitrate / 1000,
+            self.bus_load(bitrate) * 100.0
+        );
+        o
+    }
+}
+
+/// One kind of transfer on the bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrafficLine {
+    /// The DSDL type.
+    pub name: String,
+    /// Transfers per second (all senders).
+    pub transfers_per_s: f64,
+    /// Frames per transfer.
+    pub frames: usize,
+    /// Worst-case bits per transfer (every frame stuffed, 29-bit IDs).
+    pub bits: u32,
+}
+
+/// Worst-case bits of one transfer of `payload` bytes: its frames, each
+/// as `hil dbc busload` counts a 29-bit frame.
+pub fn transfer_bits(payload: usize) -> u32 {
+    let n = frame_count(payload);
+    let total = if n == 1 { payload + 1 } else { payload + 2 + n };
+    let full = total / 8;
+    let rest = total % 8;
+    (full as u32) * worst_case_bits(8, true)
+        + if rest > 0 {
+            worst_case_bits(rest, true)
+        } else {
+            0
+        }
+}

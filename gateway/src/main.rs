@@ -37,6 +37,8 @@ enum Cmd {
     Params,
     /// Inspect the CAN database, decode and encode frames, compute the bus load.
     Dbc(cli::dbc::DbcArgs),
+    /// Decode DroneCAN frames into transfers (JSON) and encode transfers into frames.
+    Dronecan(cli::dronecan::DroneCanArgs),
     /// Check an airframe profile: print it resolved, with the bus load.
     Profile(cli::profile::ProfileCmd),
     /// Print a mission file's legs and draw its plan.
@@ -57,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Cmd::Monitor(a) => cli::monitor::run(a),
         Cmd::Params => cli::params::run(),
         Cmd::Dbc(a) => cli::dbc::run(a),
+        Cmd::Dronecan(a) => cli::dronecan::run(a),
         Cmd::Profile(a) => cli::profile::run(a),
         Cmd::Mission(a) => cli::mission::run(a),
         Cmd::ActuatorTest(a) => cli::actuator_test::run(a),

@@ -31,8 +31,9 @@ fn cycle(ctl: &mut ControlPath, node: &mut PlantNode, bus: &mut MemBus) {
 
 #[allow(clippy::expect_used)] // a test helper: a frame that does not decode fails the test
 fn command_values(p: &Profile, bus: &MemBus, c: Channel) -> Vec<f64> {
-    let r = p.map.route(c).expect("routed");
-    let m = &p.db.messages[r.message];
+    let d = p.dbc().expect("a DBC profile");
+    let r = d.map.route(c).expect("routed");
+    let m = &d.db.messages[r.message];
     bus.captured()
         .iter()
         .filter(|f| f.frame.id == m.id)

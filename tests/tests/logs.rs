@@ -100,7 +100,7 @@ fn candump_log_round_trips_and_replays_to_the_flight_metrics() {
 fn a_log_of_the_1_0_layout_replays_like_the_2_0_log() {
     let r = flight();
     let profile = gateway::profile::Profile::bench().expect("bench profile");
-    let db = &profile.db;
+    let db = &profile.dbc().expect("dbc").db;
     let v1 = dbc::Database::from_str_named(dbc::BENCH_DBC_V1, "hil-v1.dbc").expect("1.0 DBC");
     let (lat_m, lon_m) = (
         db.by_name("GNSS_LAT").expect("GNSS_LAT"),

@@ -646,11 +646,12 @@ impl Proc {
 
 /// The command frames of `profile` (servos and ESC) in a capture.
 fn command_frames(profile: &gateway::profile::Profile, frames: &[(Instant, Frame)]) -> usize {
-    let ids: Vec<u32> = profile
+    let d = profile.dbc().expect("a DBC profile");
+    let ids: Vec<u32> = d
         .map
         .routes()
         .filter(|(c, _)| gateway::bus::codec::is_command(*c))
-        .map(|(_, r)| profile.db.messages[r.message].id)
+        .map(|(_, r)| d.db.messages[r.message].id)
         .collect();
     frames.iter().filter(|(_, f)| ids.contains(&f.id)).count()
 }
@@ -752,8 +753,9 @@ fn assert_last_commands_are_trim(profile: &gateway::profile::Profile, out: &std:
     let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
     let frames = gateway::bus::candump::parse(&text, "flight.candump").expect("candump");
     let last = |c: dbc::Channel| {
-        let r = profile.map.route(c).expect("routed");
-        let m = &profile.db.messages[r.message];
+        let d = profile.dbc().expect("a DBC profile");
+        let r = d.map.route(c).expect("routed");
+        let m = &d.db.messages[r.message];
         let f = frames
             .iter()
             .rev()
@@ -887,7 +889,12 @@ fn vcan_sigterm_disarms_before_the_gateway_stops() {
     let profile = gateway::profile::Profile::bench().expect("bench");
     let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
     let frames = gateway::bus::candump::parse(&text, "flight.candump").expect("candump");
-    let esc = profile.db.by_name("ESC_CMD").expect("ESC_CMD");
+    let esc = profile
+        .dbc()
+        .expect("dbc")
+        .db
+        .by_name("ESC_CMD")
+        .expect("ESC_CMD");
     let last = frames
         .iter()
         .rev()
@@ -901,5 +908,171 @@ fn vcan_sigterm_disarms_before_the_gateway_stops() {
         (vals[arm], vals[thr]),
         (0.0, 0.0),
         "last ESC command {vals:?}"
+    );
+}
+
+fn dronecan_profile() -> PathBuf {
+    repo().join("profiles/dronecan-bench.toml")
+}
+
+/// Sends an extended frame (retrying briefly on a full vcan queue).
+fn send_ext(s: &CanSocket, id: u32, data: &[u8]) -> bool {
+    let Some(f) = socketcan::ExtendedId::new(id).and_then(|eid| CanFrame::new(eid, data)) else {
+        return false;
+    };
+    for _ in 0..200 {
+        if s.write_frame(&f).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_micros(50));
+    }
+    false
+}
+
+/// The frames of one transfer from the sensor node (40), as the codec cuts it.
+fn sensor_transfer<T: dronecan_codec::DsdlType>(v: &T, tid: u8) -> Vec<dronecan_codec::CanFrame> {
+    let h = dronecan_codec::TransferHeader::message(12, T::ID, 40).expect("header");
+    let mut w = dronecan_codec::BitWriter::new();
+    let mut out = Vec::new();
+    dronecan_codec::send(v, &h, tid, &mut w, |f| out.push(f));
+    out
+}
+
+#[test]
+fn vcan_dronecan_mission_completes_with_bad_transfers_counted() {
+    let out = out_dir("dronecan");
+    let prof = dronecan_profile().to_str().unwrap_or_default().to_string();
+    let mut p = plant(&["--profile", &prof], false);
+    let mut g = gateway(&out, &["--profile", &prof]);
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(20)),
+        "never armed:\n{}\nplant:\n{}",
+        g.output(),
+        p.output()
+    );
+    // On the wire: extended IDs only, ArrayCommand from the gateway (node 10).
+    let frames = capture(Duration::from_millis(400));
+    assert!(
+        frames.iter().all(|(_, f)| f.extended),
+        "DroneCAN frames only"
+    );
+    let cmds = frames
+        .iter()
+        .filter(|(_, f)| f.id & 0x00FF_FF7F == (1010 << 8) | 10)
+        .count();
+    assert!(cmds > 100, "ArrayCommand frames from node 10: {cmds}");
+    // Bad transfers from the sensor node while the aircraft flies: a
+    // corrupted CRC, a wrong toggle bit, a repeated transfer ID.
+    let s = CanSocket::open(&iface()).expect("socket");
+    let solution = dronecan_codec::dsdl::ahrs::Solution {
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        ..Default::default()
+    };
+    for k in 0..10u8 {
+        let mut bad_crc = sensor_transfer(&solution, 2 * k);
+        bad_crc[0].data[0] ^= 0xFF;
+        let mut bad_toggle = sensor_transfer(&solution, 2 * k + 1);
+        let last = usize::from(bad_toggle[1].len) - 1;
+        bad_toggle[1].data[last] ^= 0x20;
+        for f in bad_crc.iter().chain(&bad_toggle) {
+            send_ext(&s, f.id, f.payload());
+        }
+        let tas = dronecan_codec::dsdl::air_data::TrueAirspeed {
+            true_airspeed: 25.0,
+            true_airspeed_variance: 0.0,
+        };
+        let once = sensor_transfer(&tas, 7 + k);
+        for _ in 0..2 {
+            send_ext(&s, once[0].id, once[0].payload());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let code = g.wait(Duration::from_secs(260));
+    p.terminate();
+    assert_eq!(
+        code,
+        Some(0),
+        "gateway:\n{}\nplant:\n{}",
+        g.output(),
+        p.output()
+    );
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true, "{m}");
+    let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "DroneCAN over vcan: J_traj {j:.2} m, J_phi {} rad, J_theta {} rad",
+        m["J_phi"], m["J_theta"]
+    );
+    let traj_max = if std::env::var("VCAN_GUEST").is_ok() {
+        30.0
+    } else {
+        6.0
+    };
+    assert!(j < traj_max, "J_traj {j} m\n{}", g.output());
+    let gw = json(&out.join("gateway.json"));
+    let c = &gw["dronecan"]["counters"]["rx"];
+    println!("DroneCAN receive counters: {c}");
+    assert!(c["crc_errors"].as_u64().unwrap_or(0) >= 1, "{c}");
+    assert!(c["toggle_errors"].as_u64().unwrap_or(0) >= 1, "{c}");
+    assert!(c["repeated_transfer_id"].as_u64().unwrap_or(0) >= 1, "{c}");
+    assert!(c["transfers"].as_u64().unwrap_or(0) > 10_000, "{c}");
+    // The node table: the gateway heard every emulated node and its name.
+    let nodes = gw["dronecan"]["nodes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    let ids: Vec<u64> = nodes.iter().filter_map(|n| n["id"].as_u64()).collect();
+    for id in [20, 21, 30, 40] {
+        assert!(ids.contains(&id), "node {id} missing from {nodes:?}");
+    }
+    assert!(
+        nodes.iter().any(|n| n["name"] == "org.hil.plant.sensors"),
+        "GetNodeInfo answered: {nodes:?}"
+    );
+    assert_eq!(gw["supervisor"]["faulty"], 0, "{}", gw["supervisor"]);
+}
+
+#[test]
+fn vcan_dronecan_servo_node_without_heartbeat_is_flagged() {
+    let out = out_dir("dronecan-heartbeat");
+    let prof = dronecan_profile().to_str().unwrap_or_default().to_string();
+    let mut p = plant(&["--profile", &prof], true);
+    let mut g = gateway(&out, &["--profile", &prof]);
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(20)),
+        "never armed:\n{}\nplant:\n{}",
+        g.output(),
+        p.output()
+    );
+    // node 21 carries the elevator and the rudder
+    p.send_line("heartbeat 21 off");
+    assert!(
+        p.wait_for_line("node 21 heartbeat off", Duration::from_secs(5)),
+        "{}",
+        p.output()
+    );
+    // offline after 3 s without NodeStatus; give it 6
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(6) {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    g.terminate();
+    p.terminate();
+    let gw = json(&out.join("gateway.json"));
+    let faulty = gw["supervisor"]["faulty"].as_u64().unwrap_or(0);
+    assert_eq!(
+        faulty, 0b1100,
+        "elevator and rudder flagged: {}",
+        gw["supervisor"]
+    );
+    let nodes = gw["dronecan"]["nodes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    let n21 = nodes.iter().find(|n| n["id"] == 21).expect("node 21 heard");
+    let n20 = nodes.iter().find(|n| n["id"] == 20).expect("node 20 heard");
+    assert!(
+        n20["last_seen"].as_f64().unwrap_or(0.0) - n21["last_seen"].as_f64().unwrap_or(0.0) > 3.0,
+        "{nodes:?}"
     );
 }

@@ -207,6 +207,24 @@ fn subscribed(role: Role, setup: &DroneCanSetup, h: &TransferHeader) -> Option<u
     let info = t == protocol::GetNodeInfoRequest::ID;
     match (role, h.kind) {
         (_, Message) if t == protocol::NodeStatus::ID => Some(protocol::NodeStatus::SIGNATURE),
+        // sensors and ESC telemetry only from their own nodes: another
+        // node's air data must not steer the aircraft
+        (Role::Gateway, Message)
+            if h.source_node != setup.sensors.node_id
+                && matches!(
+                    t,
+                    ahrs::Solution::ID
+                        | gnss::Fix2::ID
+                        | air_data::TrueAirspeed::ID
+                        | air_data::IndicatedAirspeed::ID
+                        | air_data::StaticPressure::ID
+                ) =>
+        {
+            None
+        }
+        (Role::Gateway, Message) if t == esc::Status::ID && h.source_node != setup.esc.node_id => {
+            None
+        }
         (Role::Gateway, Message) => match t {
             ahrs::Solution::ID => Some(ahrs::Solution::SIGNATURE),
             gnss::Fix2::ID => Some(gnss::Fix2::SIGNATURE),

@@ -6,6 +6,7 @@ pub mod candump;
 pub mod codec;
 pub mod dbc_tool;
 pub mod dronecan_link;
+pub mod dronecan_tool;
 pub mod frames;
 pub mod link;
 pub mod mem_bus;

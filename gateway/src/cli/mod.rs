@@ -3,6 +3,7 @@
 
 pub mod actuator_test;
 pub mod dbc;
+pub mod dronecan;
 pub mod fly;
 pub mod gateway;
 pub mod latency;

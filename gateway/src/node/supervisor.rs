@@ -317,6 +317,7 @@ mod tests {
     const NONE: SurfaceView = SurfaceView {
         commanded: [0.0; 4],
         measured: [0.0; 4],
+        node_faults: 0,
     };
 
     #[test]
@@ -427,6 +428,7 @@ mod tests {
             let mut view = SurfaceView {
                 commanded: [c; 4],
                 measured: [c - 0.01; 4],
+                node_faults: 0,
             };
             // left aileron stuck at +10° from t = 0.4 s
             if t >= 0.4 {

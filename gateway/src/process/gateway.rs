@@ -118,6 +118,17 @@ pub struct GatewayOutcome {
     /// How the actuators were left: disarmed (surfaces to trim, ESC to
     /// zero) or never armed.
     pub disarm: String,
+    /// DroneCAN only: the reassembler's counters and the node table.
+    pub dronecan: Option<DroneCanReport>,
+}
+
+/// What a DroneCAN gateway saw of the bus.
+#[derive(Debug, Clone, Serialize)]
+pub struct DroneCanReport {
+    /// Frames, transfers, and every transfer dropped by why.
+    pub counters: crate::bus::dronecan_link::DroneCanStats,
+    /// Every node heard.
+    pub nodes: Vec<crate::bus::dronecan_link::NodeEntry>,
 }
 
 /// What the control thread hands back when its loop ends.
@@ -239,6 +250,10 @@ fn outcome(
         log_frames_dropped: port.dropped(),
         saturation: *ctl.output_saturation(),
         disarm,
+        dronecan: ctl.dronecan().map(|l| DroneCanReport {
+            counters: *l.dronecan_stats(),
+            nodes: l.nodes().iter().copied().collect(),
+        }),
     }
 }
 

@@ -95,6 +95,9 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
                     }
                 }
                 PlantCommand::Safety(held) => node.set_safety_switch(held),
+                PlantCommand::Heartbeat(id, on) => {
+                    node.set_heartbeat(id, on);
+                }
             }
         }
         let n = 1 + tick.missed.min(MAX_CATCH_UP);
@@ -158,6 +161,8 @@ enum PlantCommand {
     Fault(Fault),
     /// Hold (true) or release the airframe's safety switch.
     Safety(bool),
+    /// Stop (false) or restart a DroneCAN node's heartbeat.
+    Heartbeat(u8, bool),
 }
 
 /// Reads `fault SPEC` and `safety on|off` lines from standard input and
@@ -187,9 +192,23 @@ fn read_commands(mut sink: crate::rt::record_queue::RecordSink<PlantCommand>) {
                     if l == "safety on" { "held" } else { "released" }
                 );
             }
+        } else if let Some(rest) = l.strip_prefix("heartbeat ") {
+            let mut it = rest.split_whitespace();
+            match (
+                it.next().and_then(|n| n.parse::<u8>().ok()),
+                it.next(),
+                it.next(),
+            ) {
+                (Some(id @ 1..=127), Some(state @ ("on" | "off")), None) => {
+                    if sink.push(PlantCommand::Heartbeat(id, state == "on")) {
+                        eprintln!("plant: node {id} heartbeat {state} (DroneCAN profiles only)");
+                    }
+                }
+                _ => eprintln!("plant: expected `heartbeat NODE_ID on|off` (node ID 1..=127)"),
+            }
         } else if !l.is_empty() {
             eprintln!(
-                "plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T], safety on, safety off)"
+                "plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T], safety on, safety off, heartbeat NODE_ID on|off)"
             );
         }
         line.clear();

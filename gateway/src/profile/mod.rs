@@ -910,8 +910,9 @@ mod tests {
         let on_disk =
             Profile::load(&root.join("profiles/bench.toml")).expect("profiles/bench.toml");
         assert_eq!(built_in.spec, on_disk.spec);
-        assert_eq!(built_in.db, on_disk.db);
-        assert_eq!(built_in.map, on_disk.map);
+        let (a, b) = (built_in.dbc().expect("dbc"), on_disk.dbc().expect("dbc"));
+        assert_eq!(a.db, b.db);
+        assert_eq!(a.map, b.map);
         assert_eq!(built_in.calibration, on_disk.calibration);
         assert_eq!(built_in.mission, on_disk.mission);
         assert_eq!(built_in.calibration, calibration::BENCH_CALIBRATION);
@@ -926,8 +927,10 @@ mod tests {
         assert!(p.spec.example && p.explicit_arming() && p.safety_switch.is_some());
         assert!(p.calibration.iter().any(|c| c.direction < 0.0));
         let bench = Profile::bench().expect("bench");
-        let id =
-            |p: &Profile, c: Channel| p.db.messages[p.map.route(c).expect("routed").message].id;
+        let id = |p: &Profile, c: Channel| {
+            let d = p.dbc().expect("dbc");
+            d.db.messages[d.map.route(c).expect("routed").message].id
+        };
         assert_ne!(
             id(&p, Channel::CmdElevator),
             id(&bench, Channel::CmdElevator)
@@ -960,7 +963,7 @@ mod tests {
         );
         let e = load(&bench.replace("protocol = \"dbc\"", "protocol = \"dronecan\""));
         assert!(
-            e.contains("p.toml: protocol:") && e.contains("issue I"),
+            e.contains("p.toml: dbc:") && e.contains("names no DBC"),
             "{e}"
         );
         let e = load(&bench.replace("policy = \"auto\"", "policy = \"sometimes\""));

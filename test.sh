@@ -36,6 +36,20 @@ if [ ! -e /sys/class/net/vcan0 ]; then
   fi
 fi
 
+# pydronecan (PyPI `dronecan`), the reference implementation the DroneCAN
+# codec is tested against frame for frame (dronecan/tests/pydronecan.rs),
+# in a virtual environment of its own.
+pyenv=target/pyenv
+if ! "$pyenv/bin/python" -c 'import dronecan' >/dev/null 2>&1; then
+  echo "test.sh: installing pydronecan into $pyenv (python3 -m venv; pip install dronecan==1.0.27)"
+  python3 -m venv "$pyenv" || {
+    echo "test.sh: python3 -m venv failed; install python3-venv (Debian: sudo apt-get install -y python3-venv)" >&2
+    exit 2
+  }
+  "$pyenv/bin/pip" install -q 'dronecan==1.0.27'
+fi
+export HIL_PYTHON="$PWD/$pyenv/bin/python"
+
 cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
 
 # The vcan suite's two binaries were built by the nextest run above (same

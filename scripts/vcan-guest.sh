@@ -65,12 +65,14 @@ ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up
 echo "VCAN-GUEST: kernel $(cat /proc/version | cut -d' ' -f3), vcan0 $(cat /sys/class/net/vcan0/operstate 2>/dev/null)"
-HIL_BIN=/bin/hil HIL_REPO=/repo VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output
+HIL_BIN=/bin/hil HIL_REPO=/repo VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output $(cat /filter)
 echo "VCAN-GUEST-EXIT: $?"
 echo o > /proc/sysrq-trigger
 sleep 5
 INIT
 chmod +x initramfs/init
+# VCAN_FILTER: run only the vcan tests whose names contain it (libtest filter)
+printf '%s' "${VCAN_FILTER:-}" > initramfs/filter
 (cd initramfs && find . | cpio -o -H newc --quiet | gzip -1) > initrd.gz
 
 # 3. Boot (TCG: KVM hangs in the firmware on these hosts).

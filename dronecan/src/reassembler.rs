@@ -146,6 +146,14 @@ impl Reassembler {
         &self.counters
     }
 
+    /// Transfers begun and not finished (their end frame not seen yet).
+    pub fn in_progress(&self) -> usize {
+        self.sessions
+            .iter()
+            .filter(|s| s.key.is_some() && s.in_progress)
+            .count()
+    }
+
     /// Forgets every session (a peer restarted).
     pub fn reset(&mut self) {
         for s in self.sessions.iter_mut() {

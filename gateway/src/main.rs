@@ -25,7 +25,7 @@ enum Cmd {
     Sweep(cli::sweep::SweepArgs),
     /// Run the autopilot as the real-time CAN gateway (SCHED_FIFO thread, absolute deadlines).
     Gateway(cli::gateway::GatewayArgs),
-    /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the DBC's rates).
+    /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the profile's rates, DBC frames or DroneCAN nodes).
     Plant(cli::plant::PlantArgs),
     /// Measure the real-time loop's wake-up latency and compute time without CAN (compare with cyclictest).
     Latency(cli::latency::LatencyArgs),

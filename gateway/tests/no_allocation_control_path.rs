@@ -59,6 +59,15 @@ fn control_path_cycles_of_the_example_airframe_allocate_nothing() {
     cycles_allocate_nothing(&Profile::load(&path).expect("example profile"), true);
 }
 
+/// DroneCAN: multi-frame transfers reassembled, the node table, the
+/// heartbeats and the node-information service, all without allocation.
+#[test]
+fn control_path_cycles_over_dronecan_allocate_nothing() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../profiles/dronecan-bench.toml");
+    cycles_allocate_nothing(&Profile::load(&path).expect("DroneCAN profile"), false);
+}
+
 #[allow(clippy::expect_used)] // a test helper: a failed set-up fails the test
 fn cycles_allocate_nothing(profile: &Profile, switch: bool) {
     let mut params = AutopilotParams::default();

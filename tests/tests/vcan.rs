@@ -645,6 +645,7 @@ impl Proc {
 }
 
 /// The command frames of `profile` (servos and ESC) in a capture.
+#[allow(clippy::expect_used)] // a test helper: the example profile is DBC
 fn command_frames(profile: &gateway::profile::Profile, frames: &[(Instant, Frame)]) -> usize {
     let d = profile.dbc().expect("a DBC profile");
     let ids: Vec<u32> = d
@@ -930,6 +931,7 @@ fn send_ext(s: &CanSocket, id: u32, data: &[u8]) -> bool {
 }
 
 /// The frames of one transfer from the sensor node (40), as the codec cuts it.
+#[allow(clippy::expect_used)] // a constant, valid header
 fn sensor_transfer<T: dronecan_codec::DsdlType>(v: &T, tid: u8) -> Vec<dronecan_codec::CanFrame> {
     let h = dronecan_codec::TransferHeader::message(12, T::ID, 40).expect("header");
     let mut w = dronecan_codec::BitWriter::new();

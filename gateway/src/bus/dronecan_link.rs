@@ -58,6 +58,28 @@ pub struct NodeEntry {
     asked: bool,
 }
 
+/// One node in a cycle's summary (telemetry, `hil monitor`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct NodeBrief {
+    /// Node ID.
+    pub id: u8,
+    /// Its name (GetNodeInfo), cut to 32 bytes.
+    pub name: BoundedText<32>,
+    /// `NodeStatus.health`.
+    pub health: u8,
+    /// `NodeStatus.mode`.
+    pub mode: u8,
+    /// `NodeStatus.uptime_sec`.
+    pub uptime_sec: u32,
+    /// Seconds since its NodeStatus last arrived.
+    pub age_s: f32,
+    /// Online (heard within the offline timeout), healthy and operational.
+    pub ok: bool,
+}
+
+/// The first nodes heard, for telemetry (copied every cycle: no allocation).
+pub type NodeSummary = BoundedVec<NodeBrief, 8>;
+
 /// The nodes heard on the bus (at most 127, a fixed table).
 #[derive(Debug, Clone)]
 pub struct NodeTable {
@@ -195,36 +217,30 @@ pub struct DroneCanStats {
     pub node_info_served: u64,
 }
 
+/// The node a measurement type must come from (gateway side).
+fn source_of(setup: &DroneCanSetup, t: u16) -> Option<u8> {
+    match t {
+        ahrs::Solution::ID => Some(setup.sensors.node_id),
+        gnss::Fix2::ID => Some(setup.sensors.gnss()),
+        air_data::TrueAirspeed::ID
+        | air_data::IndicatedAirspeed::ID
+        | air_data::StaticPressure::ID => Some(setup.sensors.air_data()),
+        esc::Status::ID => Some(setup.esc.node_id),
+        _ => None,
+    }
+}
+
 /// Which transfers a node of `role` decodes, by their signature.
 fn subscribed(role: Role, setup: &DroneCanSetup, h: &TransferHeader) -> Option<u64> {
     use TransferKind::*;
     let t = h.data_type_id;
-    let plant_node = |id: u8| {
-        id == setup.esc.node_id
-            || id == setup.sensors.node_id
-            || setup.servos.iter().any(|s| s.node_id == id)
-    };
+    let plant_node = |id: u8| setup.plant_nodes().as_slice().contains(&id);
     let info = t == protocol::GetNodeInfoRequest::ID;
     match (role, h.kind) {
         (_, Message) if t == protocol::NodeStatus::ID => Some(protocol::NodeStatus::SIGNATURE),
         // sensors and ESC telemetry only from their own nodes: another
         // node's air data must not steer the aircraft
-        (Role::Gateway, Message)
-            if h.source_node != setup.sensors.node_id
-                && matches!(
-                    t,
-                    ahrs::Solution::ID
-                        | gnss::Fix2::ID
-                        | air_data::TrueAirspeed::ID
-                        | air_data::IndicatedAirspeed::ID
-                        | air_data::StaticPressure::ID
-                ) =>
-        {
-            None
-        }
-        (Role::Gateway, Message) if t == esc::Status::ID && h.source_node != setup.esc.node_id => {
-            None
-        }
+        (Role::Gateway, Message) if source_of(setup, t).is_some_and(|n| n != h.source_node) => None,
         (Role::Gateway, Message) => match t {
             ahrs::Solution::ID => Some(ahrs::Solution::SIGNATURE),
             gnss::Fix2::ID => Some(gnss::Fix2::SIGNATURE),
@@ -270,6 +286,10 @@ pub struct DroneCanLink {
     /// Plant: nodes whose heartbeat is silenced (bit per node ID).
     silent: u128,
     expected_rate: f64,
+    /// When the link first ran (s, its clock): uptimes count from here.
+    started: Option<f64>,
+    /// The latest time it ran.
+    last_now: f64,
 }
 
 impl DroneCanLink {
@@ -320,6 +340,8 @@ impl DroneCanLink {
             armed_sent: None,
             silent: 0,
             expected_rate,
+            started: None,
+            last_now: 0.0,
         }
     }
 
@@ -426,6 +448,9 @@ impl DroneCanLink {
     }
 
     /// A completed transfer into channel values (or the node table).
+    /// Non-finite values (DSDL's "unknown") are not taken: the channel
+    /// keeps its last value and its age, so a sensor that reports NaN
+    /// times out like a silent one.
     fn apply(
         &mut self,
         h: &TransferHeader,
@@ -434,35 +459,67 @@ impl DroneCanLink {
         now: f64,
         out: &mut ChannelValues,
     ) -> bool {
-        use Channel::*;
-        let p = &self.payload[..n];
-        let t = h.data_type_id;
         if h.kind.is_service() {
-            return match h.kind {
-                TransferKind::Request { dest } => {
-                    if protocol::GetNodeInfoRequest::decode(p).is_err() {
-                        return false;
-                    }
-                    self.pending.push(Pending {
-                        from: h.source_node,
-                        to: dest,
-                        transfer_id,
-                    });
+            return self.apply_service(h, transfer_id, n);
+        }
+        let t = h.data_type_id;
+        if t == protocol::NodeStatus::ID {
+            return match protocol::NodeStatus::decode(&self.payload[..n]) {
+                Ok(st) => {
+                    self.nodes.update(h.source_node, &st, now);
                     true
                 }
-                _ => match protocol::GetNodeInfoResponse::decode(p) {
-                    Ok(r) => {
-                        if let Some(Some(e)) =
-                            self.nodes.entries.get_mut(usize::from(h.source_node))
-                        {
-                            e.name = r.name;
-                        }
-                        true
-                    }
-                    Err(_) => false,
-                },
+                Err(_) => false,
             };
         }
+        match self.role {
+            Role::Gateway => self.apply_measurement(h, n, now, out),
+            Role::Plant => self.apply_command(t, n, now, out),
+        }
+    }
+
+    /// GetNodeInfo: a request to answer, or a response naming a node.
+    fn apply_service(&mut self, h: &TransferHeader, transfer_id: u8, n: usize) -> bool {
+        let p = &self.payload[..n];
+        match h.kind {
+            TransferKind::Request { dest } => {
+                if protocol::GetNodeInfoRequest::decode(p).is_err() {
+                    return false;
+                }
+                self.pending.push(Pending {
+                    from: h.source_node,
+                    to: dest,
+                    transfer_id,
+                });
+                true
+            }
+            _ => match protocol::GetNodeInfoResponse::decode(p) {
+                Ok(r) => {
+                    if let Some(Some(e)) = self.nodes.entries.get_mut(usize::from(h.source_node)) {
+                        e.name = r.name;
+                    }
+                    true
+                }
+                Err(_) => false,
+            },
+        }
+    }
+
+    /// The gateway's side: sensors, servo and ESC feedback.
+    fn apply_measurement(
+        &mut self,
+        h: &TransferHeader,
+        n: usize,
+        now: f64,
+        out: &mut ChannelValues,
+    ) -> bool {
+        use Channel::*;
+        let p = &self.payload[..n];
+        let mut set = |c: Channel, v: f64| {
+            if v.is_finite() {
+                out.set(c, v, now);
+            }
+        };
         macro_rules! dec {
             ($ty:ty) => {
                 match <$ty>::decode(p) {
@@ -471,28 +528,22 @@ impl DroneCanLink {
                 }
             };
         }
-        match t {
-            protocol::NodeStatus::ID => {
-                let st = dec!(protocol::NodeStatus);
-                self.nodes.update(h.source_node, &st, now);
-            }
+        match h.data_type_id {
             ahrs::Solution::ID => {
                 let s = dec!(ahrs::Solution);
-                let [x, y, z, w] = s.orientation_xyzw.map(f64::from);
-                let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-                let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-                let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
-                for (c, v) in [(AttRoll, roll), (AttPitch, pitch), (AttYaw, yaw)] {
-                    out.set(c, v, now);
+                if let Some([roll, pitch, yaw]) = euler_of(s.orientation_xyzw) {
+                    set(AttRoll, roll);
+                    set(AttPitch, pitch);
+                    set(AttYaw, yaw);
                 }
                 for (c, v) in [GyroP, GyroQ, GyroR].into_iter().zip(s.angular_velocity) {
-                    out.set(c, f64::from(v), now);
+                    set(c, f64::from(v));
                 }
                 for (c, v) in [AccelX, AccelY, AccelZ]
                     .into_iter()
                     .zip(s.linear_acceleration)
                 {
-                    out.set(c, f64::from(v), now);
+                    set(c, f64::from(v));
                 }
             }
             gnss::Fix2::ID => {
@@ -500,60 +551,69 @@ impl DroneCanLink {
                 if g.status < gnss::Fix2::STATUS_3D_FIX {
                     return true; // no fix: nothing to take
                 }
-                out.set(
-                    GnssLat,
-                    (g.latitude_deg_1e8 as f64 * 1e-8).to_radians(),
-                    now,
-                );
-                out.set(
-                    GnssLon,
-                    (g.longitude_deg_1e8 as f64 * 1e-8).to_radians(),
-                    now,
-                );
-                out.set(GnssAltAmsl, f64::from(g.height_msl_mm) * 1e-3, now);
+                set(GnssLat, (g.latitude_deg_1e8 as f64 * 1e-8).to_radians());
+                set(GnssLon, (g.longitude_deg_1e8 as f64 * 1e-8).to_radians());
+                set(GnssAltAmsl, f64::from(g.height_msl_mm) * 1e-3);
                 for (c, v) in [GnssVelN, GnssVelE, GnssVelD]
                     .into_iter()
                     .zip(g.ned_velocity)
                 {
-                    out.set(c, f64::from(v), now);
+                    set(c, f64::from(v));
                 }
             }
             air_data::TrueAirspeed::ID => {
-                out.set(
+                set(
                     AirTas,
                     f64::from(dec!(air_data::TrueAirspeed).true_airspeed),
-                    now,
                 );
             }
             air_data::IndicatedAirspeed::ID => {
-                let v = dec!(air_data::IndicatedAirspeed).indicated_airspeed;
-                out.set(AirIas, f64::from(v), now);
+                set(
+                    AirIas,
+                    f64::from(dec!(air_data::IndicatedAirspeed).indicated_airspeed),
+                );
             }
             air_data::StaticPressure::ID => {
-                let v = dec!(air_data::StaticPressure).static_pressure;
-                out.set(BaroAlt, altitude_of_pressure(f64::from(v)), now);
+                let v = f64::from(dec!(air_data::StaticPressure).static_pressure);
+                if v > 0.0 {
+                    set(BaroAlt, altitude_of_pressure(v));
+                }
             }
             actuator::Status::ID => {
                 let s = dec!(actuator::Status);
                 if let Some(i) = self.actuator_index(s.actuator_id)
                     && self.setup.servos[i].node_id == h.source_node
-                    && s.position.is_finite()
                 {
-                    out.set(Surface::ALL[i].position(), f64::from(s.position), now);
+                    set(Surface::ALL[i].position(), f64::from(s.position));
                 }
             }
             esc::Status::ID => {
                 let s = dec!(esc::Status);
                 if s.esc_index == self.setup.esc.index {
-                    out.set(EscRpm, f64::from(s.rpm), now);
-                    out.set(EscCurrent, f64::from(s.current), now);
+                    set(EscRpm, f64::from(s.rpm));
+                    set(EscCurrent, f64::from(s.current));
                 }
             }
+            _ => return false,
+        }
+        true
+    }
+
+    /// The plant's side: servo and ESC commands, arming.
+    fn apply_command(&mut self, t: u16, n: usize, now: f64, out: &mut ChannelValues) -> bool {
+        use Channel::*;
+        let p = &self.payload[..n];
+        match t {
             actuator::ArrayCommand::ID => {
-                let a = dec!(actuator::ArrayCommand);
+                let Ok(a) = actuator::ArrayCommand::decode(p) else {
+                    return false;
+                };
                 for c in a.commands.as_slice() {
                     match self.actuator_index(c.actuator_id) {
-                        Some(i) if c.command_type == actuator::Command::COMMAND_TYPE_POSITION => {
+                        Some(i)
+                            if c.command_type == actuator::Command::COMMAND_TYPE_POSITION
+                                && c.command_value.is_finite() =>
+                        {
                             out.set(Surface::ALL[i].command(), f64::from(c.command_value), now);
                         }
                         _ => self.dc.foreign_commands += 1,
@@ -561,14 +621,18 @@ impl DroneCanLink {
                 }
             }
             esc::RawCommand::ID => {
-                let r = dec!(esc::RawCommand);
+                let Ok(r) = esc::RawCommand::decode(p) else {
+                    return false;
+                };
                 if let Some(&c) = r.cmd.as_slice().get(usize::from(self.setup.esc.index)) {
                     let v = f64::from(c.max(0)) / f64::from(esc::RawCommand::MAX);
                     out.set(CmdThrottle, v, now);
                 }
             }
             safety::ArmingStatus::ID => {
-                let a = dec!(safety::ArmingStatus);
+                let Ok(a) = safety::ArmingStatus::decode(p) else {
+                    return false;
+                };
                 let armed = a.status == safety::ArmingStatus::STATUS_FULLY_ARMED;
                 out.set(CmdEscArm, f64::from(u8::from(armed)), now);
             }
@@ -620,9 +684,26 @@ impl DroneCanLink {
         });
     }
 
+    /// The nodes heard, as of the latest cycle (the first 8 by ID).
+    pub fn summary(&self) -> NodeSummary {
+        let mut v = NodeSummary::new();
+        for e in self.nodes.iter() {
+            v.push(NodeBrief {
+                id: e.id,
+                name: BoundedText(BoundedVec::from_slice(e.name.0.as_slice())),
+                health: e.health,
+                mode: e.mode,
+                uptime_sec: e.uptime_sec,
+                age_s: (self.last_now - e.last_seen) as f32,
+                ok: self.nodes.healthy(e.id, self.last_now),
+            });
+        }
+        v
+    }
+
     fn node_status(&self, now: f64, health: u8, mode: u8, code: u16) -> protocol::NodeStatus {
         protocol::NodeStatus {
-            uptime_sec: now.max(0.0) as u32,
+            uptime_sec: (now - self.started.unwrap_or(now)).max(0.0) as u32,
             health,
             mode,
             sub_mode: 0,
@@ -635,9 +716,13 @@ impl DroneCanLink {
             let p = self.pending.as_slice()[k];
             let mut name = BoundedText::<80>::new(match (self.role, p.to) {
                 (Role::Gateway, _) => "org.hil.gateway",
+                (Role::Plant, id) if self.setup.servos.iter().any(|s| s.node_id == id) => {
+                    "org.hil.plant.servo"
+                }
                 (Role::Plant, id) if id == self.setup.esc.node_id => "org.hil.plant.esc",
                 (Role::Plant, id) if id == self.setup.sensors.node_id => "org.hil.plant.sensors",
-                (Role::Plant, _) => "org.hil.plant.servo",
+                (Role::Plant, id) if id == self.setup.sensors.gnss() => "org.hil.plant.gnss",
+                (Role::Plant, _) => "org.hil.plant.air_data",
             });
             if self.role == Role::Plant && self.setup.servos.iter().any(|s| s.node_id == p.to) {
                 for d in [p.to / 100, (p.to / 10) % 10, p.to % 10] {
@@ -675,6 +760,8 @@ impl DroneCanLink {
         mode: u8,
         code: u16,
     ) {
+        self.started.get_or_insert(now);
+        self.last_now = now;
         if self.due[3].take(now) {
             let st = self.node_status(now, health, mode, code);
             self.send(
@@ -806,6 +893,38 @@ impl DroneCanLink {
         port: &mut impl CanPort,
         now: f64,
     ) {
+        self.started.get_or_insert(now);
+        self.last_now = now;
+        self.publish_feedback(v, valid, port, now);
+        self.publish_sensors(v, port, now);
+        if self.due[5].take(now) {
+            let (ok, op) = (
+                protocol::NodeStatus::HEALTH_OK,
+                protocol::NodeStatus::MODE_OPERATIONAL,
+            );
+            let nodes = self.setup.plant_nodes();
+            for &id in nodes.as_slice() {
+                if !self.is_silent(id) {
+                    let st = self.node_status(now, ok, op, 0);
+                    self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
+                }
+            }
+        }
+        let (ok, op) = (
+            protocol::NodeStatus::HEALTH_OK,
+            protocol::NodeStatus::MODE_OPERATIONAL,
+        );
+        self.serve_node_info(port, now, ok, op);
+    }
+
+    /// Plant: each servo's and the ESC's status, when due.
+    fn publish_feedback(
+        &mut self,
+        v: &ChannelValues,
+        valid: u8,
+        port: &mut impl CanPort,
+        now: f64,
+    ) {
         use Channel::*;
         let setup = self.setup;
         if self.due[0].take(now) {
@@ -820,14 +939,8 @@ impl DroneCanLink {
                     speed: f32::NAN,
                     power_rating_pct: actuator::Status::POWER_RATING_PCT_UNKNOWN,
                 };
-                self.send(
-                    &st,
-                    TransferKind::Message,
-                    PRIO_STATUS,
-                    setup.servos[s.index()].node_id,
-                    port,
-                    now,
-                );
+                let node = setup.servos[s.index()].node_id;
+                self.send(&st, TransferKind::Message, PRIO_STATUS, node, port, now);
             }
         }
         if self.due[1].take(now) {
@@ -849,21 +962,34 @@ impl DroneCanLink {
                 now,
             );
         }
-        let sensors = setup.sensors.node_id;
+    }
+
+    /// Plant: the AHRS, GNSS and air-data transfers, when due.
+    fn publish_sensors(&mut self, v: &ChannelValues, port: &mut impl CanPort, now: f64) {
+        use Channel::*;
+        let sn = self.setup.sensors;
         let usec = (now.max(0.0) * 1e6) as u64;
+        let stamp = dronecan_codec::dsdl::timestamp::Timestamp { usec };
         if self.due[2].take(now) {
             let s = ahrs::Solution {
-                timestamp: dronecan_codec::dsdl::timestamp::Timestamp { usec },
+                timestamp: stamp,
                 orientation_xyzw: quaternion_xyzw(v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)),
                 angular_velocity: [GyroP, GyroQ, GyroR].map(|c| v.get(c) as f32),
                 linear_acceleration: [AccelX, AccelY, AccelZ].map(|c| v.get(c) as f32),
                 ..Default::default()
             };
-            self.send(&s, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            self.send(
+                &s,
+                TransferKind::Message,
+                PRIO_SENSOR,
+                sn.node_id,
+                port,
+                now,
+            );
         }
         if self.due[3].take(now) {
             let g = gnss::Fix2 {
-                timestamp: dronecan_codec::dsdl::timestamp::Timestamp { usec },
+                timestamp: stamp,
                 latitude_deg_1e8: (v.get(GnssLat).to_degrees() * 1e8).round() as i64,
                 longitude_deg_1e8: (v.get(GnssLon).to_degrees() * 1e8).round() as i64,
                 height_msl_mm: (v.get(GnssAltAmsl) * 1e3).round() as i32,
@@ -874,48 +1000,26 @@ impl DroneCanLink {
                 pdop: 1.0,
                 ..Default::default()
             };
-            self.send(&g, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            self.send(&g, TransferKind::Message, PRIO_SENSOR, sn.gnss(), port, now);
         }
         if self.due[4].take(now) {
+            let node = sn.air_data();
             let tas = air_data::TrueAirspeed {
                 true_airspeed: v.get(AirTas) as f32,
                 true_airspeed_variance: 0.0,
             };
-            self.send(&tas, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            self.send(&tas, TransferKind::Message, PRIO_SENSOR, node, port, now);
             let ias = air_data::IndicatedAirspeed {
                 indicated_airspeed: v.get(AirIas) as f32,
                 indicated_airspeed_variance: 0.0,
             };
-            self.send(&ias, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            self.send(&ias, TransferKind::Message, PRIO_SENSOR, node, port, now);
             let sp = air_data::StaticPressure {
                 static_pressure: pressure_of_altitude(v.get(BaroAlt)) as f32,
                 static_pressure_variance: 0.0,
             };
-            self.send(&sp, TransferKind::Message, PRIO_SENSOR, sensors, port, now);
+            self.send(&sp, TransferKind::Message, PRIO_SENSOR, node, port, now);
         }
-        if self.due[5].take(now) {
-            let ok = protocol::NodeStatus::HEALTH_OK;
-            let op = protocol::NodeStatus::MODE_OPERATIONAL;
-            for k in 0..4 {
-                let id = setup.servos[k].node_id;
-                if setup.servos[..k].iter().any(|s| s.node_id == id) || self.is_silent(id) {
-                    continue;
-                }
-                let st = self.node_status(now, ok, op, 0);
-                self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
-            }
-            for id in [setup.esc.node_id, sensors] {
-                if !self.is_silent(id) {
-                    let st = self.node_status(now, ok, op, 0);
-                    self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
-                }
-            }
-        }
-        let (ok, op) = (
-            protocol::NodeStatus::HEALTH_OK,
-            protocol::NodeStatus::MODE_OPERATIONAL,
-        );
-        self.serve_node_info(port, now, ok, op);
     }
 }
 
@@ -930,4 +1034,20 @@ pub fn quaternion_xyzw(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
         (cr * cp * sy - sr * sp * cy) as f32,
         (cr * cp * cy + sr * sp * sy) as f32,
     ]
+}
+
+/// Roll, pitch and yaw (ZYX) of a quaternion (x, y, z, w), normalised; `None`
+/// for one that is not finite or far from unit length (not an attitude).
+pub fn euler_of(q: [f32; 4]) -> Option<[f64; 3]> {
+    let [x, y, z, w] = q.map(f64::from);
+    let norm = (x * x + y * y + z * z + w * w).sqrt();
+    if !norm.is_finite() || (norm - 1.0).abs() > 0.1 {
+        return None;
+    }
+    let [x, y, z, w] = [x / norm, y / norm, z / norm, w / norm];
+    Some([
+        (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y)),
+        (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin(),
+        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)),
+    ])
 }

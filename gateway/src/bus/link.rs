@@ -10,7 +10,9 @@ use crate::bus::dronecan_link::{DroneCanLink, Role};
 use crate::bus::port::RxFrame;
 use crate::profile::{Bus, Profile};
 
-/// A node's codec.
+/// A node's codec, built once per node (the DBC codec inline: it is on
+/// every frame's path).
+#[allow(clippy::large_enum_variant)]
 pub enum Link {
     /// DBC frames.
     Dbc(BusCodec),

@@ -1,9 +1,12 @@
 //! `hil dronecan`: decode DroneCAN frames into transfers (JSON), encode a
 //! transfer into frames.
 
-use anyhow::{Result, bail};
+use std::io::{BufRead, Read};
+
+use anyhow::{Context, Result, bail};
 use gateway::bus::candump::{LogLine, parse_line};
 use gateway::bus::dronecan_tool::{self, Decoder, ServicePart};
+use gateway::bus::port::RxFrame;
 
 /// `hil dronecan` options.
 #[derive(clap::Args, Debug)]
@@ -24,7 +27,7 @@ enum DroneCanCmd {
         /// Full DSDL type name, e.g. uavcan.equipment.actuator.ArrayCommand.
         #[arg(value_name = "TYPE")]
         type_name: String,
-        /// The fields as JSON, e.g. '{"commands":[{"actuator_id":1,"command_type":1,"command_value":0.1}]}'.
+        /// The fields as a JSON object, e.g. '{"commands":[{"actuator_id":1,"command_type":1,"command_value":0.1}]}'; `-` reads it from standard input. A float may be null (NaN); values the type cannot carry are saturated, with a warning.
         json: String,
         /// Source node ID (1..=127).
         #[arg(long, value_parser = clap::value_parser!(u8).range(1..=127))]
@@ -44,6 +47,9 @@ enum DroneCanCmd {
     },
 }
 
+/// The longest line read (bytes); a longer one is reported, not echoed.
+const MAX_LINE: usize = 4096;
+
 /// Runs `hil dronecan`.
 pub fn run(a: DroneCanArgs) -> Result<()> {
     match a.cmd {
@@ -60,10 +66,22 @@ pub fn run(a: DroneCanArgs) -> Result<()> {
             let service = request
                 .map(ServicePart::Request)
                 .or(response.map(ServicePart::Response));
-            let frames =
+            let json = if json == "-" {
+                let mut s = String::new();
+                Read::take(std::io::stdin(), 1 << 20)
+                    .read_to_string(&mut s)
+                    .context("reading the JSON fields from standard input")?;
+                s
+            } else {
+                json
+            };
+            let e =
                 dronecan_tool::encode(&type_name, &json, node_id, transfer_id, priority, service)
                     .map_err(anyhow::Error::msg)?;
-            for f in frames {
+            for s in &e.saturated {
+                eprintln!("warning: {s}");
+            }
+            for f in e.frames {
                 println!("{f}");
             }
             Ok(())
@@ -71,51 +89,97 @@ pub fn run(a: DroneCanArgs) -> Result<()> {
     }
 }
 
-fn decode(frames: Vec<String>) -> Result<()> {
-    let mut d = Decoder::new();
-    let mut bad_lines = 0usize;
-    let mut one = |line: &str, n: usize, label: &str| {
-        let parsed = if line.trim_start().starts_with('(') {
-            parse_line(line, label, n).map_err(|e| e.to_string())
-        } else {
-            dbc::Frame::parse(line.trim())
-                .map(|frame| {
-                    LogLine::Frame(gateway::bus::port::RxFrame {
-                        frame,
-                        time: n as f64 * 1e-3,
-                    })
+/// Decodes one line; returns whether it was a frame (or nothing).
+fn decode_line(d: &mut Decoder, line: &str, n: usize, label: &str) -> bool {
+    let l = line.trim();
+    if l.is_empty() || l.starts_with('#') {
+        return true;
+    }
+    let shown: String = l.chars().take(60).collect();
+    let shown = if shown.len() < l.len() {
+        format!("{shown}…")
+    } else {
+        shown
+    };
+    let parsed = if l.starts_with('(') {
+        parse_line(l, label, n).map_err(|_| ())
+    } else {
+        dbc::Frame::parse(l)
+            .map(|frame| {
+                LogLine::Frame(RxFrame {
+                    frame,
+                    time: n as f64 * 1e-3,
                 })
-                .map_err(|e| format!("{label}:{n}: {e}"))
-        };
-        match parsed {
-            Ok(LogLine::Frame(rx)) => match d.push(&rx.frame, rx.time) {
+            })
+            .map_err(|_| ())
+    };
+    match parsed {
+        Ok(LogLine::Frame(rx)) => {
+            match d.push(&rx.frame, rx.time) {
                 Some(Ok(v)) => println!("{v}"),
                 Some(Err(e)) => eprintln!("{label}:{n}: transfer skipped: {e}"),
                 None => {}
-            },
-            Ok(LogLine::Nothing) => {}
-            Ok(_) => eprintln!("{label}:{n}: not a classic data frame; skipped"),
-            Err(e) => {
-                bad_lines += 1;
-                eprintln!("{e}");
             }
+            true
         }
-    };
+        Ok(LogLine::Nothing) => true,
+        Ok(_) => {
+            eprintln!("{label}:{n}: not a classic data frame; skipped");
+            true
+        }
+        Err(()) => {
+            eprintln!(
+                "{label}:{n}: not a frame (expected ID#DATA with an 8-digit ID, or a candump -L line): `{shown}`"
+            );
+            false
+        }
+    }
+}
+
+fn decode(frames: Vec<String>) -> Result<()> {
+    let mut d = Decoder::new();
+    let mut bad = 0usize;
     if frames.is_empty() {
-        for (n, line) in std::io::stdin().lines().enumerate() {
-            let line = line.map_err(|e| anyhow::anyhow!("reading standard input: {e}"))?;
-            one(&line, n + 1, "stdin");
+        let mut input = std::io::stdin().lock();
+        let mut buf = Vec::with_capacity(256);
+        let mut n = 0;
+        loop {
+            buf.clear();
+            let got = (&mut input)
+                .take(MAX_LINE as u64 + 1)
+                .read_until(b'\n', &mut buf)
+                .context("reading standard input")?;
+            if got == 0 {
+                break;
+            }
+            n += 1;
+            if buf.len() > MAX_LINE && buf.last() != Some(&b'\n') {
+                // skip the rest of an overlong line
+                let mut rest = Vec::new();
+                loop {
+                    rest.clear();
+                    let k = (&mut input).take(1 << 16).read_until(b'\n', &mut rest)?;
+                    if k == 0 || rest.last() == Some(&b'\n') {
+                        break;
+                    }
+                }
+                eprintln!("stdin:{n}: longer than {MAX_LINE} bytes; skipped");
+                bad += 1;
+                continue;
+            }
+            let line = String::from_utf8_lossy(&buf);
+            bad += usize::from(!decode_line(&mut d, &line, n, "stdin"));
         }
     } else {
         for (n, f) in frames.iter().enumerate() {
-            one(f, n + 1, "frame");
+            bad += usize::from(!decode_line(&mut d, f, n + 1, "frame"));
         }
     }
-    if let Some(s) = dronecan_tool::skipped_summary(d.counters(), d.decode_errors()) {
+    if let Some(s) = d.skipped_summary() {
         eprintln!("skipped: {s}");
     }
-    if bad_lines > 0 {
-        bail!("{bad_lines} line(s) are not frames");
+    if bad > 0 {
+        bail!("{bad} line(s) are not frames");
     }
     Ok(())
 }

@@ -46,7 +46,7 @@ pub struct FlyArgs {
     /// Rate of timeseries.csv and the flight log's topics (Hz, 1..250; 250 = every control step).
     #[arg(long, default_value_t = 50.0)]
     record_hz: f64,
-    /// How controller and plant exchange values: CAN frames through the profile's DBC and bus map, or direct calls (no bus: no flight.candump).
+    /// How controller and plant exchange values: CAN frames through the profile's protocol (DBC and bus map, or DroneCAN), or direct calls (no bus: no flight.candump).
     #[arg(long, value_enum, default_value_t = ExchangeArg::Frames)]
     exchange: ExchangeArg,
     /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).

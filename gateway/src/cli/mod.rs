@@ -42,7 +42,7 @@ impl ParamsArg {
 /// or talks to an airframe.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ProfileArgs {
-    /// Airframe profile (TOML: DBC, bus map, calibration, arming, home, mission) [default: the built-in profiles/bench.toml]; `hil profile check FILE` validates one.
+    /// Airframe profile (TOML: protocol (DBC and bus map, or DroneCAN node IDs), calibration, arming, home, mission) [default: the built-in profiles/bench.toml]; `hil profile check FILE` validates one.
     #[arg(long)]
     pub profile: Option<PathBuf>,
     /// Mission file (TOML) instead of the profile's; `hil mission show FILE` prints one.
@@ -103,7 +103,7 @@ pub struct RtArgs {
 /// How controller and plant exchange values (`--exchange`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ExchangeArg {
-    /// CAN frames on an in-memory bus, coded with the profile's DBC and bus map.
+    /// CAN frames on an in-memory bus, coded as the profile says (DBC and bus map, or DroneCAN).
     #[default]
     Frames,
     /// Direct function calls (no quantisation; every sensor sample).

@@ -12,7 +12,7 @@ pub struct PlantArgs {
     /// CAN interface (e.g. vcan0).
     #[arg(long, value_parser = super::parse_iface)]
     can: String,
-    /// The airframe to emulate (its DBC, bus map, servos, home, safety switch) [default: the bench].
+    /// The airframe to emulate (its DBC and bus map or DroneCAN nodes, servos, home, safety switch) [default: the bench].
     #[arg(long)]
     profile: Option<std::path::PathBuf>,
     /// Fault spec (repeatable), CHANNEL:KIND[:VALUE][@T]; more can be typed on stdin as `fault SPEC`.

@@ -20,9 +20,9 @@ enum ProfileSub {
     Check {
         /// The profile file.
         file: PathBuf,
-        /// Bit rate for the bus load (bit/s).
-        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
-        bitrate: u32,
+        /// Bit rate for the bus load (bit/s; default: the profile's `dronecan.bitrate`, or 1 000 000 for a DBC profile).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
+        bitrate: Option<u32>,
     },
 }
 
@@ -34,6 +34,9 @@ pub fn run(a: ProfileCmd) -> Result<()> {
                 .with_context(|| format!("profile {} is not valid", file.display()))?;
             print!("{}", p.describe());
             println!();
+            let bitrate = bitrate
+                .or(p.dronecan().map(|d| d.bitrate))
+                .unwrap_or(1_000_000);
             let (load, warn_at) = match (p.dbc(), p.dronecan()) {
                 (_, Some(dc)) => {
                     print!("{}", dc.busload_table(bitrate));

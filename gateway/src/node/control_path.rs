@@ -447,7 +447,7 @@ impl ControlPath {
         } else {
             Ns::MODE_INITIALIZATION
         };
-        let code = (u16::from(t.phase as u8) << 8) | (t.leg.min(255) as u16);
+        let code = (u16::from(t.phase as u8) << 8) | u16::from(t.leg);
         if let Link::DroneCan(l) = &mut self.codec {
             l.tick_gateway(port, now, health, mode, code);
         }

@@ -86,6 +86,8 @@ pub struct CycleRecord {
     pub bus: BusState,
     /// How often the output stage's limits acted.
     pub saturation: OutputSaturation,
+    /// DroneCAN: the nodes heard (empty on a DBC bus).
+    pub nodes: crate::bus::dronecan_link::NodeSummary,
 }
 
 /// The end of a gateway run.
@@ -127,8 +129,10 @@ pub struct GatewayOutcome {
 pub struct DroneCanReport {
     /// Frames, transfers, and every transfer dropped by why.
     pub counters: crate::bus::dronecan_link::DroneCanStats,
-    /// Every node heard.
+    /// Every node heard (`last_seen` on the gateway's clock).
     pub nodes: Vec<crate::bus::dronecan_link::NodeEntry>,
+    /// Every node heard, with its age at the end of the run.
+    pub summary: crate::bus::dronecan_link::NodeSummary,
 }
 
 /// What the control thread hands back when its loop ends.
@@ -253,6 +257,7 @@ fn outcome(
         dronecan: ctl.dronecan().map(|l| DroneCanReport {
             counters: *l.dronecan_stats(),
             nodes: l.nodes().iter().copied().collect(),
+            summary: l.summary(),
         }),
     }
 }
@@ -322,6 +327,7 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
         plant: *ctl.plant_status(),
         bus: port.inner().bus_state(),
         saturation: *ctl.output_saturation(),
+        nodes: ctl.dronecan().map(|l| l.summary()).unwrap_or_default(),
     }
 }
 

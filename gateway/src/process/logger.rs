@@ -209,6 +209,7 @@ fn stats_view(r: &CycleRecord) -> StatsView {
             "output_saturation": r.saturation,
             "bus_state": r.bus,
             "plant_sim_time": r.plant.sim_time,
+            "nodes": r.nodes,
         }),
         faults: serde_json::json!({
             "active": r.plant.active_faults,

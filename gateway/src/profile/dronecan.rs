@@ -31,12 +31,29 @@ pub struct EscNode {
     pub index: u8,
 }
 
-/// The node that sends attitude, GNSS and air data.
+/// The nodes that send attitude, GNSS and air data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorNode {
-    /// Its node ID.
+    /// The AHRS's node ID (`ahrs.Solution`), and the others' by default.
     pub node_id: u8,
+    /// The GNSS receiver's (`gnss.Fix2`), if not `node_id`.
+    #[serde(default)]
+    pub gnss_node_id: Option<u8>,
+    /// The air-data unit's (airspeeds, static pressure), if not `node_id`.
+    #[serde(default)]
+    pub air_data_node_id: Option<u8>,
+}
+
+impl SensorNode {
+    /// The GNSS receiver's node ID.
+    pub fn gnss(&self) -> u8 {
+        self.gnss_node_id.unwrap_or(self.node_id)
+    }
+    /// The air-data unit's node ID.
+    pub fn air_data(&self) -> u8 {
+        self.air_data_node_id.unwrap_or(self.node_id)
+    }
 }
 
 /// Transmission rates (Hz).
@@ -123,117 +140,9 @@ pub struct DroneCanSetup {
 impl DroneCanSetup {
     /// Checks `spec`; errors name the field.
     pub fn from_spec(spec: &DroneCanSpec) -> Result<Self, (String, String)> {
-        let e = |f: &str, m: String| Err((format!("dronecan.{f}"), m));
-        let node_ok = |n: u8| (1..=127).contains(&n);
-        if !node_ok(spec.node_id) {
-            return e(
-                "node_id",
-                format!("{} is not a node ID (1..=127)", spec.node_id),
-            );
-        }
-        let mut servos = [ServoNode {
-            node_id: 0,
-            actuator_id: 0,
-        }; 4];
-        for name in spec.servos.keys() {
-            if Surface::from_name(name).is_none() {
-                return e(
-                    &format!("servos.{name}"),
-                    "not a surface (left_aileron, right_aileron, elevator, rudder)".into(),
-                );
-            }
-        }
-        for s in Surface::ALL {
-            let Some(sv) = spec.servos.get(s.name()) else {
-                return e(
-                    &format!("servos.{}", s.name()),
-                    "missing: every surface needs its servo's node ID and actuator ID".into(),
-                );
-            };
-            if !node_ok(sv.node_id) {
-                return e(
-                    &format!("servos.{}.node_id", s.name()),
-                    format!("{} is not a node ID (1..=127)", sv.node_id),
-                );
-            }
-            servos[s.index()] = *sv;
-        }
-        for (i, a) in servos.iter().enumerate() {
-            if let Some(b) = servos[..i].iter().find(|b| b.actuator_id == a.actuator_id) {
-                let _ = b;
-                return e(
-                    &format!("servos.{}.actuator_id", Surface::ALL[i].name()),
-                    format!("actuator ID {} is used by two surfaces", a.actuator_id),
-                );
-            }
-        }
-        if !node_ok(spec.esc.node_id) {
-            return e(
-                "esc.node_id",
-                format!("{} is not a node ID (1..=127)", spec.esc.node_id),
-            );
-        }
-        if spec.esc.index > 19 {
-            return e(
-                "esc.index",
-                format!(
-                    "{} exceeds RawCommand's 20 entries (0..=19)",
-                    spec.esc.index
-                ),
-            );
-        }
-        if !node_ok(spec.sensors.node_id) {
-            return e(
-                "sensors.node_id",
-                format!("{} is not a node ID (1..=127)", spec.sensors.node_id),
-            );
-        }
-        let servo_nodes: Vec<u8> = servos.iter().map(|s| s.node_id).collect();
-        let roles = [
-            ("node_id", spec.node_id, "the gateway"),
-            ("esc.node_id", spec.esc.node_id, "the ESC"),
-            ("sensors.node_id", spec.sensors.node_id, "the sensor node"),
-        ];
-        for (i, (field, id, what)) in roles.iter().enumerate() {
-            if let Some((_, _, other)) = roles[..i].iter().find(|r| r.1 == *id) {
-                return e(
-                    field,
-                    format!("node ID {id} is also {other}'s: {what} needs its own"),
-                );
-            }
-            if servo_nodes.contains(id) {
-                return e(
-                    field,
-                    format!("node ID {id} is also a servo node's: {what} needs its own"),
-                );
-            }
-        }
-        let r = spec.rates;
-        for (name, v, max) in [
-            ("command", r.command, 250.0),
-            ("esc_command", r.esc_command, 250.0),
-            ("servo_status", r.servo_status, 1000.0),
-            ("esc_status", r.esc_status, 1000.0),
-            ("ahrs", r.ahrs, 1000.0),
-            ("gnss", r.gnss, 100.0),
-            ("air_data", r.air_data, 1000.0),
-        ] {
-            if !(v.is_finite() && v >= 1.0 && v <= max) {
-                return e(
-                    &format!("rates.{name}"),
-                    format!("{v} Hz is not within 1..={max} Hz"),
-                );
-            }
-        }
-        if spec.bitrate < 10_000 || spec.bitrate > 1_000_000 {
-            return e(
-                "bitrate",
-                format!(
-                    "{} bit/s is not a classic CAN bit rate (10 k .. 1 M)",
-                    spec.bitrate
-                ),
-            );
-        }
+        let servos = check_servos(spec)?;
+        check_nodes(spec, &servos)?;
+        check_rates(spec)?;
         Ok(Self {
             node_id: spec.node_id,
             bitrate: spec.bitrate,
@@ -244,12 +153,19 @@ impl DroneCanSetup {
         })
     }
 
-    /// The distinct servo node IDs, in order of first appearance.
-    pub fn servo_nodes(&self) -> Vec<u8> {
-        let mut v: Vec<u8> = Vec::new();
-        for s in self.servos {
-            if !v.contains(&s.node_id) {
-                v.push(s.node_id);
+    /// The distinct node IDs of the airframe's nodes (servos, ESC,
+    /// sensors), in that order: what the plant emulates.
+    pub fn plant_nodes(&self) -> dronecan_codec::BoundedVec<u8, 8> {
+        let mut v = dronecan_codec::BoundedVec::new();
+        let s = self.sensors;
+        for id in self.servos.iter().map(|s| s.node_id).chain([
+            self.esc.node_id,
+            s.node_id,
+            s.gnss(),
+            s.air_data(),
+        ]) {
+            if !v.as_slice().contains(&id) {
+                v.push(id);
             }
         }
         v
@@ -272,7 +188,7 @@ impl DroneCanSetup {
             f(w);
             w.bytes().len()
         };
-        let n_nodes = 3 + self.servo_nodes().len();
+        let n_nodes = self.plant_nodes().len() + 1;
         vec![
             line(
                 actuator::ArrayCommand::NAME,
@@ -392,6 +308,128 @@ impl DroneCanSetup {
         );
         o
     }
+}
+
+fn node_ok(n: u8) -> bool {
+    (1..=127).contains(&n)
+}
+
+fn bad<T>(field: &str, m: String) -> Result<T, (String, String)> {
+    Err((format!("dronecan.{field}"), m))
+}
+
+/// Every surface's servo: a valid node ID, an actuator ID of its own.
+fn check_servos(spec: &DroneCanSpec) -> Result<[ServoNode; 4], (String, String)> {
+    for name in spec.servos.keys() {
+        if Surface::from_name(name).is_none() {
+            return bad(
+                &format!("servos.{name}"),
+                "not a surface (left_aileron, right_aileron, elevator, rudder)".into(),
+            );
+        }
+    }
+    let mut servos = [ServoNode {
+        node_id: 0,
+        actuator_id: 0,
+    }; 4];
+    for s in Surface::ALL {
+        let Some(sv) = spec.servos.get(s.name()) else {
+            return bad(
+                &format!("servos.{}", s.name()),
+                "missing: every surface needs its servo's node ID and actuator ID".into(),
+            );
+        };
+        if !node_ok(sv.node_id) {
+            return bad(
+                &format!("servos.{}.node_id", s.name()),
+                format!("{} is not a node ID (1..=127)", sv.node_id),
+            );
+        }
+        if servos[..s.index()]
+            .iter()
+            .any(|b| b.actuator_id == sv.actuator_id)
+        {
+            return bad(
+                &format!("servos.{}.actuator_id", s.name()),
+                format!("actuator ID {} is used by two surfaces", sv.actuator_id),
+            );
+        }
+        servos[s.index()] = *sv;
+    }
+    Ok(servos)
+}
+
+/// Node IDs in range; the gateway's own differs from every other node's
+/// (one airframe node may carry several functions: servos and the ESC, or
+/// the AHRS, GNSS and air data).
+fn check_nodes(spec: &DroneCanSpec, servos: &[ServoNode; 4]) -> Result<(), (String, String)> {
+    let sn = spec.sensors;
+    let nodes = [
+        ("node_id", Some(spec.node_id)),
+        ("esc.node_id", Some(spec.esc.node_id)),
+        ("sensors.node_id", Some(sn.node_id)),
+        ("sensors.gnss_node_id", sn.gnss_node_id),
+        ("sensors.air_data_node_id", sn.air_data_node_id),
+    ];
+    for (field, id) in nodes {
+        if let Some(id) = id.filter(|&id| !node_ok(id)) {
+            return bad(field, format!("{id} is not a node ID (1..=127)"));
+        }
+    }
+    if spec.esc.index > 19 {
+        return bad(
+            "esc.index",
+            format!(
+                "{} exceeds RawCommand's 20 entries (0..=19)",
+                spec.esc.index
+            ),
+        );
+    }
+    let gw = spec.node_id;
+    if servos.iter().any(|s| s.node_id == gw) {
+        return bad(
+            "node_id",
+            format!("node ID {gw} is also a servo's: the gateway needs its own"),
+        );
+    }
+    if let Some((field, _)) = nodes[1..].iter().find(|(_, id)| *id == Some(gw)) {
+        return bad(
+            field,
+            format!("node ID {gw} is the gateway's: give this node its own"),
+        );
+    }
+    Ok(())
+}
+
+/// Every rate within its range.
+fn check_rates(spec: &DroneCanSpec) -> Result<(), (String, String)> {
+    let r = spec.rates;
+    for (name, v, max) in [
+        ("command", r.command, 250.0),
+        ("esc_command", r.esc_command, 250.0),
+        ("servo_status", r.servo_status, 1000.0),
+        ("esc_status", r.esc_status, 1000.0),
+        ("ahrs", r.ahrs, 1000.0),
+        ("gnss", r.gnss, 100.0),
+        ("air_data", r.air_data, 1000.0),
+    ] {
+        if !(v.is_finite() && (1.0..=max).contains(&v)) {
+            return bad(
+                &format!("rates.{name}"),
+                format!("{v} Hz is not within 1..={max} Hz"),
+            );
+        }
+    }
+    if !(10_000..=1_000_000).contains(&spec.bitrate) {
+        return bad(
+            "bitrate",
+            format!(
+                "{} bit/s is not a classic CAN bit rate (10 k .. 1 M)",
+                spec.bitrate
+            ),
+        );
+    }
+    Ok(())
 }
 
 /// One kind of transfer on the bus.

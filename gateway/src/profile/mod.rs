@@ -492,26 +492,11 @@ impl Profile {
         Ok(self)
     }
 
-    /// What `hil profile check` prints: the resolved profile.
-    pub fn describe(&self) -> String {
+    /// The bus lines of [`Profile::describe`]: DBC and bus map, or the
+    /// DroneCAN nodes.
+    fn describe_bus(&self) -> String {
         use std::fmt::Write;
-        let s = &self.spec;
         let mut o = String::new();
-        let _ = writeln!(o, "profile   {} ({})", s.name, self.file);
-        if s.example {
-            let _ = writeln!(
-                o,
-                "          EXAMPLE: a template to copy and adapt, not a calibrated airframe"
-            );
-        }
-        if !s.description.is_empty() {
-            let _ = writeln!(o, "          {}", s.description);
-        }
-        let _ = writeln!(
-            o,
-            "protocol  {}",
-            format!("{:?}", s.protocol).to_lowercase()
-        );
         match &self.bus {
             Bus::Dbc(d) => {
                 let _ = writeln!(
@@ -552,6 +537,30 @@ impl Profile {
                 );
             }
         }
+        o
+    }
+
+    /// What `hil profile check` prints: the resolved profile.
+    pub fn describe(&self) -> String {
+        use std::fmt::Write;
+        let s = &self.spec;
+        let mut o = String::new();
+        let _ = writeln!(o, "profile   {} ({})", s.name, self.file);
+        if s.example {
+            let _ = writeln!(
+                o,
+                "          EXAMPLE: a template to copy and adapt, not a calibrated airframe"
+            );
+        }
+        if !s.description.is_empty() {
+            let _ = writeln!(o, "          {}", s.description);
+        }
+        let _ = writeln!(
+            o,
+            "protocol  {}",
+            format!("{:?}", s.protocol).to_lowercase()
+        );
+        o.push_str(&self.describe_bus());
         let _ = writeln!(
             o,
             "arming    {}{}",
@@ -581,8 +590,19 @@ impl Profile {
         }
         let _ = writeln!(
             o,
-            "surfaces  {:<14} {:>4} {:>4} {:>6} {:>7} {:>7} {:>6} {:>5}  servo command (DBC range)",
-            "", "dir", "fb", "ratio", "trim°", "min°", "max°", "°/s"
+            "surfaces  {:<14} {:>4} {:>4} {:>6} {:>7} {:>7} {:>6} {:>5}  servo command ({})",
+            "",
+            "dir",
+            "fb",
+            "ratio",
+            "trim°",
+            "min°",
+            "max°",
+            "°/s",
+            match self.bus {
+                Bus::Dbc(_) => "DBC range",
+                Bus::DroneCan(_) => "ArrayCommand position",
+            }
         );
         for surface in Surface::ALL {
             let c = &self.calibration[surface.index()];
@@ -936,6 +956,84 @@ mod tests {
             id(&bench, Channel::CmdElevator)
         );
         assert!(p.describe().contains("EXAMPLE"));
+    }
+
+    /// The DroneCAN bench profile loads; its mistakes name their field.
+    #[test]
+    fn dronecan_profiles_are_checked_field_by_field() {
+        let text = include_str!("../../../profiles/dronecan-bench.toml");
+        let load =
+            |t: &str| Profile::from_text(t, "dc.toml", Path::new("profiles"), &Profile::bench_file);
+        let p = load(text).expect("dronecan-bench");
+        let dc = p.dronecan().expect("DroneCAN");
+        assert_eq!(dc.servos[2].actuator_id, 3);
+        let load_bus = dc.bus_load(1_000_000);
+        assert!(load_bus > 0.3 && load_bus <= 0.40, "{load_bus}");
+        assert!(p.dbc().is_err());
+        for (from, to, field, says) in [
+            (
+                "node_id = 10 ",
+                "node_id = 0 ",
+                "dronecan.node_id",
+                "not a node ID",
+            ),
+            (
+                "node_id = 40",
+                "node_id = 10",
+                "dronecan.sensors.node_id",
+                "the gateway's",
+            ),
+            (
+                "node_id = 10 ",
+                "node_id = 20 ",
+                "dronecan.node_id",
+                "also a servo's",
+            ),
+            (
+                "node_id = 40",
+                "node_id = 40\ngnss_node_id = 128",
+                "dronecan.sensors.gnss_node_id",
+                "not a node ID",
+            ),
+            (
+                "actuator_id = 4",
+                "actuator_id = 3",
+                "dronecan.servos.rudder.actuator_id",
+                "two surfaces",
+            ),
+            ("index = 0 ", "index = 20 ", "dronecan.esc.index", "0..=19"),
+            (
+                "ahrs = 250",
+                "ahrs = 0",
+                "dronecan.rates.ahrs",
+                "not within",
+            ),
+            (
+                "rudder = { node_id = 21, actuator_id = 4 }",
+                "",
+                "dronecan.servos.rudder",
+                "missing",
+            ),
+            (
+                "[dronecan]",
+                "[dronecan]\nflaps = 1",
+                "",
+                "unknown field `flaps`",
+            ),
+            (
+                "protocol = \"dronecan\"",
+                "protocol = \"dbc\"",
+                "dronecan",
+                "needs `protocol",
+            ),
+        ] {
+            assert!(text.contains(from), "{from}");
+            let e = load(&text.replacen(from, to, 1)).expect_err(to).to_string();
+            assert!(
+                e.contains(&format!("dc.toml: {field}")) && e.contains(says),
+                "{to}: {e}"
+            );
+        }
     }
 
     #[test]

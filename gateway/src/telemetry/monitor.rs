@@ -354,7 +354,33 @@ fn loop_bus_lines(s: &MonitorState) -> Vec<Line<'static>> {
             show(num(bus, &["e2e", "lost_frames"]), 0)
         )),
         Line::raw(format!("telemetry gaps {:?}", s.gaps)),
+        Line::raw(node_line(s.get("status"))),
     ]
+}
+
+/// The DroneCAN node table of the `status` topic: `id name ok|FAULT age`.
+fn node_line(status: &Value) -> String {
+    let Some(nodes) = status
+        .get("nodes")
+        .and_then(Value::as_array)
+        .filter(|n| !n.is_empty())
+    else {
+        return String::new();
+    };
+    let parts: Vec<String> = nodes
+        .iter()
+        .map(|n| {
+            let ok = n.get("ok").and_then(Value::as_bool).unwrap_or(false);
+            format!(
+                "{} {} {} {:.1}s",
+                n.get("id").map(Value::to_string).unwrap_or_default(),
+                n.get("name").and_then(Value::as_str).unwrap_or(""),
+                if ok { "ok" } else { "FAULT" },
+                n.get("age_s").and_then(Value::as_f64).unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    format!("nodes {}", parts.join(" | "))
 }
 
 /// Runs the dashboard until `q` or Ctrl-C.

@@ -1,7 +1,8 @@
 //! Frame-in to frame-out latency on the in-memory bus: one control cycle
 //! of `ControlPath::step_bus` (drain and decode the sensor and feedback
 //! frames of one 4 ms period, supervise, estimate, autopilot step with all
-//! RCAC laws, encode and send five command frames). The plant node that
+//! RCAC laws, encode and send five command frames), over the bench DBC and
+//! over DroneCAN (`profiles/dronecan-bench.toml`). The plant node that
 //! produces the frames runs outside the timed section.
 #![allow(clippy::expect_used)] // a benchmark whose set-up fails has nothing to measure
 
@@ -15,15 +16,14 @@ use gateway::node::plant_node::PlantNode;
 use gateway::profile::Profile;
 use plant_sim::{Plant, PlantConfig};
 
-fn bench(c: &mut Criterion) {
-    let profile = Profile::bench().expect("bench profile");
+fn bench_profile(c: &mut Criterion, name: &str, profile: &Profile) {
     let mut params = AutopilotParams::default();
     params.adaptive.enabled = true;
     let ap = Autopilot::new(params, profile.mission).expect("autopilot");
-    let mut ctl = ControlPath::new(ap, &profile).expect("control path");
+    let mut ctl = ControlPath::new(ap, profile).expect("control path");
     let mut node = PlantNode::new(
         Plant::new(PlantConfig::aerosonde(5)).expect("plant"),
-        &profile,
+        profile,
     );
     let mut bus = MemBus::new(256);
     for _ in 0..3000 {
@@ -33,7 +33,7 @@ fn bench(c: &mut Criterion) {
             node.tick(&mut bus.port(End::B));
         }
     }
-    c.bench_function("frame_in_to_frame_out_in_memory", |b| {
+    c.bench_function(name, |b| {
         b.iter_custom(|iters| {
             let mut total = Duration::ZERO;
             for _ in 0..iters {
@@ -48,6 +48,17 @@ fn bench(c: &mut Criterion) {
             total
         })
     });
+}
+
+fn bench(c: &mut Criterion) {
+    let bench = Profile::bench().expect("bench profile");
+    bench_profile(c, "frame_in_to_frame_out_in_memory", &bench);
+    // DroneCAN: a period's AHRS, GNSS, air-data and servo transfers
+    // reassembled (about 30 frames), ArrayCommand (3 frames) and RawCommand out
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../profiles/dronecan-bench.toml");
+    let dc = Profile::load(&path).expect("DroneCAN profile");
+    bench_profile(c, "frame_in_to_frame_out_in_memory_dronecan", &dc);
 }
 
 criterion_group!(benches, bench);

@@ -11,7 +11,21 @@
 //! | [`dsdl`] | the types: NodeStatus, GetNodeInfo, actuator, ESC, AHRS, GNSS, air data, arming |
 //!
 //! Like the DBC codec, it is pure: the gateway owns the sockets, and
-//! everything here is tested without a bus. Coding a transfer allocates
+//! everything here is tested without a bus. Its frames are checked bit for
+//! bit against pydronecan, the reference implementation
+//! (`tests/pydronecan.rs`).
+//!
+//! Why not the `dronecan` crate (0.2, transport only)? We evaluated it:
+//! it reassembles one transfer per `Transfer` object with no session
+//! table, so repeated transfer IDs and per-source sessions would be ours
+//! to add; it has no transmit side (no frame splitting, no CRC on send);
+//! it reports each bad frame as an error and resets, and a start frame
+//! arriving while a transfer is in progress fails *and* discards the new
+//! transfer, so one lost end frame costs two transfers; it has no DSDL
+//! types; and it is MPL-2.0 where this project is MIT/Apache-2.0. What we
+//! needed from it (the identifier layout, the tail byte, the CRC) is a few
+//! dozen lines, so the transport is written here, with counters for every
+//! way a frame can fail. Coding a transfer allocates
 //! nothing; a [`reassembler::Reassembler`] allocates its session table
 //! once, when it is made.
 #![deny(missing_docs)]

@@ -212,6 +212,10 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     let (traj_max, phi_max) = if guest { (30.0, 0.3) } else { (6.0, 0.15) };
     let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
     let phi = m["J_phi"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "bench DBC over vcan (adaptive): J_traj {j:.3} m, J_phi {phi:.4} rad, J_theta {:.4} rad",
+        m["J_theta"].as_f64().unwrap_or(f64::NAN)
+    );
     let report = format!(
         "{}\n{}",
         g.output()
@@ -945,7 +949,7 @@ fn vcan_dronecan_mission_completes_with_bad_transfers_counted() {
     let out = out_dir("dronecan");
     let prof = dronecan_profile().to_str().unwrap_or_default().to_string();
     let mut p = plant(&["--profile", &prof], false);
-    let mut g = gateway(&out, &["--profile", &prof]);
+    let mut g = gateway(&out, &["--profile", &prof, "--adaptive"]);
     assert!(
         g.wait_for_line("armed at", Duration::from_secs(20)),
         "never armed:\n{}\nplant:\n{}",
@@ -1002,8 +1006,9 @@ fn vcan_dronecan_mission_completes_with_bad_transfers_counted() {
     assert_eq!(m["completed"], true, "{m}");
     let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
     println!(
-        "DroneCAN over vcan: J_traj {j:.2} m, J_phi {} rad, J_theta {} rad",
-        m["J_phi"], m["J_theta"]
+        "DroneCAN over vcan (adaptive): J_traj {j:.3} m, J_phi {:.4} rad, J_theta {:.4} rad",
+        m["J_phi"].as_f64().unwrap_or(f64::NAN),
+        m["J_theta"].as_f64().unwrap_or(f64::NAN)
     );
     let traj_max = if std::env::var("VCAN_GUEST").is_ok() {
         30.0

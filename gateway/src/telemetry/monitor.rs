@@ -496,4 +496,22 @@ mod tests {
         assert!(out.contains("gaps 2"), "{out}");
         assert!(out.contains("elevator") && out.contains("-11.5°"), "{out}");
     }
+
+    /// The DroneCAN node table of the status topic, as the monitor prints it.
+    #[test]
+    fn node_table_line() {
+        let st = serde_json::json!({"nodes": [
+            {"id": 20, "name": "org.hil.plant.servo020", "health": 0, "mode": 0, "uptime_sec": 12, "age_s": 0.4, "ok": true},
+            {"id": 21, "name": "", "health": 0, "mode": 0, "uptime_sec": 9, "age_s": 4.2, "ok": false}
+        ]});
+        assert_eq!(
+            node_line(&st),
+            "nodes 20 org.hil.plant.servo020 ok 0.4s | 21  FAULT 4.2s"
+        );
+        assert_eq!(
+            node_line(&serde_json::json!({})),
+            "",
+            "a DBC bus has no nodes"
+        );
+    }
 }

@@ -72,9 +72,11 @@ impl BitWriter {
         self.write(u64::from(crate::float16::f16_from_f32(value)), 16);
     }
 
-    /// Appends a float32 field.
+    /// Appends a float32 field, infinities saturated to ±f32::MAX
+    /// (DSDL's default `saturated` cast mode; NaN stays NaN).
     pub fn write_f32(&mut self, value: f32) {
-        self.write(u64::from(value.to_bits()), 32);
+        let v = value.clamp(-f32::MAX, f32::MAX);
+        self.write(u64::from(v.to_bits()), 32);
     }
 
     /// Bits written.

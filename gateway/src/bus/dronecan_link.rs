@@ -215,6 +215,12 @@ pub struct DroneCanStats {
     pub foreign_commands: u64,
     /// GetNodeInfo requests answered.
     pub node_info_served: u64,
+    /// Measurements dropped for a NaN or infinite value (or an attitude
+    /// quaternion far from unit length): the whole transfer is not taken.
+    pub non_finite: u64,
+    /// Servo status for a configured actuator from another node than its
+    /// servo's (a wrong node ID in the profile, or a second servo).
+    pub foreign_source: u64,
 }
 
 /// The node a measurement type must come from (gateway side).
@@ -288,13 +294,18 @@ pub struct DroneCanLink {
     expected_rate: f64,
     /// When the link first ran (s, its clock): uptimes count from here.
     started: Option<f64>,
+    /// Plant: home's altitude AMSL, where the static pressure is the ISA's.
+    home_alt_amsl: f64,
+    /// Gateway: the ground's pressure altitude (sum and count of the first
+    /// readings); the barometric altitude is above it.
+    baro_ground: (f64, u32),
     /// The latest time it ran.
     last_now: f64,
 }
 
 impl DroneCanLink {
     /// The link of `role` for `setup`.
-    pub fn new(role: Role, setup: DroneCanSetup) -> Self {
+    pub fn new(role: Role, setup: DroneCanSetup, home_alt_amsl: f64) -> Self {
         let r = setup.rates;
         let due = match role {
             Role::Gateway => [
@@ -342,6 +353,8 @@ impl DroneCanLink {
             expected_rate,
             started: None,
             last_now: 0.0,
+            home_alt_amsl,
+            baro_ground: (0.0, 0),
         }
     }
 
@@ -486,6 +499,9 @@ impl DroneCanLink {
                 if protocol::GetNodeInfoRequest::decode(p).is_err() {
                     return false;
                 }
+                if h.source_node == 0 {
+                    return true; // anonymous nodes make no service calls
+                }
                 self.pending.push(Pending {
                     from: h.source_node,
                     to: dest,
@@ -505,7 +521,9 @@ impl DroneCanLink {
         }
     }
 
-    /// The gateway's side: sensors, servo and ESC feedback.
+    /// The gateway's side: sensors, servo and ESC feedback. A transfer
+    /// with a NaN or infinite measurement (or a quaternion that is no
+    /// attitude) is not taken at all, so its channels age and time out.
     fn apply_measurement(
         &mut self,
         h: &TransferHeader,
@@ -515,11 +533,6 @@ impl DroneCanLink {
     ) -> bool {
         use Channel::*;
         let p = &self.payload[..n];
-        let mut set = |c: Channel, v: f64| {
-            if v.is_finite() {
-                out.set(c, v, now);
-            }
-        };
         macro_rules! dec {
             ($ty:ty) => {
                 match <$ty>::decode(p) {
@@ -528,75 +541,88 @@ impl DroneCanLink {
                 }
             };
         }
-        match h.data_type_id {
-            ahrs::Solution::ID => {
-                let s = dec!(ahrs::Solution);
-                if let Some([roll, pitch, yaw]) = euler_of(s.orientation_xyzw) {
-                    set(AttRoll, roll);
-                    set(AttPitch, pitch);
-                    set(AttYaw, yaw);
-                }
-                for (c, v) in [GyroP, GyroQ, GyroR].into_iter().zip(s.angular_velocity) {
-                    set(c, f64::from(v));
-                }
-                for (c, v) in [AccelX, AccelY, AccelZ]
-                    .into_iter()
-                    .zip(s.linear_acceleration)
-                {
-                    set(c, f64::from(v));
-                }
-            }
+        let ok = match h.data_type_id {
+            ahrs::Solution::ID => take_solution(&dec!(ahrs::Solution), now, out),
             gnss::Fix2::ID => {
                 let g = dec!(gnss::Fix2);
                 if g.status < gnss::Fix2::STATUS_3D_FIX {
                     return true; // no fix: nothing to take
                 }
-                set(GnssLat, (g.latitude_deg_1e8 as f64 * 1e-8).to_radians());
-                set(GnssLon, (g.longitude_deg_1e8 as f64 * 1e-8).to_radians());
-                set(GnssAltAmsl, f64::from(g.height_msl_mm) * 1e-3);
-                for (c, v) in [GnssVelN, GnssVelE, GnssVelD]
-                    .into_iter()
-                    .zip(g.ned_velocity)
-                {
-                    set(c, f64::from(v));
-                }
+                take_fix(&g, now, out)
             }
             air_data::TrueAirspeed::ID => {
-                set(
-                    AirTas,
-                    f64::from(dec!(air_data::TrueAirspeed).true_airspeed),
-                );
+                let v = dec!(air_data::TrueAirspeed).true_airspeed;
+                v.is_finite() && {
+                    out.set(AirTas, f64::from(v), now);
+                    true
+                }
             }
             air_data::IndicatedAirspeed::ID => {
-                set(
-                    AirIas,
-                    f64::from(dec!(air_data::IndicatedAirspeed).indicated_airspeed),
-                );
+                let v = dec!(air_data::IndicatedAirspeed).indicated_airspeed;
+                v.is_finite() && {
+                    out.set(AirIas, f64::from(v), now);
+                    true
+                }
             }
             air_data::StaticPressure::ID => {
                 let v = f64::from(dec!(air_data::StaticPressure).static_pressure);
-                if v > 0.0 {
-                    set(BaroAlt, altitude_of_pressure(v));
+                v.is_finite() && v > 0.0 && {
+                    let alt = self.baro_altitude(v);
+                    out.set(BaroAlt, alt, now);
+                    true
                 }
             }
             actuator::Status::ID => {
                 let s = dec!(actuator::Status);
-                if let Some(i) = self.actuator_index(s.actuator_id)
-                    && self.setup.servos[i].node_id == h.source_node
-                {
-                    set(Surface::ALL[i].position(), f64::from(s.position));
+                match self.actuator_index(s.actuator_id) {
+                    Some(i) if self.setup.servos[i].node_id != h.source_node => {
+                        self.dc.foreign_source += 1;
+                        true
+                    }
+                    Some(i) => {
+                        s.position.is_finite() && {
+                            out.set(Surface::ALL[i].position(), f64::from(s.position), now);
+                            true
+                        }
+                    }
+                    None => true,
                 }
             }
             esc::Status::ID => {
                 let s = dec!(esc::Status);
                 if s.esc_index == self.setup.esc.index {
-                    set(EscRpm, f64::from(s.rpm));
-                    set(EscCurrent, f64::from(s.current));
+                    out.set(EscRpm, f64::from(s.rpm), now);
+                    if s.current.is_finite() {
+                        out.set(EscCurrent, f64::from(s.current), now);
+                    }
                 }
+                true
             }
             _ => return false,
+        };
+        if !ok {
+            self.dc.non_finite += 1;
         }
         true
+    }
+
+    /// The barometric altitude above home of a static pressure: the ISA
+    /// pressure altitude less the ground's, averaged over the first
+    /// readings (the aircraft stands at home when the gateway starts, as
+    /// PX4 and ArduPilot zero the baro at power-up), or, with
+    /// `baro_reference = "isa"`, less home's altitude AMSL.
+    fn baro_altitude(&mut self, p: f64) -> f64 {
+        const GROUND_SAMPLES: u32 = 10;
+        let h = altitude_of_pressure(p);
+        if self.setup.sensors.baro_reference == crate::profile::dronecan::BaroReference::Isa {
+            return h - self.home_alt_amsl;
+        }
+        let (sum, n) = &mut self.baro_ground;
+        if *n < GROUND_SAMPLES {
+            *sum += h;
+            *n += 1;
+        }
+        h - *sum / f64::from(*n)
     }
 
     /// The plant's side: servo and ESC commands, arming.
@@ -1015,12 +1041,66 @@ impl DroneCanLink {
             };
             self.send(&ias, TransferKind::Message, PRIO_SENSOR, node, port, now);
             let sp = air_data::StaticPressure {
-                static_pressure: pressure_of_altitude(v.get(BaroAlt)) as f32,
+                static_pressure: pressure_of_altitude(self.home_alt_amsl + v.get(BaroAlt)) as f32,
                 static_pressure_variance: 0.0,
             };
             self.send(&sp, TransferKind::Message, PRIO_SENSOR, node, port, now);
         }
     }
+}
+
+fn finite(v: &[f32]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Attitude, rates and acceleration of an AHRS solution into `out`, if
+/// every value is finite and the quaternion is an attitude.
+fn take_solution(s: &ahrs::Solution, now: f64, out: &mut ChannelValues) -> bool {
+    use Channel::*;
+    let att = euler_of(s.orientation_xyzw)
+        .filter(|_| finite(&s.angular_velocity) && finite(&s.linear_acceleration));
+    let Some([roll, pitch, yaw]) = att else {
+        return false;
+    };
+    for (c, v) in [(AttRoll, roll), (AttPitch, pitch), (AttYaw, yaw)] {
+        out.set(c, v, now);
+    }
+    for (c, v) in [GyroP, GyroQ, GyroR].into_iter().zip(s.angular_velocity) {
+        out.set(c, f64::from(v), now);
+    }
+    for (c, v) in [AccelX, AccelY, AccelZ]
+        .into_iter()
+        .zip(s.linear_acceleration)
+    {
+        out.set(c, f64::from(v), now);
+    }
+    true
+}
+
+/// Position and velocity of a 3D fix into `out`, if the velocity is finite.
+fn take_fix(g: &gnss::Fix2, now: f64, out: &mut ChannelValues) -> bool {
+    use Channel::*;
+    if !finite(&g.ned_velocity) {
+        return false;
+    }
+    out.set(
+        GnssLat,
+        (g.latitude_deg_1e8 as f64 * 1e-8).to_radians(),
+        now,
+    );
+    out.set(
+        GnssLon,
+        (g.longitude_deg_1e8 as f64 * 1e-8).to_radians(),
+        now,
+    );
+    out.set(GnssAltAmsl, f64::from(g.height_msl_mm) * 1e-3, now);
+    for (c, v) in [GnssVelN, GnssVelE, GnssVelD]
+        .into_iter()
+        .zip(g.ned_velocity)
+    {
+        out.set(c, f64::from(v), now);
+    }
+    true
 }
 
 /// The attitude quaternion (x, y, z, w) of roll, pitch and yaw (ZYX).
@@ -1050,4 +1130,58 @@ pub fn euler_of(q: [f32; 4]) -> Option<[f64; 3]> {
         (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin(),
         (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)),
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::mem_bus::{End, MemBus};
+    use crate::profile::dronecan::{BaroReference, DroneCanSpec};
+
+    fn setup(baro: BaroReference) -> DroneCanSetup {
+        let text = include_str!("../../../profiles/dronecan-bench.toml");
+        let file: crate::profile::ProfileFile = toml::from_str(text).expect("profile");
+        let mut spec: DroneCanSpec = file.dronecan.expect("[dronecan]");
+        spec.sensors.baro_reference = baro;
+        DroneCanSetup::from_spec(&spec).expect("setup")
+    }
+
+    /// Static pressure out of the plant at home's altitude AMSL plus the
+    /// baro altitude, back in the gateway as altitude above home: zeroed on
+    /// the ground by default, the ISA's less home's AMSL when asked.
+    #[test]
+    fn barometric_altitude_references() {
+        for (baro, want) in [(BaroReference::Ground, 0.0), (BaroReference::Isa, 1.0)] {
+            let mut plant = DroneCanLink::new(Role::Plant, setup(baro), 488.0);
+            let mut gw = DroneCanLink::new(Role::Gateway, setup(baro), 488.0);
+            let mut bus = MemBus::new(4096);
+            let mut v = ChannelValues::default();
+            v.set(Channel::BaroAlt, 1.0, 0.0);
+            let mut rx = ChannelValues::default();
+            for k in 0..100 {
+                let t = f64::from(k) * 0.001;
+                plant.publish_plant(&v, 0, &mut bus.port(End::B), t);
+                while let Some(f) = bus.port(End::A).recv() {
+                    gw.receive(&f, &mut rx);
+                }
+            }
+            let h = rx.get(Channel::BaroAlt);
+            assert!((h - want).abs() < 0.01, "{baro:?}: {h} m, want {want}");
+        }
+        let p = pressure_of_altitude(488.0);
+        assert!((p - 95_598.0).abs() < 20.0, "{p} Pa at 488 m");
+        assert!((altitude_of_pressure(p) - 488.0).abs() < 1e-6);
+    }
+
+    /// A quaternion far from unit length is no attitude.
+    #[test]
+    fn quaternions_round_trip_and_bad_ones_are_refused() {
+        let q = quaternion_xyzw(0.3, -0.2, 2.0);
+        let e = euler_of(q).expect("attitude");
+        for (a, b) in e.iter().zip([0.3, -0.2, 2.0]) {
+            assert!((a - b).abs() < 1e-5, "{e:?}");
+        }
+        assert!(euler_of([0.0, 0.0, 0.0, 0.5]).is_none());
+        assert!(euler_of([f32::NAN, 0.0, 0.0, 1.0]).is_none());
+    }
 }

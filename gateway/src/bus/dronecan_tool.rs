@@ -239,7 +239,7 @@ fn changed(input: &Value, back: &Value, path: &str, out: &mut Vec<String>) {
                 x.as_f64().unwrap_or(f64::NAN),
                 y.as_f64().unwrap_or(f64::NAN),
             );
-            let differs = if x.is_f64() {
+            let differs = if x.is_f64() || y.is_f64() {
                 (u - v).abs() > 1e-3 * u.abs().max(1e-3)
             } else {
                 x != y
@@ -250,6 +250,11 @@ fn changed(input: &Value, back: &Value, path: &str, out: &mut Vec<String>) {
         }
         (Value::Number(x), Value::Null) => {
             out.push(format!("{path}: {x} does not fit, sent as infinity"));
+        }
+        (Value::String(t), Value::Number(y))
+            if special_float(input).is_some_and(f64::is_infinite) =>
+        {
+            out.push(format!("{path}: {t} does not fit, sent as {y}"));
         }
         _ => {}
     }

@@ -26,7 +26,9 @@ impl Link {
     pub fn new(profile: &Profile, role: Role, listens: impl Fn(Channel) -> bool) -> Self {
         match &profile.bus {
             Bus::Dbc(d) => Self::Dbc(BusCodec::new(d.db.clone(), &d.map, listens)),
-            Bus::DroneCan(s) => Self::DroneCan(Box::new(DroneCanLink::new(role, *s))),
+            Bus::DroneCan(s) => {
+                Self::DroneCan(Box::new(DroneCanLink::new(role, *s, profile.home.alt_amsl)))
+            }
         }
     }
 

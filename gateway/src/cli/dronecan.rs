@@ -27,7 +27,7 @@ enum DroneCanCmd {
         /// Full DSDL type name, e.g. uavcan.equipment.actuator.ArrayCommand.
         #[arg(value_name = "TYPE")]
         type_name: String,
-        /// The fields as a JSON object, e.g. '{"commands":[{"actuator_id":1,"command_type":1,"command_value":0.1}]}'; `-` reads it from standard input. A float may be null (NaN); values the type cannot carry are saturated, with a warning.
+        /// The fields as a JSON object, e.g. '{"commands":[{"actuator_id":1,"command_type":1,"command_value":0.1}]}'; `-` reads it from standard input. A float may be null (NaN); values beyond a field's bit width are saturated, with a warning; values beyond its type (300 for a uint8) are refused.
         json: String,
         /// Source node ID (1..=127).
         #[arg(long, value_parser = clap::value_parser!(u8).range(1..=127))]
@@ -95,8 +95,8 @@ fn decode_line(d: &mut Decoder, line: &str, n: usize, label: &str) -> bool {
     if l.is_empty() || l.starts_with('#') {
         return true;
     }
-    let shown: String = l.chars().take(60).collect();
-    let shown = if shown.len() < l.len() {
+    let shown: String = l.chars().take(60).flat_map(char::escape_debug).collect();
+    let shown = if l.chars().count() > 60 {
         format!("{shown}…")
     } else {
         shown

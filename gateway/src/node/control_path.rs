@@ -101,15 +101,24 @@ impl ControlPath {
                         Channel::AttRoll,
                         Channel::AccelX,
                         Channel::AirIas,
+                        Channel::AirTas,
+                        Channel::BaroAlt,
                         Channel::GnssLat,
+                        Channel::GnssVelN,
                     ],
-                    [a, a, a, air, g],
+                    [a, a, a, air, air, air, g, g],
                     (None, None, None, 8),
                     Some(GnssLayout::Geodetic),
                 )
             }
         };
         let (gw_status_layout, gw_setpoints_layout, plant_status_layout, longest) = layouts;
+        // servo feedback is lost after 2.5 of its periods (at least the
+        // configured timeout)
+        let mut sup = sup;
+        if let Bus::DroneCan(dc) = &profile.bus {
+            sup.feedback_timeout = sup.feedback_timeout.max(2.5 / dc.rates.servo_status);
+        }
         let codec = Link::new(profile, Role::Gateway, |c| !is_command(c));
         let cmd_msgs = match &codec {
             Link::Dbc(c) => c.messages_with(is_command),

@@ -56,11 +56,13 @@ pub enum FailsafeCause {
 }
 
 /// How many sensor channels are watched for loss (one per sensor message).
-pub const N_WATCHED: usize = 5;
+pub const N_WATCHED: usize = 8;
 
-/// The sensor channels watched for loss, one per sensor message: rates,
-/// attitude, acceleration, air data and the GNSS position (its latitude,
-/// or its north for a bus map of the bench DBC 1.0).
+/// The sensor channels watched for loss: rates, attitude, acceleration,
+/// both airspeeds, the barometric altitude, the GNSS position (its
+/// latitude, or its north for a bus map of the bench DBC 1.0) and the
+/// GNSS velocity: every measurement the autopilot flies on, so that none
+/// can freeze unnoticed whichever messages carry them.
 pub fn watched_channels(map: &dbc::BusMap) -> [Channel; N_WATCHED] {
     let gnss = match map.gnss_layout() {
         Some(dbc::GnssLayout::Local) => Channel::GnssNorth,
@@ -71,7 +73,10 @@ pub fn watched_channels(map: &dbc::BusMap) -> [Channel; N_WATCHED] {
         Channel::AttRoll,
         Channel::AccelX,
         Channel::AirIas,
+        Channel::AirTas,
+        Channel::BaroAlt,
         gnss,
+        Channel::GnssVelN,
     ]
 }
 
@@ -338,7 +343,10 @@ mod tests {
     /// The timeouts come from the DBC: the bench's 4, 4, 4, 20 and 100 ms.
     #[test]
     fn receive_timeouts_are_the_dbc_cycle_times() {
-        assert_eq!(bench_cycle_times(), [0.004, 0.004, 0.004, 0.020, 0.100]);
+        assert_eq!(
+            bench_cycle_times(),
+            [0.004, 0.004, 0.004, 0.020, 0.020, 0.020, 0.100, 0.100]
+        );
     }
 
     fn all_fresh(t: f64) -> ChannelValues {

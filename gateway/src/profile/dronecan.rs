@@ -43,6 +43,24 @@ pub struct SensorNode {
     /// The air-data unit's (airspeeds, static pressure), if not `node_id`.
     #[serde(default)]
     pub air_data_node_id: Option<u8>,
+    /// What the barometric altitude is measured from.
+    #[serde(default)]
+    pub baro_reference: BaroReference,
+}
+
+/// Where the barometric altitude (from `StaticPressure`) counts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaroReference {
+    /// The ground where the gateway starts (the mean of the first
+    /// readings), as PX4 and ArduPilot zero the baro at power-up: right
+    /// whatever the day's sea-level pressure, with the aircraft at home.
+    #[default]
+    Ground,
+    /// The standard atmosphere: ISA pressure altitude less home's altitude
+    /// AMSL. Only where the sea-level pressure is 1013.25 hPa (the
+    /// simulated bench); 10 hPa off is 80 m off.
+    Isa,
 }
 
 impl SensorNode {
@@ -404,19 +422,22 @@ fn check_nodes(spec: &DroneCanSpec, servos: &[ServoNode; 4]) -> Result<(), (Stri
 /// Every rate within its range.
 fn check_rates(spec: &DroneCanSpec) -> Result<(), (String, String)> {
     let r = spec.rates;
-    for (name, v, max) in [
-        ("command", r.command, 250.0),
-        ("esc_command", r.esc_command, 250.0),
-        ("servo_status", r.servo_status, 1000.0),
-        ("esc_status", r.esc_status, 1000.0),
-        ("ahrs", r.ahrs, 1000.0),
-        ("gnss", r.gnss, 100.0),
-        ("air_data", r.air_data, 1000.0),
+    // The lower bounds are what the 250 Hz autopilot needs: commands and
+    // attitude at least every 20 ms, air data and servo feedback every
+    // 100 ms (the actuator monitor flags a stuck surface within 1 s).
+    for (name, v, min, max) in [
+        ("command", r.command, 50.0, 250.0),
+        ("esc_command", r.esc_command, 10.0, 250.0),
+        ("servo_status", r.servo_status, 10.0, 1000.0),
+        ("esc_status", r.esc_status, 1.0, 1000.0),
+        ("ahrs", r.ahrs, 50.0, 1000.0),
+        ("gnss", r.gnss, 1.0, 100.0),
+        ("air_data", r.air_data, 10.0, 1000.0),
     ] {
-        if !(v.is_finite() && (1.0..=max).contains(&v)) {
+        if !(v.is_finite() && (min..=max).contains(&v)) {
             return bad(
                 &format!("rates.{name}"),
-                format!("{v} Hz is not within 1..={max} Hz"),
+                format!("{v} Hz is not within {min}..={max} Hz"),
             );
         }
     }

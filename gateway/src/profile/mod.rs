@@ -317,6 +317,17 @@ impl Profile {
                     return Err(err("dronecan", "protocol `dronecan` needs a `[dronecan]` table: the gateway's node ID, each servo's node and actuator IDs, the ESC's and the sensor node's".into()));
                 };
                 let setup = dronecan::DroneCanSetup::from_spec(dc).map_err(|(f, m)| err(&f, m))?;
+                let load = setup.bus_load(setup.bitrate);
+                if load > 1.0 {
+                    return Err(err(
+                        "dronecan.rates",
+                        format!(
+                            "these rates need {:.0} % of a {} kbit/s bus: lower them or raise `dronecan.bitrate` (`hil profile check` prints the load)",
+                            load * 100.0,
+                            setup.bitrate / 1000
+                        ),
+                    ));
+                }
                 if spec.arming.safety_switch.is_some() {
                     return Err(err("arming.safety_switch", "a safety switch is a DBC signal; over DroneCAN arm with `arm` on standard input".into()));
                 }
@@ -530,11 +541,10 @@ impl Profile {
                     "          esc            node {:>3}, index {:>3}",
                     d.esc.node_id, d.esc.index
                 );
-                let _ = writeln!(
-                    o,
-                    "          sensors        node {:>3} (AHRS, GNSS, air data)",
-                    d.sensors.node_id
-                );
+                let sn = d.sensors;
+                let _ = writeln!(o, "          ahrs           node {:>3}", sn.node_id);
+                let _ = writeln!(o, "          gnss           node {:>3}", sn.gnss());
+                let _ = writeln!(o, "          air data       node {:>3}", sn.air_data());
             }
         }
         o

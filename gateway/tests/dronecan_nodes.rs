@@ -82,3 +82,28 @@ fn silent_servo_node_flags_its_surfaces() {
         0
     );
 }
+
+/// Before launch the simulated time stands still; the emulated nodes must
+/// keep talking all the same, or a gateway that starts after the plant
+/// never hears a servo and never arms.
+#[test]
+fn plant_nodes_talk_before_launch() {
+    let p = profile();
+    let plant = Plant::new(PlantConfig::aerosonde(1)).expect("plant");
+    let mut node = PlantNode::new(plant, &p);
+    let mut bus = MemBus::new(1 << 16);
+    for _ in 0..1000 {
+        node.tick(&mut bus.port(End::B));
+    }
+    let first = bus.stats(End::B).sent;
+    for _ in 0..1000 {
+        node.tick(&mut bus.port(End::B));
+    }
+    let second = bus.stats(End::B).sent - first;
+    assert_eq!(node.plant().time(), 0.0, "not launched");
+    // 1 s of AHRS (250 × 5 frames), servo status (4 × 25 × 2), heartbeats…
+    assert!(
+        second > 1400,
+        "{second} frames in the second second before launch"
+    );
+}

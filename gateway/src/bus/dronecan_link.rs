@@ -301,6 +301,9 @@ pub struct DroneCanLink {
     baro_ground: (f64, u32),
     /// The latest time it ran.
     last_now: f64,
+    /// Plant: the transmit schedule's clock (physics ticks × dt: it runs
+    /// before launch too, when the simulated time stands still).
+    clock: f64,
 }
 
 impl DroneCanLink {
@@ -317,11 +320,15 @@ impl DroneCanLink {
                 Due::new(1.0, 0.0),
             ],
             Role::Plant => [
-                Due::new(r.servo_status, 0.0),
-                Due::new(r.esc_status, 0.002),
-                Due::new(r.ahrs, 0.0),
-                Due::new(r.gnss, 0.003),
-                Due::new(r.air_data, 0.001),
+                // first transmissions spread over the ticks (ms), as the
+                // DBC plant spreads its messages: AHRS 1 ms after the
+                // tick the control cycle starts on, then feedback, air
+                // data and GNSS
+                Due::new(r.servo_status, 0.003),
+                Due::new(r.esc_status, 0.007),
+                Due::new(r.ahrs, 0.001),
+                Due::new(r.gnss, 0.010),
+                Due::new(r.air_data, 0.008),
                 Due::new(NODE_STATUS_HZ, 0.0),
             ],
         };
@@ -353,6 +360,7 @@ impl DroneCanLink {
             expected_rate,
             started: None,
             last_now: 0.0,
+            clock: 0.0,
             home_alt_amsl,
             baro_ground: (0.0, 0),
         }
@@ -404,6 +412,11 @@ impl DroneCanLink {
         self.silent & (1u128 << (id & 0x7F)) != 0
     }
 
+    /// Whether the ESC's node is online, healthy and operational (gateway).
+    pub fn esc_ok(&self, now: f64) -> bool {
+        self.nodes.healthy(self.setup.esc.node_id, now)
+    }
+
     /// Bit per surface whose servo node is offline, unhealthy or not
     /// operational (gateway).
     pub fn node_faults(&self, now: f64) -> u8 {
@@ -452,6 +465,10 @@ impl DroneCanLink {
         let ok = self.apply(&header, transfer_id, n, rx.time, out);
         if ok {
             self.stats.accepted += 1;
+            // heartbeats and node information carry no channel
+            if header.kind.is_service() || header.data_type_id == protocol::NodeStatus::ID {
+                return RxOutcome::Ignored(0);
+            }
             RxOutcome::Accepted(usize::from(header.data_type_id))
         } else {
             self.dc.decode_errors += 1;
@@ -897,33 +914,37 @@ impl DroneCanLink {
         }
     }
 
-    /// Plant: whether servo feedback goes out at `now` (sample it first).
-    pub fn feedback_due(&self, now: f64) -> bool {
-        now + 1e-9 >= self.due[0].next
+    /// Plant: whether servo feedback goes out at schedule time `clock`
+    /// (sample it first).
+    pub fn feedback_due(&self, clock: f64) -> bool {
+        clock + 1e-9 >= self.due[0].next
     }
 
-    /// Plant: whether anything goes out at `now`.
-    pub fn anything_due(&self, now: f64) -> bool {
-        self.due.iter().any(|d| now + 1e-9 >= d.next) || !self.pending.is_empty()
+    /// Plant: whether anything goes out at schedule time `clock`.
+    pub fn anything_due(&self, clock: f64) -> bool {
+        self.due.iter().any(|d| clock + 1e-9 >= d.next) || !self.pending.is_empty()
     }
 
-    /// Plant, every physics step: what is due of the emulated nodes'
-    /// transfers from the channel values in `v` (sensors in SI, servo
-    /// feedback positions in rad; a servo whose `valid` bit is clear stays
-    /// silent), their heartbeats, and GetNodeInfo answers. `feedback_due`
-    /// tells the caller whether to sample servo feedback before the call.
+    /// Plant, every physics step: what is due at schedule time `clock` of
+    /// the emulated nodes' transfers from the channel values in `v`
+    /// (sensors in SI, servo feedback positions in rad; a servo whose
+    /// `valid` bit is clear stays silent), their heartbeats, and
+    /// GetNodeInfo answers, stamped `now`. `feedback_due` tells the caller
+    /// whether to sample servo feedback before the call.
     pub fn publish_plant(
         &mut self,
         v: &ChannelValues,
         valid: u8,
         port: &mut impl CanPort,
         now: f64,
+        clock: f64,
     ) {
         self.started.get_or_insert(now);
         self.last_now = now;
+        self.clock = clock;
         self.publish_feedback(v, valid, port, now);
         self.publish_sensors(v, port, now);
-        if self.due[5].take(now) {
+        if self.due[5].take(self.clock) {
             let (ok, op) = (
                 protocol::NodeStatus::HEALTH_OK,
                 protocol::NodeStatus::MODE_OPERATIONAL,
@@ -953,7 +974,7 @@ impl DroneCanLink {
     ) {
         use Channel::*;
         let setup = self.setup;
-        if self.due[0].take(now) {
+        if self.due[0].take(self.clock) {
             for s in Surface::ALL {
                 if valid & (1 << s.index()) == 0 {
                     continue;
@@ -969,7 +990,7 @@ impl DroneCanLink {
                 self.send(&st, TransferKind::Message, PRIO_STATUS, node, port, now);
             }
         }
-        if self.due[1].take(now) {
+        if self.due[1].take(self.clock) {
             let st = esc::Status {
                 error_count: 0,
                 voltage: f32::NAN,
@@ -996,7 +1017,7 @@ impl DroneCanLink {
         let sn = self.setup.sensors;
         let usec = (now.max(0.0) * 1e6) as u64;
         let stamp = dronecan_codec::dsdl::timestamp::Timestamp { usec };
-        if self.due[2].take(now) {
+        if self.due[2].take(self.clock) {
             let s = ahrs::Solution {
                 timestamp: stamp,
                 orientation_xyzw: quaternion_xyzw(v.get(AttRoll), v.get(AttPitch), v.get(AttYaw)),
@@ -1013,7 +1034,7 @@ impl DroneCanLink {
                 now,
             );
         }
-        if self.due[3].take(now) {
+        if self.due[3].take(self.clock) {
             let g = gnss::Fix2 {
                 timestamp: stamp,
                 latitude_deg_1e8: (v.get(GnssLat).to_degrees() * 1e8).round() as i64,
@@ -1028,7 +1049,7 @@ impl DroneCanLink {
             };
             self.send(&g, TransferKind::Message, PRIO_SENSOR, sn.gnss(), port, now);
         }
-        if self.due[4].take(now) {
+        if self.due[4].take(self.clock) {
             let node = sn.air_data();
             let tas = air_data::TrueAirspeed {
                 true_airspeed: v.get(AirTas) as f32,
@@ -1160,7 +1181,7 @@ mod tests {
             let mut rx = ChannelValues::default();
             for k in 0..100 {
                 let t = f64::from(k) * 0.001;
-                plant.publish_plant(&v, 0, &mut bus.port(End::B), t);
+                plant.publish_plant(&v, 0, &mut bus.port(End::B), t, t);
                 while let Some(f) = bus.port(End::A).recv() {
                     gw.receive(&f, &mut rx);
                 }

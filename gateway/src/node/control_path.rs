@@ -439,14 +439,16 @@ impl ControlPath {
     }
 
     /// DroneCAN: the gateway's NodeStatus (health: OK, WARNING in
-    /// failsafe or with a faulty surface; mode: INITIALIZATION until armed;
+    /// failsafe, with a faulty surface or with the ESC's node offline or
+    /// unhealthy; mode: INITIALIZATION until armed;
     /// the vendor code: the mission phase and leg), ArmingStatus and the
     /// node-information service.
     fn send_node_status(&mut self, port: &mut impl CanPort, now: f64) {
         use dronecan_codec::dsdl::protocol::NodeStatus as Ns;
         let st = *self.sup.state();
         let t = self.ap.telemetry();
-        let health = if st.failsafe != FailsafeCause::None || st.faulty != 0 {
+        let esc_ok = self.codec.dronecan().is_none_or(|l| l.esc_ok(now));
+        let health = if st.failsafe != FailsafeCause::None || st.faulty != 0 || !esc_ok {
             Ns::HEALTH_WARNING
         } else {
             Ns::HEALTH_OK

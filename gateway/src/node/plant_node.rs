@@ -199,8 +199,21 @@ impl PlantNode {
         if got {
             let r = &self.rx;
             let cal = &self.cal;
-            let [left_aileron, right_aileron, elevator, rudder] =
-                Surface::ALL.map(|s| cal[s.index()].servo_to_surface(r.get(s.command())));
+            // a servo never commanded holds where it is (a DroneCAN
+            // ArmingStatus can come before the first ArrayCommand)
+            let held = [
+                self.cmd.left_aileron,
+                self.cmd.right_aileron,
+                self.cmd.elevator,
+                self.cmd.rudder,
+            ];
+            let [left_aileron, right_aileron, elevator, rudder] = Surface::ALL.map(|s| {
+                if r.time(s.command()) == f64::NEG_INFINITY {
+                    held[s.index()]
+                } else {
+                    cal[s.index()].servo_to_surface(r.get(s.command()))
+                }
+            });
             self.armed = r.get(Channel::CmdEscArm) > 0.5;
             self.launched |= self.armed;
             self.cmd = SurfaceCommands {
@@ -246,10 +259,13 @@ impl PlantNode {
 
     fn publish(&mut self, port: &mut impl CanPort, now: f64) {
         if let Link::DroneCan(l) = &self.codec {
-            if !l.anything_due(now) {
+            // the schedule runs on ticks: before launch the simulated
+            // time stands still, and the nodes must still talk
+            let clock = self.tick as f64 * self.plant.dt();
+            if !l.anything_due(clock) {
                 return;
             }
-            let fb_due = l.feedback_due(now);
+            let fb_due = l.feedback_due(clock);
             self.fill_sensors(now);
             let mut valid = 0u8;
             if fb_due {
@@ -264,7 +280,7 @@ impl PlantNode {
                 }
             }
             if let Link::DroneCan(l) = &mut self.codec {
-                l.publish_plant(&self.out, valid, port, now);
+                l.publish_plant(&self.out, valid, port, now, clock);
             }
             return;
         }

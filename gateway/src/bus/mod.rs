@@ -5,10 +5,8 @@
 pub mod candump;
 pub mod codec;
 pub mod dbc_tool;
-pub mod dronecan_link;
 pub mod dronecan_tool;
 pub mod frames;
-pub mod link;
 pub mod mem_bus;
 pub mod port;
 pub mod socketcan;

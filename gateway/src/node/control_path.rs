@@ -7,15 +7,15 @@ use controller::{ActuatorCommands, Autopilot, MapProjection, Measurements, Mode}
 use dbc::{Channel, GnssLayout, Surface};
 
 use crate::bus::codec::{ChannelValues, RxOutcome, RxStats, is_command};
-use crate::bus::dronecan_link::Role;
 use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
-use crate::bus::link::Link;
 use crate::bus::port::CanPort;
 use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
+use crate::node::dronecan_link::Role;
 use crate::node::estimator::{Estimator, SensorSample};
+use crate::node::link::Link;
 use crate::node::supervisor::{
-    FailsafeCause, Supervisor, SupervisorConfig, SupervisorState, SurfaceView, watched_channels,
-    watched_cycle_times,
+    FailsafeCause, N_WATCHED, Supervisor, SupervisorConfig, SupervisorState, SurfaceView,
+    watched_channels, watched_cycle_times, watched_for,
 };
 use crate::profile::{Bus, Profile};
 
@@ -90,23 +90,20 @@ impl ControlPath {
                 d.map.gnss_layout(),
             ),
             Bus::DroneCan(dc) => {
-                let (a, g, air) = (
-                    1.0 / dc.rates.ahrs,
-                    1.0 / dc.rates.gnss,
-                    1.0 / dc.rates.air_data,
-                );
+                let watched = watched_for(Some(GnssLayout::Geodetic));
+                let mut cycle_times = [0.0; N_WATCHED];
+                for (t, c) in cycle_times.iter_mut().zip(watched) {
+                    *t = dc.period_of(c).ok_or_else(|| dbc::DbcError::Invalid {
+                        file: profile.file.clone(),
+                        message: format!(
+                            "no DroneCAN transfer carries the watched channel `{}`",
+                            c.name()
+                        ),
+                    })?;
+                }
                 (
-                    [
-                        Channel::GyroP,
-                        Channel::AttRoll,
-                        Channel::AccelX,
-                        Channel::AirIas,
-                        Channel::AirTas,
-                        Channel::BaroAlt,
-                        Channel::GnssLat,
-                        Channel::GnssVelN,
-                    ],
-                    [a, a, a, air, air, air, g, g],
+                    watched,
+                    cycle_times,
                     (None, None, None, 8),
                     Some(GnssLayout::Geodetic),
                 )
@@ -283,7 +280,7 @@ impl ControlPath {
     }
 
     /// The DroneCAN link (node table, counters), if that is the protocol.
-    pub fn dronecan(&self) -> Option<&crate::bus::dronecan_link::DroneCanLink> {
+    pub fn dronecan(&self) -> Option<&crate::node::dronecan_link::DroneCanLink> {
         self.codec.dronecan()
     }
 

@@ -11,9 +11,9 @@ use crate::profile::{Bus, Profile};
 use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
-use crate::bus::dronecan_link::Role;
-use crate::bus::link::Link;
 use crate::bus::port::CanPort;
+use crate::node::dronecan_link::Role;
+use crate::node::link::Link;
 
 /// A periodic transmission.
 #[derive(Debug, Clone, Copy)]

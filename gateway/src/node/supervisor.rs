@@ -64,7 +64,13 @@ pub const N_WATCHED: usize = 8;
 /// GNSS velocity: every measurement the autopilot flies on, so that none
 /// can freeze unnoticed whichever messages carry them.
 pub fn watched_channels(map: &dbc::BusMap) -> [Channel; N_WATCHED] {
-    let gnss = match map.gnss_layout() {
+    watched_for(map.gnss_layout())
+}
+
+/// [`watched_channels`] for a GNSS position carried as `layout` says
+/// (`None`: geodetic, as on DroneCAN).
+pub fn watched_for(layout: Option<dbc::GnssLayout>) -> [Channel; N_WATCHED] {
+    let gnss = match layout {
         Some(dbc::GnssLayout::Local) => Channel::GnssNorth,
         _ => Channel::GnssLat,
     };

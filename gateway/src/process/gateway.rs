@@ -87,7 +87,7 @@ pub struct CycleRecord {
     /// How often the output stage's limits acted.
     pub saturation: OutputSaturation,
     /// DroneCAN: the nodes heard (empty on a DBC bus).
-    pub nodes: crate::bus::dronecan_link::NodeSummary,
+    pub nodes: crate::node::dronecan_link::NodeSummary,
 }
 
 /// The end of a gateway run.
@@ -128,11 +128,11 @@ pub struct GatewayOutcome {
 #[derive(Debug, Clone, Serialize)]
 pub struct DroneCanReport {
     /// Frames, transfers, and every transfer dropped by why.
-    pub counters: crate::bus::dronecan_link::DroneCanStats,
+    pub counters: crate::node::dronecan_link::DroneCanStats,
     /// Every node heard (`last_seen` on the gateway's clock).
-    pub nodes: Vec<crate::bus::dronecan_link::NodeEntry>,
+    pub nodes: Vec<crate::node::dronecan_link::NodeEntry>,
     /// Every node heard, with its age at the end of the run.
-    pub summary: crate::bus::dronecan_link::NodeSummary,
+    pub summary: crate::node::dronecan_link::NodeSummary,
 }
 
 /// What the control thread hands back when its loop ends.

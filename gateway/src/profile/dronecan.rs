@@ -171,6 +171,24 @@ impl DroneCanSetup {
         })
     }
 
+    /// The period (s) of the transfer that carries measurement channel
+    /// `c` to the gateway, if one does.
+    pub fn period_of(&self, c: dbc::Channel) -> Option<f64> {
+        use dbc::Channel::*;
+        let r = self.rates;
+        let rate = match c {
+            GyroP | GyroQ | GyroR | AttRoll | AttPitch | AttYaw | AccelX | AccelY | AccelZ => {
+                r.ahrs
+            }
+            AirIas | AirTas | BaroAlt => r.air_data,
+            GnssLat | GnssLon | GnssAltAmsl | GnssVelN | GnssVelE | GnssVelD => r.gnss,
+            EscRpm | EscCurrent => r.esc_status,
+            _ if Surface::ALL.iter().any(|s| s.position() == c) => r.servo_status,
+            _ => return None,
+        };
+        Some(1.0 / rate)
+    }
+
     /// The distinct node IDs of the airframe's nodes (servos, ESC,
     /// sensors), in that order: what the plant emulates.
     pub fn plant_nodes(&self) -> dronecan_codec::BoundedVec<u8, 8> {
@@ -287,6 +305,15 @@ impl DroneCanSetup {
                 size(&mut w, &|w| protocol::NodeStatus::default().encode(w)),
             ),
         ]
+    }
+
+    /// Frames per second of the transfers whose type `pick` selects.
+    pub fn frames_per_s(&self, pick: impl Fn(&str) -> bool) -> f64 {
+        self.traffic()
+            .iter()
+            .filter(|l| pick(&l.name))
+            .map(|l| l.transfers_per_s * l.frames as f64)
+            .sum()
     }
 
     /// Worst-case load of [`DroneCanSetup::traffic`] at `bitrate` (fraction).

@@ -1,13 +1,13 @@
 //! One node's codec, whichever protocol the profile puts on the wire: the
-//! DBC codec ([`super::codec`]) or DroneCAN ([`super::dronecan_link`]).
+//! DBC codec ([`crate::bus::codec`]) or DroneCAN ([`super::dronecan_link`]).
 //! Both turn frames into the same logical channel values, so the control
 //! path and the plant node do not know which protocol they speak.
 
 use dbc::Channel;
 
 use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats};
-use crate::bus::dronecan_link::{DroneCanLink, Role};
 use crate::bus::port::RxFrame;
+use crate::node::dronecan_link::{DroneCanLink, Role};
 use crate::profile::{Bus, Profile};
 
 /// A node's codec, built once per node (the DBC codec inline: it is on

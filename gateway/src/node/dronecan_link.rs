@@ -1,5 +1,5 @@
 //! Logical channels ↔ DroneCAN transfers, for the gateway and for the
-//! plant's emulated nodes: the DroneCAN counterpart of [`super::codec`].
+//! plant's emulated nodes: the DroneCAN counterpart of [`crate::bus::codec`].
 //! The control path and the plant node see the same channel values
 //! whichever protocol is on the wire. Built once; a frame in or out
 //! allocates nothing.
@@ -332,17 +332,17 @@ impl DroneCanLink {
                 Due::new(NODE_STATUS_HZ, 0.0),
             ],
         };
-        let expected_rate = match role {
-            Role::Gateway => {
-                r.ahrs * 5.0
-                    + r.gnss * 8.0
-                    + r.air_data * 3.0
-                    + r.servo_status * 8.0
-                    + r.esc_status * 3.0
-                    + 10.0
-            }
-            Role::Plant => r.command * 3.0 + r.esc_command + ARMING_STATUS_HZ + 2.0,
-        };
+        // what the other nodes send: the plant hears the gateway's
+        // commands and arming, the gateway everything else
+        let gateway_sends = [
+            actuator::ArrayCommand::NAME,
+            esc::RawCommand::NAME,
+            safety::ArmingStatus::NAME,
+        ];
+        let expected_rate = setup.frames_per_s(|name| {
+            name == protocol::NodeStatus::NAME
+                || gateway_sends.contains(&name) == (role == Role::Plant)
+        });
         Self {
             role,
             setup,

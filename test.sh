@@ -36,17 +36,20 @@ if [ ! -e /sys/class/net/vcan0 ]; then
   fi
 fi
 
-# pydronecan (PyPI `dronecan`), the reference implementation the DroneCAN
-# codec is tested against frame for frame (dronecan/tests/pydronecan.rs),
-# in a virtual environment of its own.
+# The reference implementations the codecs and logs are tested against,
+# in a virtual environment of their own: pydronecan (PyPI `dronecan`),
+# frame for frame (dronecan/tests/pydronecan.rs); pyulog, which loads a
+# flight's ULog as Flight Review does (tests/tests/flight_review.rs);
+# pymavlink, which parses the MAVLink telemetry (gateway/tests/mavlink.rs).
 pyenv=target/pyenv
-if ! "$pyenv/bin/python" -c 'import dronecan' >/dev/null 2>&1; then
-  echo "test.sh: installing pydronecan into $pyenv (python3 -m venv; pip install dronecan==1.0.27)"
+pydeps=('dronecan==1.0.27' 'pyulog==1.3.0' 'pymavlink==2.4.50')
+if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink' >/dev/null 2>&1; then
+  echo "test.sh: installing ${pydeps[*]} into $pyenv (python3 -m venv; pip install)"
   python3 -m venv "$pyenv" || {
     echo "test.sh: python3 -m venv failed; install python3-venv (Debian: sudo apt-get install -y python3-venv)" >&2
     exit 2
   }
-  "$pyenv/bin/pip" install -q 'dronecan==1.0.27'
+  "$pyenv/bin/pip" install -q "${pydeps[@]}"
 fi
 export HIL_PYTHON="$PWD/$pyenv/bin/python"
 

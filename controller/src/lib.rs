@@ -29,6 +29,7 @@ pub mod l1_guidance;
 pub mod limit;
 pub mod low_pass;
 pub mod mission;
+pub mod param_table;
 pub mod params;
 pub mod rate_loop;
 pub mod rcac;

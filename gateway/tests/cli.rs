@@ -247,7 +247,7 @@ fn an_interrupted_realtime_flight_keeps_its_logs() {
             Ok(l) => l,
             Err(e) => panic!("ULog: {e}"),
         };
-        let rows = log.data.get("hil_attitude").map(Vec::len).unwrap_or(0);
+        let rows = log.data.get("vehicle_attitude").map(Vec::len).unwrap_or(0);
         assert!(rows >= 3 * 50, "{rows} attitude rows in the ULog");
         let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
         let frames = match gateway::bus::candump::parse(&text, "flight.candump") {

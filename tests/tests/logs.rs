@@ -29,20 +29,44 @@ fn flight() -> gateway::sim::lockstep::FlightResult {
 #[test]
 fn ulog_of_a_flight_parses_back() {
     let r = flight();
-    let bytes = ulog::encode(&r.samples, "test");
+    let profile = gateway::profile::Profile::bench().expect("bench profile");
+    let meta = ulog::UlogMeta {
+        has_truth: true,
+        ..ulog::UlogMeta::new("test", profile.home, AutopilotParams::default())
+    };
+    let bytes = ulog::encode(&r.samples, meta);
     let f = ulog::parse(&bytes).expect("parses");
     assert_eq!(f.info.get("sys_name").map(String::as_str), Some("test"));
-    let att = f.data.get("hil_attitude").expect("hil_attitude");
+    let att = f.data.get("vehicle_attitude").expect("vehicle_attitude");
     assert_eq!(att.len(), r.samples.len());
-    let fields = &f.formats["hil_attitude"];
+    let fields = &f.formats["vehicle_attitude"];
     assert_eq!(fields[0], ("uint64_t".to_string(), "timestamp".to_string()));
-    let roll = fields.iter().position(|(_, n)| n == "roll").expect("roll");
+    let q = |n: &str| fields.iter().position(|(_, f)| f == n).expect("q");
+    let (q0, q1, q2, q3) = (q("q[0]"), q("q[1]"), q("q[2]"), q("q[3]"));
     for (row, s) in att.iter().zip(&r.samples).step_by(97) {
         assert_eq!(row[0], (s.t * 1e6).round());
-        assert!((row[roll] - s.state().roll).abs() < 1e-6);
+        let roll = (2.0 * (row[q0] * row[q1] + row[q2] * row[q3]))
+            .atan2(1.0 - 2.0 * (row[q1] * row[q1] + row[q2] * row[q2]));
+        assert!(
+            (roll - s.measured.roll).abs() < 1e-5,
+            "{roll} vs {}",
+            s.measured.roll
+        );
     }
-    for t in gateway::record::fields::ULOG_TOPICS {
-        assert_eq!(f.data.get(t).map(Vec::len), Some(r.samples.len()), "{t}");
+    // the truth in the groundtruth topic
+    let gt = f
+        .column("vehicle_local_position_groundtruth", "x")
+        .expect("gt");
+    for (x, s) in gt.iter().zip(&r.samples).step_by(101) {
+        assert!((x - s.state().pos[0]).abs() < 1e-3);
+    }
+    for t in ulog::topic_names(true) {
+        let n = f.data.get(t).map_or(0, Vec::len);
+        if t == "vehicle_status" {
+            assert!(n > 10 && n < r.samples.len(), "{t}: {n}");
+        } else {
+            assert_eq!(n, r.samples.len(), "{t}");
+        }
     }
     // corrupt the magic: rejected
     let mut bad = bytes.clone();

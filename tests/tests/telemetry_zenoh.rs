@@ -73,6 +73,10 @@ fn subscriber_receives_increasing_sequences_of_valid_json() {
             Ok(Some(sample)) => {
                 let key = sample.key_expr().as_str().to_string();
                 let topic = key.rsplit('/').next().unwrap_or("").to_string();
+                if *sample.encoding() != zenoh::bytes::Encoding::APPLICATION_JSON {
+                    bad.push(format!("{key}: encoding {}", sample.encoding()));
+                    continue;
+                }
                 let text = sample
                     .payload()
                     .try_to_string()

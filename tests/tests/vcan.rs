@@ -245,7 +245,24 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     // The gateway logs a bench flight as `hil fly` does: ULog and candump.
     let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
     let log = gateway::out::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog: {e}"));
-    assert!(log.data.get("hil_attitude").map(Vec::len).unwrap_or(0) > 1000);
+    assert!(log.data.get("vehicle_attitude").map(Vec::len).unwrap_or(0) > 1000);
+    // PX4's topics from the gateway's measurements: armed and disarmed
+    // in vehicle_status and the logged messages, servo outputs in range.
+    let arming = log
+        .column("vehicle_status", "arming_state")
+        .unwrap_or_default();
+    assert!(arming.contains(&2.0), "never armed: {arming:?}");
+    assert!(
+        log.messages.iter().any(|m| m.2 == "Armed"),
+        "{:?}",
+        log.messages
+    );
+    let la = log
+        .column("actuator_servos", "control[0]")
+        .unwrap_or_default();
+    assert!(la.iter().any(|v| v.is_finite() && *v != 0.0));
+    assert!(la.iter().filter(|v| v.is_finite()).all(|v| v.abs() <= 1.0));
+    assert!(log.params.contains_key("FW_RR_P"));
     let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
     let frames = gateway::bus::candump::parse(&text, "flight.candump")
         .unwrap_or_else(|e| panic!("candump: {e}"));

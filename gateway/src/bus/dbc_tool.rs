@@ -77,12 +77,7 @@ pub fn decode(db: &Database, text: &str) -> Result<String, DbcError> {
     let (m, values) = db.decode_frame(&f)?;
     let mut signals = serde_json::Map::new();
     for (s, v) in m.signals.iter().zip(values) {
-        signals.insert(
-            s.name.clone(),
-            serde_json::Number::from_f64(v)
-                .map(serde_json::Value::Number)
-                .unwrap_or(serde_json::Value::Null),
-        );
+        signals.insert(s.name.clone(), signal_json(s, v));
     }
     let mut o = serde_json::Map::new();
     o.insert("id".into(), serde_json::Value::from(f.id));
@@ -95,6 +90,19 @@ pub fn decode(db: &Database, text: &str) -> Result<String, DbcError> {
         );
     }
     Ok(serde_json::Value::Object(o).to_string())
+}
+
+/// A decoded value as JSON: an integer where the signal's factor and
+/// offset are integers (counters, CRCs, enumerations, as cantools
+/// decodes them), else a number; NaN as null.
+fn signal_json(s: &dbc::signal::Signal, v: f64) -> serde_json::Value {
+    let integral = s.factor.fract() == 0.0 && s.offset.fract() == 0.0 && v.fract() == 0.0;
+    if integral && v.abs() < 9.0e15 {
+        return serde_json::Value::from(v as i64);
+    }
+    serde_json::Number::from_f64(v)
+        .map(serde_json::Value::Number)
+        .unwrap_or(serde_json::Value::Null)
 }
 
 /// `hil dbc encode MESSAGE SIGNAL=VALUE ...`: the frame as `ID#HEX`.
@@ -281,6 +289,12 @@ mod tests {
         assert_eq!(json["message"], "SERVO_CMD_LA");
         assert_eq!(json["signals"]["LA_PosCmd"], -12.5);
         assert_eq!(json["e2e"]["crc_ok"], true);
+        // Counter and CRC are integers in the JSON, not 66.0.
+        let counter = &json["signals"]["LA_Counter"];
+        assert!(counter.is_u64(), "counter {counter}");
+        let crc = &json["signals"]["LA_CRC"];
+        assert!(crc.is_u64(), "crc {crc}");
+        assert_eq!(json["e2e"]["counter"], *counter);
         let line = format!("(1436509052.249713) vcan0 {frame}");
         assert_eq!(
             decode(&db, &line).expect("candump line"),

@@ -6,6 +6,7 @@ use anyhow::{Context, Result, bail};
 use gateway::bus::port::RxFrame;
 use gateway::out::flight_logs::{FlightLogs, prepare_out_dir};
 use gateway::out::report;
+use gateway::out::ulog::UlogMeta;
 use gateway::record::FlightRecord;
 use gateway::sim::lockstep::{
     CONTROL_HZ, Exchange, FlightSink, RunnerOptions, fly_with, normalise_by_reference,
@@ -145,7 +146,26 @@ pub fn run(a: FlyArgs) -> Result<()> {
         );
     }
     let frames = exchange == Exchange::Frames;
-    let logs = FlightLogs::create(&a.out, "hil-lockstep", frames.then_some("vcan0"))?;
+    let ulog_meta = UlogMeta {
+        has_truth: true,
+        start_utc_us: super::utc_now_us(),
+        notes: vec![
+            format!("profile {}, mission {}", profile.file, profile.mission_file),
+            format!(
+                "RCAC {}, alpha_d {}, seed {}, exchange {exchange:?}",
+                if spec.adaptive { "on" } else { "off" },
+                spec.alpha_d,
+                spec.seed
+            ),
+            format!(
+                "fault {}, wind {}",
+                spec.fault.map_or("none".to_string(), |f| f.to_string()),
+                a.wind
+            ),
+        ],
+        ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
+    };
+    let logs = FlightLogs::create(&a.out, ulog_meta, frames.then_some("vcan0"))?;
     let stop = super::signals::stop_flag();
     let opts = RunnerOptions {
         exchange,

@@ -342,6 +342,8 @@ impl ControlPath {
             airspeed: rx(AirTas),
             roll: m.roll,
             pitch: m.pitch,
+            yaw: m.yaw,
+            vel: [m.velocity.n, m.velocity.e, -m.climb_rate],
             rates: [m.rates.p, m.rates.q, m.rates.r],
             surfaces: Surface::ALL.map(|s| {
                 if self.rx.time(s.position()) == f64::NEG_INFINITY {
@@ -350,6 +352,18 @@ impl ControlPath {
                     fb[s.index()]
                 }
             }),
+        }
+    }
+
+    /// Arming, failsafe and faults as this path sees them, for the flight
+    /// record.
+    pub fn record_status(&self) -> crate::record::RecordStatus {
+        let sup = self.supervisor();
+        crate::record::RecordStatus {
+            armed: sup.armed,
+            failsafe: sup.failsafe != FailsafeCause::None,
+            faulty: sup.faulty,
+            plant_faults: self.plant_status().active_faults,
         }
     }
 

@@ -59,7 +59,9 @@ pub struct PlantNode {
     safety: Option<(f64, bool)>,
 }
 
-fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
+/// The plant's active faults as the `PLANT_STATUS` mask: one bit per
+/// channel in [`plant_sim::Channel::ALL`] order.
+pub fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
     plant_sim::Channel::ALL
         .iter()
         .enumerate()

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use crate::bus::port::RxFrame;
 use crate::error::GatewayError;
+use crate::out::ulog::{UlogMeta, UlogWriter};
 use crate::record::{FlightRecord, fields};
 
 /// The files a flight may write into its output directory.
@@ -114,6 +115,7 @@ pub struct FlightLogs {
     dir: PathBuf,
     csv: BufWriter<File>,
     ulog: BufWriter<File>,
+    ulog_writer: UlogWriter,
     candump: Option<BufWriter<File>>,
     iface: String,
     text: String,
@@ -130,14 +132,15 @@ impl FlightLogs {
     /// candump log only when `candump_iface` names the interface to log.
     pub fn create(
         dir: &Path,
-        sys_name: &str,
+        ulog_meta: UlogMeta,
         candump_iface: Option<&str>,
     ) -> Result<Self, GatewayError> {
         let mut csv = create_new(&dir.join("timeseries.csv"))?;
         writeln!(csv, "{}", fields::csv_header())
             .map_err(|e| err(&dir.join("timeseries.csv"), "write", e))?;
         let mut ulog = create_new(&dir.join("flight.ulg"))?;
-        ulog.write_all(&crate::out::ulog::header(sys_name))
+        let ulog_writer = UlogWriter::new(ulog_meta);
+        ulog.write_all(&ulog_writer.header())
             .map_err(|e| err(&dir.join("flight.ulg"), "write", e))?;
         let candump = match candump_iface {
             Some(_) => Some(create_new(&dir.join("flight.candump"))?),
@@ -147,6 +150,7 @@ impl FlightLogs {
             dir: dir.to_path_buf(),
             csv,
             ulog,
+            ulog_writer,
             candump,
             iface: candump_iface.unwrap_or("vcan0").to_string(),
             text: String::with_capacity(4096),
@@ -165,7 +169,7 @@ impl FlightLogs {
             .write_all(self.text.as_bytes())
             .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
         self.bytes.clear();
-        crate::out::ulog::append_sample(&mut self.bytes, s);
+        self.ulog_writer.append(&mut self.bytes, s);
         self.ulog
             .write_all(&self.bytes)
             .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;
@@ -234,6 +238,15 @@ impl FlightLogs {
 mod tests {
     use super::*;
 
+    fn test_meta() -> UlogMeta {
+        let home = controller::GeoPoint {
+            lat: 47.0,
+            lon: 8.0,
+            alt_amsl: 400.0,
+        };
+        UlogMeta::new("t", home, controller::AutopilotParams::default())
+    }
+
     fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("hil-logs-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
@@ -254,7 +267,7 @@ mod tests {
         assert!(e.to_string().contains("another hil process"), "{e}");
         assert!(!d.join("metrics.json").exists(), "stale file left");
         assert!(std::fs::symlink_metadata(d.join("timeseries.csv")).is_err());
-        let logs = FlightLogs::create(&d, "t", Some("vcan0")).expect("create");
+        let logs = FlightLogs::create(&d, test_meta(), Some("vcan0")).expect("create");
         logs.finish().expect("finish");
         assert_eq!(
             std::fs::read_to_string(&target).unwrap_or_default(),

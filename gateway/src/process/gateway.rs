@@ -25,6 +25,7 @@ use crate::node::actuator_output::OutputSaturation;
 use crate::node::control_path::ControlPath;
 use crate::node::supervisor::{SupervisorState, not_armed_reason};
 use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
+use crate::out::ulog::UlogMeta;
 use crate::profile::Profile;
 use crate::record::StateView;
 use crate::rt::cycle::{self, LoopEnd};
@@ -156,7 +157,28 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let socket = open_can(&o.can, &gateway_rx_ids(profile))?;
     let mut ctl = ControlPath::new(ap, profile)?;
     let _out_lock = prepare_out_dir(&o.out)?;
-    let logs = FlightLogs::create(&o.out, "hil-gateway", Some(&o.can))?;
+    let ulog_meta = UlogMeta {
+        start_utc_us: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64),
+        notes: vec![
+            format!(
+                "profile {}, mission {}, interface {}",
+                profile.file, profile.mission_file, o.can
+            ),
+            format!(
+                "RCAC {}, alpha_d {}",
+                if o.params.adaptive.enabled {
+                    "on"
+                } else {
+                    "off"
+                },
+                o.params.alpha_d
+            ),
+        ],
+        ..UlogMeta::new("hil-gateway", profile.home, o.params)
+    };
+    let logs = FlightLogs::create(&o.out, ulog_meta, Some(&o.can))?;
     let (frame_sink, frames) = record_queue::<RxFrame>(1 << 16);
     let mut port = TeePort::new(socket, frame_sink);
     let (mut record_sink, records) = record_queue::<CycleRecord>(8192);

@@ -90,6 +90,7 @@ pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayE
                         measured: ctl.measured_state(),
                         truth: Some(StateView::of_truth(truth)),
                         path_error: 0.0,
+                        status: ctl.record_status(),
                     });
                 }
                 tick.end_compute();

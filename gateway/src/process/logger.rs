@@ -164,6 +164,12 @@ impl Logger<'_> {
             measured: r.measured,
             truth: None,
             path_error,
+            status: crate::record::RecordStatus {
+                armed: r.sup.armed,
+                failsafe: r.sup.failsafe != crate::node::supervisor::FailsafeCause::None,
+                faulty: r.sup.faulty,
+                plant_faults: r.plant.active_faults,
+            },
         };
         if let Some(tp) = self.telemetry.as_mut() {
             tp.publish(&sample, &stats_view(r));

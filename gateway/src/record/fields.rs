@@ -66,7 +66,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Phase,
         unit: "",
         doc: "phase of flight",
-        ulog: Some(("hil_position", "phase")),
+        ulog: Some(("hil_status", "phase")),
         zenoh: Some(("setpoints", "phase")),
         get: |r| f64::from(r.telemetry.phase as u8),
     },
@@ -76,7 +76,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Integer,
         unit: "",
         doc: "mission leg",
-        ulog: Some(("hil_position", "leg")),
+        ulog: Some(("hil_status", "leg")),
         zenoh: Some(("setpoints", "leg")),
         get: |r| f64::from(r.telemetry.leg),
     },
@@ -86,7 +86,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m",
         doc: "position north (state)",
-        ulog: Some(("hil_position", "north")),
+        ulog: None,
         zenoh: Some(("state", "north")),
         get: |r| r.state().pos[0],
     },
@@ -96,7 +96,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m",
         doc: "position east (state)",
-        ulog: Some(("hil_position", "east")),
+        ulog: None,
         zenoh: Some(("state", "east")),
         get: |r| r.state().pos[1],
     },
@@ -106,7 +106,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m",
         doc: "altitude above the field (state)",
-        ulog: Some(("hil_position", "altitude")),
+        ulog: None,
         zenoh: Some(("state", "altitude")),
         get: |r| r.state().pos[2],
     },
@@ -116,7 +116,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m/s",
         doc: "true airspeed (state)",
-        ulog: Some(("hil_position", "airspeed")),
+        ulog: None,
         zenoh: Some(("state", "airspeed")),
         get: |r| r.state().airspeed,
     },
@@ -126,7 +126,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "bank (state)",
-        ulog: Some(("hil_attitude", "roll")),
+        ulog: None,
         zenoh: Some(("state", "roll")),
         get: |r| r.state().roll,
     },
@@ -136,7 +136,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "bank setpoint",
-        ulog: Some(("hil_attitude", "roll_sp")),
+        ulog: None,
         zenoh: Some(("setpoints", "roll_sp")),
         get: |r| r.telemetry.roll_sp,
     },
@@ -146,7 +146,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "elevation (state)",
-        ulog: Some(("hil_attitude", "pitch")),
+        ulog: None,
         zenoh: Some(("state", "pitch")),
         get: |r| r.state().pitch,
     },
@@ -156,9 +156,19 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "elevation setpoint",
-        ulog: Some(("hil_attitude", "pitch_sp")),
+        ulog: None,
         zenoh: Some(("setpoints", "pitch_sp")),
         get: |r| r.telemetry.pitch_sp,
+    },
+    Field {
+        column: Some("yaw"),
+        decimals: 5,
+        kind: Kind::Real,
+        unit: "rad",
+        doc: "yaw, from north (state)",
+        ulog: None,
+        zenoh: Some(("state", "yaw")),
+        get: |r| r.state().yaw,
     },
     Field {
         column: Some("p"),
@@ -166,7 +176,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "roll rate (measured)",
-        ulog: Some(("hil_rates", "p")),
+        ulog: None,
         zenoh: Some(("state", "p")),
         get: |r| r.telemetry.rates.p,
     },
@@ -176,7 +186,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "roll-rate setpoint",
-        ulog: Some(("hil_rates", "p_sp")),
+        ulog: None,
         zenoh: Some(("setpoints", "p_sp")),
         get: |r| r.telemetry.rate_sp.p,
     },
@@ -186,7 +196,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "pitch rate (measured)",
-        ulog: Some(("hil_rates", "q")),
+        ulog: None,
         zenoh: Some(("state", "q")),
         get: |r| r.telemetry.rates.q,
     },
@@ -196,7 +206,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "pitch-rate setpoint",
-        ulog: Some(("hil_rates", "q_sp")),
+        ulog: None,
         zenoh: Some(("setpoints", "q_sp")),
         get: |r| r.telemetry.rate_sp.q,
     },
@@ -206,7 +216,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "yaw rate (measured)",
-        ulog: Some(("hil_rates", "r")),
+        ulog: None,
         zenoh: Some(("state", "r")),
         get: |r| r.telemetry.rates.r,
     },
@@ -216,7 +226,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "yaw-rate setpoint",
-        ulog: Some(("hil_rates", "r_sp")),
+        ulog: None,
         zenoh: Some(("setpoints", "r_sp")),
         get: |r| r.telemetry.rate_sp.r,
     },
@@ -226,7 +236,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_Φ",
-        ulog: Some(("hil_rcac", "theta_roll")),
+        ulog: Some(("rcac_status", "theta_roll")),
         zenoh: None,
         get: |r| r.telemetry.rcac_roll.theta[0],
     },
@@ -236,7 +246,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_Θ",
-        ulog: Some(("hil_rcac", "theta_pitch")),
+        ulog: Some(("rcac_status", "theta_pitch")),
         zenoh: None,
         get: |r| r.telemetry.rcac_pitch.theta[0],
     },
@@ -246,7 +256,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "u_Φ",
-        ulog: Some(("hil_rcac", "u_roll")),
+        ulog: Some(("rcac_status", "u_roll")),
         zenoh: None,
         get: |r| r.telemetry.rcac_roll.u,
     },
@@ -256,7 +266,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad/s",
         doc: "u_Θ",
-        ulog: Some(("hil_rcac", "u_pitch")),
+        ulog: Some(("rcac_status", "u_pitch")),
         zenoh: None,
         get: |r| r.telemetry.rcac_pitch.u,
     },
@@ -266,7 +276,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "u_ω roll",
-        ulog: Some(("hil_rcac", "u_p")),
+        ulog: Some(("rcac_status", "u_p")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[0].u,
     },
@@ -276,7 +286,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "u_ω pitch",
-        ulog: Some(("hil_rcac", "u_q")),
+        ulog: Some(("rcac_status", "u_q")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[1].u,
     },
@@ -286,7 +296,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "u_ω yaw",
-        ulog: Some(("hil_rcac", "u_r")),
+        ulog: Some(("rcac_status", "u_r")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[2].u,
     },
@@ -296,7 +306,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "1/s",
         doc: "fixed bank gain",
-        ulog: Some(("hil_rcac", "k_roll")),
+        ulog: Some(("rcac_status", "k_roll")),
         zenoh: None,
         get: |r| r.telemetry.k_roll,
     },
@@ -306,7 +316,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "1/s",
         doc: "fixed elevation gain",
-        ulog: Some(("hil_rcac", "k_pitch")),
+        ulog: Some(("rcac_status", "k_pitch")),
         zenoh: None,
         get: |r| r.telemetry.k_pitch,
     },
@@ -316,7 +326,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "left aileron command",
-        ulog: Some(("hil_actuators", "cmd_left_aileron")),
+        ulog: Some(("hil_servos", "cmd_left_aileron")),
         zenoh: None,
         get: |r| r.telemetry.actuators.left_aileron,
     },
@@ -326,7 +336,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "right aileron command",
-        ulog: Some(("hil_actuators", "cmd_right_aileron")),
+        ulog: Some(("hil_servos", "cmd_right_aileron")),
         zenoh: None,
         get: |r| r.telemetry.actuators.right_aileron,
     },
@@ -336,7 +346,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "elevator command",
-        ulog: Some(("hil_actuators", "cmd_elevator")),
+        ulog: Some(("hil_servos", "cmd_elevator")),
         zenoh: None,
         get: |r| r.telemetry.actuators.elevator,
     },
@@ -346,7 +356,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "rudder command",
-        ulog: Some(("hil_actuators", "cmd_rudder")),
+        ulog: Some(("hil_servos", "cmd_rudder")),
         zenoh: None,
         get: |r| r.telemetry.actuators.rudder,
     },
@@ -356,7 +366,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "throttle command (0..1)",
-        ulog: Some(("hil_actuators", "throttle")),
+        ulog: Some(("hil_servos", "throttle")),
         zenoh: None,
         get: |r| r.telemetry.actuators.throttle,
     },
@@ -366,7 +376,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "left aileron position (state)",
-        ulog: Some(("hil_actuators", "pos_left_aileron")),
+        ulog: Some(("hil_servos", "pos_left_aileron")),
         zenoh: None,
         get: |r| r.state().surfaces[0],
     },
@@ -376,7 +386,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "right aileron position (state)",
-        ulog: Some(("hil_actuators", "pos_right_aileron")),
+        ulog: Some(("hil_servos", "pos_right_aileron")),
         zenoh: None,
         get: |r| r.state().surfaces[1],
     },
@@ -386,7 +396,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "elevator position (state)",
-        ulog: Some(("hil_actuators", "pos_elevator")),
+        ulog: Some(("hil_servos", "pos_elevator")),
         zenoh: None,
         get: |r| r.state().surfaces[2],
     },
@@ -396,7 +406,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "rad",
         doc: "rudder position (state)",
-        ulog: Some(("hil_actuators", "pos_rudder")),
+        ulog: Some(("hil_servos", "pos_rudder")),
         zenoh: None,
         get: |r| r.state().surfaces[3],
     },
@@ -406,7 +416,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m",
         doc: "distance to the path",
-        ulog: Some(("hil_position", "path_error")),
+        ulog: Some(("hil_status", "path_error")),
         zenoh: Some(("state", "path_error")),
         get: |r| r.path_error,
     },
@@ -416,7 +426,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,p on the rate error",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_p_e")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[0].theta[0],
     },
@@ -426,7 +436,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,p on γ",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_p_g")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[0].theta[1],
     },
@@ -436,7 +446,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,q on the rate error",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_q_e")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[1].theta[0],
     },
@@ -446,7 +456,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,q on γ",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_q_g")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[1].theta[1],
     },
@@ -456,7 +466,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,r on the rate error",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_r_e")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[2].theta[0],
     },
@@ -466,7 +476,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "θ of u_ω,r on γ",
-        ulog: None,
+        ulog: Some(("rcac_status", "theta_r_g")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[2].theta[1],
     },
@@ -476,7 +486,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "trace P of u_ω,p",
-        ulog: None,
+        ulog: Some(("rcac_status", "trace_p_roll_rate")),
         zenoh: None,
         get: |r| r.telemetry.rcac_rate[0].trace_p,
     },
@@ -486,7 +496,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "trace P of u_Φ",
-        ulog: Some(("hil_rcac", "trace_p_roll")),
+        ulog: Some(("rcac_status", "trace_p_roll")),
         zenoh: None,
         get: |r| r.telemetry.rcac_roll.trace_p,
     },
@@ -496,7 +506,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "",
         doc: "trace P of u_Θ",
-        ulog: None,
+        ulog: Some(("rcac_status", "trace_p_pitch")),
         zenoh: None,
         get: |r| r.telemetry.rcac_pitch.trace_p,
     },
@@ -536,7 +546,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m",
         doc: "altitude setpoint",
-        ulog: None,
+        ulog: Some(("hil_status", "altitude_sp")),
         zenoh: Some(("setpoints", "altitude_sp")),
         get: |r| r.telemetry.altitude_sp,
     },
@@ -546,7 +556,7 @@ pub static FIELDS: &[Field] = &[
         kind: Kind::Real,
         unit: "m/s",
         doc: "airspeed setpoint",
-        ulog: None,
+        ulog: Some(("hil_status", "airspeed_sp")),
         zenoh: Some(("setpoints", "airspeed_sp")),
         get: |r| r.telemetry.airspeed_sp,
     },
@@ -562,14 +572,9 @@ pub static FIELDS: &[Field] = &[
     },
 ];
 
-/// The ULog topics, in the order their formats are written.
-pub const ULOG_TOPICS: [&str; 5] = [
-    "hil_attitude",
-    "hil_rates",
-    "hil_rcac",
-    "hil_actuators",
-    "hil_position",
-];
+/// This project's own ULog topics (after PX4's, see [`crate::out::ulog`]),
+/// in the order their formats are written.
+pub const ULOG_TOPICS: [&str; 3] = ["rcac_status", "hil_status", "hil_servos"];
 
 /// The fields of ULog topic `topic`, in table order, with their names.
 pub fn ulog_fields(topic: &str) -> impl Iterator<Item = (&'static str, &'static Field)> + '_ {
@@ -578,9 +583,21 @@ pub fn ulog_fields(topic: &str) -> impl Iterator<Item = (&'static str, &'static 
         .filter_map(move |f| f.ulog.filter(|(t, _)| *t == topic).map(|(_, k)| (k, f)))
 }
 
+/// A column's name in `timeseries.csv`: the field's column and its unit
+/// (`roll_rad`, `va_m_s`, `p_rad_s`, `k_roll_per_s`; dimensionless
+/// columns bare).
+pub fn csv_column(f: &Field) -> Option<String> {
+    let c = f.column?;
+    Some(match f.unit {
+        "" => c.to_string(),
+        "1/s" => format!("{c}_per_s"),
+        u => format!("{c}_{}", u.replace('/', "_")),
+    })
+}
+
 /// The header line of `timeseries.csv` (no newline).
 pub fn csv_header() -> String {
-    let cols: Vec<&str> = FIELDS.iter().filter_map(|f| f.column).collect();
+    let cols: Vec<String> = FIELDS.iter().filter_map(csv_column).collect();
     cols.join(",")
 }
 
@@ -630,6 +647,19 @@ pub fn zenoh_body(topic: &str, r: &FlightRecord) -> Map<String, Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn csv_columns_carry_their_units_and_the_yaw() {
+        let h = csv_header();
+        let cols: Vec<&str> = h.split(',').collect();
+        for c in [
+            "t_s", "phase", "leg", "north_m", "va_m_s", "roll_rad", "yaw_rad", "p_rad_s",
+        ] {
+            assert!(cols.contains(&c), "{c} in {h}");
+        }
+        assert!(cols.contains(&"k_roll_per_s"), "{h}");
+        assert!(!cols.iter().any(|c| c.contains('/')), "{h}");
+    }
 
     #[test]
     fn every_output_name_is_unique_and_every_ulog_topic_listed() {

@@ -19,6 +19,10 @@ pub struct StateView {
     pub roll: f64,
     /// Elevation Θ (rad).
     pub pitch: f64,
+    /// Yaw Ψ (rad, from north, −π..π).
+    pub yaw: f64,
+    /// Velocity north, east, down (m/s).
+    pub vel: [f64; 3],
     /// Body rates p, q, r (rad/s).
     pub rates: [f64; 3],
     /// Surface deflections (rad, bus order: left, right aileron, elevator,
@@ -33,6 +37,8 @@ impl StateView {
         airspeed: f64::NAN,
         roll: f64::NAN,
         pitch: f64::NAN,
+        yaw: f64::NAN,
+        vel: [f64::NAN; 3],
         rates: [f64::NAN; 3],
         surfaces: [f64::NAN; 4],
     };
@@ -44,6 +50,8 @@ impl StateView {
             airspeed: t.va,
             roll: t.euler[0],
             pitch: t.euler[1],
+            yaw: t.euler[2],
+            vel: t.vel,
             rates: t.rates,
             surfaces: [
                 t.surfaces.left_aileron,
@@ -73,6 +81,24 @@ pub struct FlightRecord {
     pub truth: Option<StateView>,
     /// Distance to the desired path (m), from the best state available.
     pub path_error: f64,
+    /// Arming, failsafe and faults as the gateway saw them.
+    pub status: RecordStatus,
+}
+
+/// The vehicle's status in one record: what the ULog's `vehicle_status`,
+/// its logged messages and MAVLink's HEARTBEAT report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RecordStatus {
+    /// The gateway commands the surfaces and the motor.
+    pub armed: bool,
+    /// The supervisor's failsafe is active (a sensor timed out).
+    pub failsafe: bool,
+    /// Surfaces the supervisor flags (bit = bus order: left, right
+    /// aileron, elevator, rudder).
+    pub faulty: u8,
+    /// Faults the plant reports active (its fault mask; 0 without a plant
+    /// status).
+    pub plant_faults: u8,
 }
 
 impl FlightRecord {

@@ -343,6 +343,24 @@ impl<'a> Lockstep<'a> {
             measured: self.ctl.measured_state(),
             truth: Some(StateView::of_truth(truth)),
             path_error: ap.mission().path_error(tel.leg as usize, pos),
+            status: self.status(),
+        }
+    }
+
+    /// The record's status: the gateway's over frames; with direct
+    /// exchange (no supervisor runs) armed from launch, faults from the
+    /// plant itself.
+    fn status(&self) -> crate::record::RecordStatus {
+        match self.opts.exchange {
+            Exchange::Frames => self.ctl.record_status(),
+            Exchange::Direct => crate::record::RecordStatus {
+                armed: true,
+                failsafe: false,
+                faulty: 0,
+                plant_faults: crate::node::plant_node::faults_mask(
+                    &self.node.plant().status().active_faults,
+                ),
+            },
         }
     }
 

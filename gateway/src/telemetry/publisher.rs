@@ -10,6 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use dbc::Surface;
 use serde_json::{Map, Value, json};
 use zenoh::Wait;
+use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 
 use crate::error::GatewayError;
@@ -117,6 +118,7 @@ impl TelemetryPublisher {
             let p = session
                 .declare_publisher(format!("hil/{}/{t}", cfg.vehicle))
                 .congestion_control(CongestionControl::Drop)
+                .encoding(Encoding::APPLICATION_JSON)
                 .wait()
                 .map_err(|e| {
                     GatewayError::zenoh(format!("publisher hil/{}/{t}", cfg.vehicle), e, "")

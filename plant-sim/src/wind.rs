@@ -2,6 +2,7 @@
 //! discrete noise scaled so that the gust standard deviation equals σ
 //! (white noise of two-sided PSD π, i.e. samples N(0, π/T_s) held over T_s).
 
+use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
@@ -105,6 +106,54 @@ impl FromStr for WindConfig {
     }
 }
 
+/// The wind in the `--wind` grammar ([`WIND_GRAMMAR`]): `none`,
+/// `SPEED@FROM`, `SPEED@FROM,light|moderate`, `light` or `moderate`, which
+/// parses back to the same wind (to 1e-6 m/s and degrees). Two things the
+/// grammar cannot say are written out in words: gusts other than the light
+/// and moderate tables (`dryden σ=…/…/… m/s L=…/…/… m`) and a vertical
+/// steady component (`down …`).
+impl fmt::Display for WindConfig {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let num = |v: f64| {
+            let r = (v * 1e6).round() / 1e6;
+            // -0 reads as 0.
+            format!("{}", r + 0.0)
+        };
+        let [n, e, d] = self.steady_ned;
+        let speed = n.hypot(e);
+        let mut parts: Vec<String> = Vec::new();
+        if speed > 1e-9 {
+            // The air moves toward (n, e): it blows from the opposite way.
+            let from = (-e).atan2(-n).to_degrees().rem_euclid(360.0);
+            let from = if num(from) == "360" { 0.0 } else { from };
+            parts.push(format!("{}@{}", num(speed), num(from)));
+        }
+        if d != 0.0 {
+            parts.push(format!("down {} m/s", num(d)));
+        }
+        if let Some(g) = self.gusts {
+            let same = |t: Dryden| t.sigma == g.sigma && t.length == g.length;
+            if same(Dryden::light(g.airspeed)) {
+                parts.push("light".into());
+            } else if same(Dryden::moderate(g.airspeed)) {
+                parts.push("moderate".into());
+            } else {
+                let three = |v: [f64; 3]| v.map(num).join("/");
+                parts.push(format!(
+                    "dryden σ={} m/s L={} m",
+                    three(g.sigma),
+                    three(g.length)
+                ));
+            }
+        }
+        if parts.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&parts.join(","))
+        }
+    }
+}
+
 /// The gust filters' state.
 #[derive(Debug, Clone)]
 pub struct Wind {
@@ -191,6 +240,25 @@ mod tests {
             let e = bad.parse::<WindConfig>().expect_err(bad).to_string();
             assert!(e.contains("SPEED@FROM"), "{e}");
         }
+    }
+
+    /// The wind prints in the grammar it parses from, and back.
+    #[test]
+    fn displays_in_its_grammar() {
+        for spec in [
+            "none",
+            "5@270",
+            "5@0,light",
+            "moderate",
+            "12.5@45,moderate",
+            "3@180",
+        ] {
+            let w: WindConfig = spec.parse().expect(spec);
+            assert_eq!(w.to_string(), spec);
+            let again: WindConfig = w.to_string().parse().expect(spec);
+            assert_eq!(again.to_string(), spec);
+        }
+        assert_eq!(WindConfig::calm().to_string(), "none");
     }
 
     /// Gust standard deviation over a long run matches σ: the correct

@@ -71,12 +71,13 @@ pub fn run(a: SweepArgs) -> Result<()> {
         r => r?,
     };
     report::write_json(&a.out.join("results.json"), &results.runs)?;
-    gateway::out::plots::sweep_plots(&a.out, &results, &base)?;
-    report::write_sweep_report(&a.out, &results)?;
+    let figures = gateway::out::plots::sweep_plots(&a.out, &results, &base)?;
+    report::write_sweep_report(&a.out, &results, &figures)?;
     println!("{}", report::table(&results.runs));
     println!(
-        "wrote {}/results.json, report.md and plots in {:.1} s",
+        "wrote {}/results.json, report.md and {} figures in {:.1} s",
         a.out.display(),
+        figures.len(),
         results.wall_seconds
     );
     Ok(())

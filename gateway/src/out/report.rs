@@ -7,6 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::GatewayError;
+use crate::out::plots::{SweepFigure, capitalise};
 use crate::record::{FlightRecord, fields};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::sweep::SweepResults;
@@ -114,8 +115,8 @@ fn outcome(m: &RunMetrics) -> &'static str {
 /// surface columns.
 pub fn table(runs: &[RunMetrics]) -> String {
     let mut s = String::new();
-    s.push_str("| α_d | RCAC | fault | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | max at limit (%) | max cmd rate (°/s) | max cmd rate/nom | max roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| α_d | RCAC | fault | wind | completed | J_Φ (rad) | J_Θ (rad) | J_traj (m) | J_Φ/nom | J_Θ/nom | J_traj/nom | max at limit (%) | max cmd rate (°/s) | max cmd rate/nom | max roughness/nom | flagged | θ_Φ end | θ_Θ end |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for m in runs {
         let exclude = m.faulty_surface();
         let worst_rate = m
@@ -137,10 +138,11 @@ pub fn table(runs: &[RunMetrics]) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "| {:.2} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {:.2} | {} | {} | {} | {} | {:.4} | {:.4} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} |",
             m.alpha_d,
             if m.adaptive { "on" } else { "off" },
-            m.fault.as_deref().unwrap_or("—"),
+            m.fault.as_deref().unwrap_or("none"),
+            if m.wind.is_empty() { "—" } else { &m.wind },
             outcome(m),
             m.j_phi,
             m.j_theta,
@@ -168,9 +170,14 @@ pub fn table(runs: &[RunMetrics]) -> String {
     s
 }
 
-/// `report.md`: the table of the sweep, linking the plots that
-/// [`crate::out::plots::sweep_plots`] draws into the same directory.
-pub fn write_sweep_report(dir: &Path, r: &SweepResults) -> Result<(), GatewayError> {
+/// `report.md`: the table of the sweep (wind and fault of every run) and
+/// the figures that [`crate::out::plots::sweep_plots`] drew into the same
+/// directory, each linked with its one-line caption, study by study.
+pub fn write_sweep_report(
+    dir: &Path,
+    r: &SweepResults,
+    figures: &[SweepFigure],
+) -> Result<(), GatewayError> {
     let mut s = String::new();
     s.push_str("# Sweep report\n\n");
     let _ = writeln!(
@@ -179,8 +186,50 @@ pub fn write_sweep_report(dir: &Path, r: &SweepResults) -> Result<(), GatewayErr
         r.runs.first().map(|m| m.seed).unwrap_or(0),
         r.wall_seconds
     );
+    let mut winds: Vec<&str> = Vec::new();
+    for m in &r.runs {
+        if !winds.contains(&m.wind.as_str()) {
+            winds.push(&m.wind);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "Wind: {}. Faults: {}. Each run's wind and fault are in the table.\n",
+        if winds.len() == 1 {
+            format!("{} (every run)", winds[0])
+        } else {
+            winds.join(", ")
+        },
+        {
+            let f: Vec<&str> = r.runs.iter().filter_map(|m| m.fault.as_deref()).collect();
+            if f.is_empty() {
+                "none".to_string()
+            } else {
+                let mut d: Vec<&str> = Vec::new();
+                f.into_iter().for_each(|x| {
+                    if !d.contains(&x) {
+                        d.push(x)
+                    }
+                });
+                d.join(", ")
+            }
+        }
+    );
     s.push_str(&table(&r.runs));
-    s.push_str("\n![normalised metrics](metrics_bars.png)\n\n![adaptive gains](rcac_gains.png)\n\n![ground traces](ground_traces.png)\n");
+    let mut study = "";
+    for (k, f) in figures.iter().enumerate() {
+        if f.study != study {
+            study = &f.study;
+            let _ = writeln!(s, "\n## {}", capitalise(&f.study));
+        }
+        let _ = writeln!(
+            s,
+            "\n![Figure {n}]({file})\n\n*Figure {n} ([`{file}`]({file})): {c}*",
+            n = k + 1,
+            c = f.caption,
+            file = f.file
+        );
+    }
     let p = dir.join("report.md");
     std::fs::write(&p, s).map_err(|e| out_err(&p, e))
 }

@@ -254,6 +254,8 @@ fn outcome(
     };
     let mut metrics = metrics.finish(&spec, c.completed, None, last_t);
     metrics.why_ended.clone_from(&c.reason);
+    // The wind is the plant's; this process cannot know it.
+    metrics.wind = "unknown".into();
     metrics.output_saturation = *ctl.output_saturation();
     let disarm = if c.disarmed {
         "disarmed: surfaces to trim, ESC to zero and disarmed, then no more commands".to_string()

@@ -123,6 +123,7 @@ impl MetricAccumulator {
             alpha_d: spec.alpha_d,
             adaptive: spec.adaptive,
             fault: spec.fault.map(|f| f.to_string()),
+            wind: spec.wind.to_string(),
             seed: spec.seed,
             completed,
             crashed: crash.is_some(),
@@ -206,6 +207,11 @@ pub struct RunMetrics {
     pub adaptive: bool,
     /// The fault injected, in the `--fault` grammar; null when healthy.
     pub fault: Option<String>,
+    /// The wind flown, in the `--wind` grammar (`none`, `5@270,light`, …);
+    /// `unknown` for `hil gateway`, which does not know the plant's wind;
+    /// empty in files written before it was recorded.
+    #[serde(default)]
+    pub wind: String,
     /// Seed of the plant's random processes (sensor noise, turbulence).
     pub seed: u64,
     /// Flown to touch-down and stopped.

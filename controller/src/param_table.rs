@@ -65,11 +65,17 @@ fn law(out: &mut Vec<Param>, names: [&'static str; 6], l: &AdaptiveLaw) {
 
 /// Every parameter, in a fixed order (the MAVLink index is the position).
 pub fn parameters(p: &AutopilotParams) -> Vec<Param> {
+    let mut v = Vec::with_capacity(96);
+    attitude_and_rates(p, &mut v);
+    guidance_and_energy(p, &mut v);
+    landing_and_adaptive(p, &mut v);
+    v
+}
+
+fn attitude_and_rates(p: &AutopilotParams, v: &mut Vec<Param>) {
     let a = &p.attitude;
     let r = &p.rate;
-    let t = &p.tecs;
-    let l = &p.landing;
-    let mut v = vec![
+    v.extend([
         f("FW_R_TC", a.roll_tc),
         f("FW_P_TC", a.pitch_tc),
         deg("FW_R_RMAX", a.roll_rate_max),
@@ -79,7 +85,7 @@ pub fn parameters(p: &AutopilotParams) -> Vec<Param> {
         deg("FW_R_LIM", a.roll_limit),
         deg("FW_P_LIM_MIN", a.pitch_limit_min),
         deg("FW_P_LIM_MAX", a.pitch_limit_max),
-    ];
+    ]);
     for (axis, g) in [
         (["FW_RR_FF", "FW_RR_P", "FW_RR_I", "FW_RR_IMAX"], r.roll),
         (["FW_PR_FF", "FW_PR_P", "FW_PR_I", "FW_PR_IMAX"], r.pitch),
@@ -100,6 +106,12 @@ pub fn parameters(p: &AutopilotParams) -> Vec<Param> {
         f("TRIM_ROLL", r.trim_roll),
         f("TRIM_PITCH", r.trim_pitch),
         f("TRIM_YAW", r.trim_yaw),
+    ]);
+}
+
+fn guidance_and_energy(p: &AutopilotParams, v: &mut Vec<Param>) {
+    let t = &p.tecs;
+    v.extend([
         f("FW_L1_PERIOD", p.l1.period),
         f("FW_L1_DAMPING", p.l1.damping),
         deg("FW_L1_R_SLEW_MAX", p.l1.roll_slew_max),
@@ -123,6 +135,12 @@ pub fn parameters(p: &AutopilotParams) -> Vec<Param> {
         f("FW_THR_MIN", t.thr_min),
         f("FW_THR_MAX", t.thr_max),
         deg("FW_PSP_OFF", t.pitch_offset),
+    ]);
+}
+
+fn landing_and_adaptive(p: &AutopilotParams, v: &mut Vec<Param>) {
+    let l = &p.landing;
+    v.extend([
         deg("FW_LND_ANG", l.glide_angle),
         f("FW_LND_FLALT", l.flare_alt),
         deg("FW_TKO_PITCH_MIN", l.takeoff_pitch),
@@ -133,67 +151,80 @@ pub fn parameters(p: &AutopilotParams) -> Vec<Param> {
         flag("RCAC_EN", p.adaptive.enabled),
     ]);
     let d = &p.adaptive;
-    law(
-        &mut v,
-        [
-            "RCAC_PA_EN",
-            "RCAC_PA_P0",
-            "RCAC_PA_RU",
-            "RCAC_PA_RZ",
-            "RCAC_PA_LAMBDA",
-            "RCAC_PA_LPF",
-        ],
-        &d.pitch_angle,
-    );
-    law(
-        &mut v,
-        [
-            "RCAC_RA_EN",
-            "RCAC_RA_P0",
-            "RCAC_RA_RU",
-            "RCAC_RA_RZ",
-            "RCAC_RA_LAMBDA",
-            "RCAC_RA_LPF",
-        ],
-        &d.roll_angle,
-    );
-    law(
-        &mut v,
-        [
-            "RCAC_RR_EN",
-            "RCAC_RR_P0",
-            "RCAC_RR_RU",
-            "RCAC_RR_RZ",
-            "RCAC_RR_LAMBDA",
-            "RCAC_RR_LPF",
-        ],
-        &d.roll_rate,
-    );
-    law(
-        &mut v,
-        [
-            "RCAC_PR_EN",
-            "RCAC_PR_P0",
-            "RCAC_PR_RU",
-            "RCAC_PR_RZ",
-            "RCAC_PR_LAMBDA",
-            "RCAC_PR_LPF",
-        ],
-        &d.pitch_rate,
-    );
-    law(
-        &mut v,
-        [
-            "RCAC_YR_EN",
-            "RCAC_YR_P0",
-            "RCAC_YR_RU",
-            "RCAC_YR_RZ",
-            "RCAC_YR_LAMBDA",
-            "RCAC_YR_LPF",
-        ],
-        &d.yaw_rate,
-    );
-    v
+    for (prefix, l) in [
+        ("RCAC_PA", &d.pitch_angle),
+        ("RCAC_RA", &d.roll_angle),
+        ("RCAC_RR", &d.roll_rate),
+        ("RCAC_PR", &d.pitch_rate),
+        ("RCAC_YR", &d.yaw_rate),
+    ] {
+        law(v, law_names(prefix), l);
+    }
+}
+
+/// `RCAC_xx_EN`, `_P0`, `_RU`, `_RZ`, `_LAMBDA`, `_LPF` of one law.
+fn law_names(prefix: &str) -> [&'static str; 6] {
+    const NAMES: [(&str, [&str; 6]); 5] = [
+        (
+            "RCAC_PA",
+            [
+                "RCAC_PA_EN",
+                "RCAC_PA_P0",
+                "RCAC_PA_RU",
+                "RCAC_PA_RZ",
+                "RCAC_PA_LAMBDA",
+                "RCAC_PA_LPF",
+            ],
+        ),
+        (
+            "RCAC_RA",
+            [
+                "RCAC_RA_EN",
+                "RCAC_RA_P0",
+                "RCAC_RA_RU",
+                "RCAC_RA_RZ",
+                "RCAC_RA_LAMBDA",
+                "RCAC_RA_LPF",
+            ],
+        ),
+        (
+            "RCAC_RR",
+            [
+                "RCAC_RR_EN",
+                "RCAC_RR_P0",
+                "RCAC_RR_RU",
+                "RCAC_RR_RZ",
+                "RCAC_RR_LAMBDA",
+                "RCAC_RR_LPF",
+            ],
+        ),
+        (
+            "RCAC_PR",
+            [
+                "RCAC_PR_EN",
+                "RCAC_PR_P0",
+                "RCAC_PR_RU",
+                "RCAC_PR_RZ",
+                "RCAC_PR_LAMBDA",
+                "RCAC_PR_LPF",
+            ],
+        ),
+        (
+            "RCAC_YR",
+            [
+                "RCAC_YR_EN",
+                "RCAC_YR_P0",
+                "RCAC_YR_RU",
+                "RCAC_YR_RZ",
+                "RCAC_YR_LAMBDA",
+                "RCAC_YR_LPF",
+            ],
+        ),
+    ];
+    NAMES
+        .iter()
+        .find(|(p, _)| *p == prefix)
+        .map_or(NAMES[0].1, |(_, n)| *n)
 }
 
 #[cfg(test)]

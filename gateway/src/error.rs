@@ -138,6 +138,17 @@ pub enum GatewayError {
         /// Runs in the sweep.
         total: usize,
     },
+    /// A MAVLink endpoint is malformed or its socket cannot be opened.
+    #[error("MAVLink endpoint `{url}`: {what}")]
+    Mavlink {
+        /// The endpoint as given, e.g. `udpout:127.0.0.1:14550`.
+        url: String,
+        /// What is wrong, with the forms accepted.
+        what: String,
+        /// The socket's error, if any.
+        #[source]
+        source: Option<std::io::Error>,
+    },
     /// A candump log holds no flight to compute metrics from.
     #[error("replay: {0}")]
     NotAFlight(String),

@@ -158,6 +158,13 @@ fn flight_review_loads_attitude_position_actuators_params_and_messages() {
         .expect("slot 5");
     assert!(unused.iter().all(|v| v.is_nan()));
 
+    params_messages_and_modes(&fr, &ours, &base);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Parameters, logged messages and navigation states: the same in pyulog
+/// and our reader.
+fn params_messages_and_modes(fr: &Value, ours: &ulog::ULogFile, base: &AutopilotParams) {
     // Parameters under PX4 names, equal in both readers.
     let params = fr["params"].as_object().expect("params");
     assert_eq!(params.len(), ours.params.len());
@@ -207,5 +214,4 @@ fn flight_review_loads_attitude_position_actuators_params_and_messages() {
         v.starts_with(&format!("v{}", env!("CARGO_PKG_VERSION"))),
         "{v}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -193,7 +193,13 @@ fn send_raw(s: &CanSocket, id: u16, data: &[u8]) -> bool {
 fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     let out = out_dir("mission");
     let mut p = plant(&[], false);
-    let mut g = gateway(&out, &["--adaptive"]);
+    // A ground station's socket on loopback for the MAVLink telemetry.
+    let gcs = std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("udp: {e}"));
+    let url = format!(
+        "udpout:127.0.0.1:{}",
+        gcs.local_addr().map(|a| a.port()).unwrap_or(0)
+    );
+    let mut g = gateway(&out, &["--adaptive", "--mavlink", &url]);
     let code = g.wait(Duration::from_secs(260));
     p.terminate();
     assert_eq!(
@@ -242,6 +248,21 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     }
     let gw = json(&out.join("gateway.json"));
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
+    // MAVLink went out from the gateway's logger side, parsed here.
+    assert!(
+        gw["mavlink"]["sent"].as_u64().unwrap_or(0) > 1000,
+        "{}",
+        gw["mavlink"]
+    );
+    let _ = gcs.set_nonblocking(true);
+    let mut buf = [0u8; 2048];
+    let n = gcs.recv(&mut buf).unwrap_or(0);
+    let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+    let first = r.read_any_message::<mavlink::dialects::common::MavMessage>();
+    assert!(
+        first.is_ok(),
+        "a MAVLink datagram from the gateway: {first:?}"
+    );
     // The gateway logs a bench flight as `hil fly` does: ULog and candump.
     let ulg = std::fs::read(out.join("flight.ulg")).unwrap_or_default();
     let log = gateway::out::ulog::parse(&ulg).unwrap_or_else(|e| panic!("ULog: {e}"));

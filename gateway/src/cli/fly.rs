@@ -12,6 +12,7 @@ use gateway::sim::lockstep::{
     CONTROL_HZ, Exchange, FlightSink, RunnerOptions, fly_with, normalise_by_reference,
 };
 use gateway::sim::scenario::RunSpec;
+use gateway::telemetry::mavlink::{MavlinkConfig, MavlinkTelemetry};
 use gateway::telemetry::publisher::{StatsView, TelemetryPublisher};
 use plant_sim::{Fault, WindConfig};
 
@@ -55,6 +56,9 @@ pub struct FlyArgs {
     realtime: bool,
     #[command(flatten)]
     zenoh: ZenohArgs,
+    /// With --realtime: MAVLink telemetry for a ground station, udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
+    #[arg(long, value_name = "URL", requires = "realtime", value_parser = super::parse_mavlink_url)]
+    mavlink: Option<String>,
 }
 
 /// `hil fly`'s sink: streams the recorded samples and the bus frames to
@@ -64,6 +68,7 @@ struct FlySink {
     every: u64,
     k: u64,
     telemetry: Option<(TelemetryPublisher, StatsView)>,
+    mavlink: Option<MavlinkTelemetry>,
     error: Option<gateway::GatewayError>,
 }
 
@@ -71,6 +76,9 @@ impl FlightSink for &mut FlySink {
     fn sample(&mut self, s: &FlightRecord) {
         if let Some((tp, stats)) = self.telemetry.as_mut() {
             tp.publish(s, stats);
+        }
+        if let Some(m) = self.mavlink.as_mut() {
+            m.push(s);
         }
         if self.k.is_multiple_of(self.every)
             && self.error.is_none()
@@ -137,6 +145,26 @@ pub fn run(a: FlyArgs) -> Result<()> {
     controller::Autopilot::new(spec.autopilot_params(&base), profile.mission)
         .context("the autopilot parameters and the mission")?;
     let telemetry = open_telemetry(&a, &spec)?;
+    let mavlink = match &a.mavlink {
+        Some(url) => Some(
+            MavlinkTelemetry::spawn(MavlinkConfig {
+                url: url.clone(),
+                system_id: 1,
+                home: profile.home,
+                mission: profile.mission,
+                params: spec.autopilot_params(&base),
+            })
+            .context("--mavlink")?,
+        ),
+        None => None,
+    };
+    if let Some(m) = &mavlink {
+        eprintln!(
+            "MAVLink to {} from {} (read-only); connect QGroundControl there",
+            a.mavlink.as_deref().unwrap_or(""),
+            m.local_addr()
+        );
+    }
     let _out_lock = prepare_out_dir(&a.out)?;
     if telemetry.is_some() {
         let z = &a.zenoh;
@@ -181,10 +209,19 @@ pub fn run(a: FlyArgs) -> Result<()> {
         every: every as u64,
         k: 0,
         telemetry,
+        mavlink,
         error: None,
     };
     let result = fly_with(&spec, &base, opts, &mut sink).context("flight")?;
-    let FlySink { logs, error, .. } = sink;
+    let FlySink {
+        logs,
+        error,
+        mavlink,
+        ..
+    } = sink;
+    if let Some(m) = mavlink {
+        eprintln!("{}", super::mavlink_summary(&m.finish()?));
+    }
     logs.finish().context("flight logs")?;
     if let Some(e) = error {
         return Err(e).context("flight logs");

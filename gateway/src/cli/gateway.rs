@@ -44,6 +44,9 @@ pub struct GatewayArgs {
     no_telemetry: bool,
     #[command(flatten)]
     zenoh: ZenohArgs,
+    /// MAVLink telemetry for a ground station: udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
+    #[arg(long, value_name = "URL", value_parser = super::parse_mavlink_url)]
+    mavlink: Option<String>,
 }
 
 /// Runs `hil gateway` and prints its summary.
@@ -93,6 +96,7 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         out: a.out.clone(),
         progress: !a.quiet,
         telemetry: (!a.no_telemetry).then(|| a.zenoh.telemetry()),
+        mavlink: a.mavlink.clone(),
         stop: super::signals::stop_flag(),
     };
     let r = run_gateway(&o).context("gateway")?;
@@ -125,6 +129,9 @@ fn read_arm_commands(flag: &std::sync::atomic::AtomicBool) {
 }
 
 fn print_summary(r: &GatewayOutcome) {
+    if let Some(m) = &r.mavlink {
+        eprintln!("{}", super::mavlink_summary(m));
+    }
     for w in &r.rt.warnings {
         eprintln!("warning: {w}");
     }

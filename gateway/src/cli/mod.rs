@@ -232,3 +232,18 @@ pub(crate) fn utc_now_us() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as u64)
 }
+
+/// `--mavlink URL`: checked before anything is opened or flown.
+pub(crate) fn parse_mavlink_url(s: &str) -> Result<String, String> {
+    ::gateway::telemetry::mavlink::Endpoint::parse(s)
+        .map(|_| s.to_string())
+        .map_err(|e| ::gateway::error::chain(&e))
+}
+
+/// One line on what the MAVLink link did.
+pub(crate) fn mavlink_summary(m: &::gateway::telemetry::mavlink::MavlinkStats) -> String {
+    format!(
+        "MAVLink: {} messages sent ({} send errors), {} received ({} unparsed datagrams), {} requests refused, {} records dropped",
+        m.sent, m.send_errors, m.received, m.unparsed, m.refused, m.records_dropped
+    )
+}

@@ -36,6 +36,7 @@ use controller::param_table::{Param, ParamValue};
 use controller::{AutopilotParams, GeoPoint, MapProjection, Mode, Ne, Telemetry};
 
 use crate::error::GatewayError;
+use crate::record::events::{EventTracker, severity};
 use crate::record::{FlightRecord, RecordStatus, StateView, fields};
 
 const MAGIC: [u8; 7] = [0x55, 0x4C, 0x6F, 0x67, 0x01, 0x12, 0x35];
@@ -70,15 +71,6 @@ impl UlogMeta {
             notes: Vec::new(),
         }
     }
-}
-
-/// Log levels of `L` messages (ASCII digits, as PX4 writes them).
-mod level {
-    pub const CRIT: u8 = b'2';
-    pub const ERR: u8 = b'3';
-    pub const WARNING: u8 = b'4';
-    pub const NOTICE: u8 = b'5';
-    pub const INFO: u8 = b'6';
 }
 
 /// PX4's `vehicle_status` navigation states used here.
@@ -524,17 +516,6 @@ fn logged(out: &mut Vec<u8>, level: u8, ts: u64, text: &str) {
     msg(out, b'L', &p);
 }
 
-fn surface_names(mask: u8) -> String {
-    let names = ["left aileron", "right aileron", "elevator", "rudder"];
-    let v: Vec<&str> = names
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| mask & (1 << i) != 0)
-        .map(|(_, n)| *n)
-        .collect();
-    v.join(", ")
-}
-
 /// Streams a flight into ULog bytes: [`UlogWriter::header`] once, then
 /// [`UlogWriter::append`] per record.
 #[derive(Debug, Clone)]
@@ -544,6 +525,7 @@ pub struct UlogWriter {
     /// msg_id of each topic written, in [`topic_names`] order.
     names: Vec<&'static str>,
     prev: Option<(f64, [f64; 3], RecordStatus, Mode, controller::FlightPhase)>,
+    tracker: EventTracker,
     last_status_us: Option<u64>,
     notes_done: bool,
 }
@@ -563,6 +545,7 @@ impl UlogWriter {
             derived,
             names,
             prev: None,
+            tracker: EventTracker::default(),
             last_status_us: None,
             notes_done: false,
         }
@@ -681,85 +664,19 @@ impl UlogWriter {
         self.prev = Some((s.t, rates, s.status, s.telemetry.mode, s.telemetry.phase));
     }
 
-    /// `L` messages: the notes once, then arming, mode, phase, failsafe,
-    /// flagged surfaces and plant faults as they change.
+    /// `L` messages: the notes once, then what changed
+    /// ([`EventTracker`]), each at its ASCII log level as PX4 writes it.
     fn events(&mut self, out: &mut Vec<u8>, ts: u64, s: &FlightRecord) {
         if !self.notes_done {
             self.notes_done = true;
             for n in &self.meta.notes {
-                logged(out, level::INFO, ts, n);
+                logged(out, b'0' + severity::INFO, ts, n);
             }
         }
-        let (st, mode, phase) = (s.status, s.telemetry.mode, s.telemetry.phase);
-        let (pst, pmode, pphase) = match self.prev {
-            Some((_, _, a, b, c)) => (a, b, c),
-            None => (RecordStatus::default(), Mode::Mission, phase),
-        };
-        if st.armed != pst.armed {
-            let text = if st.armed { "Armed" } else { "Disarmed" };
-            logged(out, level::NOTICE, ts, text);
-        }
-        if mode != pmode {
-            let lvl = if mode == Mode::Failsafe {
-                level::CRIT
-            } else {
-                level::NOTICE
-            };
-            logged(out, lvl, ts, &format!("Mode: {pmode:?} -> {mode:?}"));
-        }
-        if phase != pphase {
-            logged(
-                out,
-                level::INFO,
-                ts,
-                &format!("Phase: {pphase:?} -> {phase:?}"),
-            );
-        }
-        if st.failsafe != pst.failsafe {
-            if st.failsafe {
-                logged(out, level::CRIT, ts, "Failsafe: a sensor message timed out");
-            } else {
-                logged(out, level::NOTICE, ts, "Failsafe cleared: sensors back");
-            }
-        }
-        let changes = [
-            (
-                st.faulty & !pst.faulty,
-                level::ERR,
-                "Surface flagged faulty",
-            ),
-            (
-                pst.faulty & !st.faulty,
-                level::NOTICE,
-                "Surface no longer flagged",
-            ),
-        ];
-        for (mask, lvl, what) in changes {
-            if mask != 0 {
-                logged(out, lvl, ts, &format!("{what}: {}", surface_names(mask)));
-            }
-        }
-        let newp = st.plant_faults & !pst.plant_faults;
-        if newp != 0 {
-            let names = plant_channel_names(newp);
-            logged(
-                out,
-                level::WARNING,
-                ts,
-                &format!("Plant fault injected on: {names}"),
-            );
+        for e in self.tracker.update(s) {
+            logged(out, b'0' + e.severity, ts, &e.text);
         }
     }
-}
-
-fn plant_channel_names(mask: u8) -> String {
-    let v: Vec<String> = plant_sim::Channel::ALL
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| mask & (1 << i) != 0)
-        .map(|(_, c)| format!("{c:?}"))
-        .collect();
-    v.join(", ")
 }
 
 /// Encodes a flight as ULog bytes.
@@ -891,6 +808,35 @@ fn key_value(p: &[u8], what: &str) -> Result<(String, String, f64), String> {
     Ok((name.to_string(), text, num))
 }
 
+/// An `F` message: the topic's name and its fields, arrays expanded.
+fn parse_format(p: &[u8]) -> Result<(String, Vec<(String, String)>), String> {
+    let s = std::str::from_utf8(p).map_err(|e| e.to_string())?;
+    let (name, rest) = s.split_once(':').ok_or("format without ':'")?;
+    let mut fields = Vec::new();
+    for fd in rest.split(';').filter(|x| !x.is_empty()) {
+        let (t, n) = fd
+            .split_once(' ')
+            .ok_or_else(|| format!("bad field `{fd}`"))?;
+        let (base, count) = split_array(t)?;
+        if type_size(base).is_none() {
+            return Err(format!("unsupported type `{t}`"));
+        }
+        if t.contains('[') {
+            for k in 0..count {
+                fields.push((base.to_string(), format!("{n}[{k}]")));
+            }
+        } else {
+            fields.push((base.to_string(), n.to_string()));
+        }
+    }
+    if fields.first().map(|x| (x.0.as_str(), x.1.as_str())) != Some(("uint64_t", "timestamp")) {
+        return Err(format!(
+            "{name}: the first field must be uint64_t timestamp"
+        ));
+    }
+    Ok((name.to_string(), fields))
+}
+
 fn parse_messages(bytes: &[u8]) -> Result<ULogFile, String> {
     if bytes.len() < 16 || bytes[..7] != MAGIC {
         return Err("not a ULog file (bad magic)".into());
@@ -938,33 +884,8 @@ fn parse_messages(bytes: &[u8]) -> Result<ULogFile, String> {
                     .push((p[0], ts, String::from_utf8_lossy(&p[9..]).into_owned()));
             }
             b'F' => {
-                let s = std::str::from_utf8(p).map_err(|e| e.to_string())?;
-                let (name, rest) = s.split_once(':').ok_or("format without ':'")?;
-                let mut fields = Vec::new();
-                for fd in rest.split(';').filter(|x| !x.is_empty()) {
-                    let (t, n) = fd
-                        .split_once(' ')
-                        .ok_or_else(|| format!("bad field `{fd}`"))?;
-                    let (base, count) = split_array(t)?;
-                    if type_size(base).is_none() {
-                        return Err(format!("unsupported type `{t}`"));
-                    }
-                    if count == 1 && !t.contains('[') {
-                        fields.push((base.to_string(), n.to_string()));
-                    } else {
-                        for k in 0..count {
-                            fields.push((base.to_string(), format!("{n}[{k}]")));
-                        }
-                    }
-                }
-                if fields.first().map(|x| (x.0.as_str(), x.1.as_str()))
-                    != Some(("uint64_t", "timestamp"))
-                {
-                    return Err(format!(
-                        "{name}: the first field must be uint64_t timestamp"
-                    ));
-                }
-                f.formats.insert(name.to_string(), fields);
+                let (name, fields) = parse_format(p)?;
+                f.formats.insert(name, fields);
             }
             b'A' => {
                 let id = u16::from_le_bytes([
@@ -1057,7 +978,7 @@ mod tests {
         for name in topic_names(true) {
             assert!(f.formats.contains_key(name), "{name}");
             assert!(
-                !f.data.get(name).map_or(true, Vec::is_empty),
+                !f.data.get(name).is_none_or(Vec::is_empty),
                 "{name} has data"
             );
         }

@@ -34,6 +34,7 @@ use crate::rt::record_queue::{RecordSink, record_queue};
 use crate::rt::sched::{RtSetup, setup_current_thread};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::RunSpec;
+use crate::telemetry::mavlink::{MavlinkConfig, MavlinkStats, MavlinkTelemetry};
 
 /// `hil gateway` options.
 #[derive(Debug, Clone)]
@@ -64,6 +65,9 @@ pub struct GatewayOptions {
     pub progress: bool,
     /// zenoh telemetry (None: off).
     pub telemetry: Option<crate::telemetry::publisher::TelemetryConfig>,
+    /// MAVLink telemetry endpoint for a ground station, e.g.
+    /// `udpout:127.0.0.1:14550` (None: off).
+    pub mavlink: Option<String>,
     /// Set (by a signal handler, say) to stop the run: the loop ends after
     /// its current cycle and the logs are flushed.
     pub stop: Arc<AtomicBool>,
@@ -123,6 +127,9 @@ pub struct GatewayOutcome {
     pub disarm: String,
     /// DroneCAN only: the reassembler's counters and the node table.
     pub dronecan: Option<DroneCanReport>,
+    /// MAVLink only: what the ground-station link sent, received and
+    /// refused.
+    pub mavlink: Option<MavlinkStats>,
 }
 
 /// What a DroneCAN gateway saw of the bus.
@@ -184,6 +191,18 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let (mut record_sink, records) = record_queue::<CycleRecord>(8192);
     let done = AtomicBool::new(false);
     let mission = *ctl.autopilot().mission();
+    // The ground-station link's socket before flying: a bad endpoint
+    // must not cost a flight.
+    let mavlink = match &o.mavlink {
+        Some(url) => Some(MavlinkTelemetry::spawn(MavlinkConfig {
+            url: url.clone(),
+            system_id: 1,
+            home: profile.home,
+            mission,
+            params: o.params,
+        })?),
+        None => None,
+    };
     let (control, logged) = std::thread::scope(|s| {
         let logger = s.spawn(|| {
             super::logger::run(LoggerInput {
@@ -192,6 +211,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 records,
                 opts: o,
                 mission,
+                mavlink,
                 done: &done,
             })
         });
@@ -222,9 +242,11 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let LoggerEnd {
         metrics,
         last_t,
+        mavlink,
         result: logged,
     } = logged;
-    let outcome = outcome(o, control, metrics, last_t, &ctl, &port);
+    let mut outcome = outcome(o, control, metrics, last_t, &ctl, &port);
+    outcome.mavlink = mavlink;
     crate::out::report::write_json(&o.out.join("metrics.json"), &outcome.metrics)?;
     crate::out::report::write_json(&o.out.join("gateway.json"), &outcome)?;
     logged?;
@@ -283,6 +305,7 @@ fn outcome(
             nodes: l.nodes().iter().copied().collect(),
             summary: l.summary(),
         }),
+        mavlink: None,
     }
 }
 

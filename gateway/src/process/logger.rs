@@ -13,6 +13,7 @@ use crate::error::GatewayError;
 use crate::out::flight_logs::FlightLogs;
 use crate::record::FlightRecord;
 use crate::sim::metrics::MetricAccumulator;
+use crate::telemetry::mavlink::{MavlinkStats, MavlinkTelemetry};
 use crate::telemetry::publisher::{StatsView, TelemetryPublisher};
 
 /// Records kept for the flight logs: one in this many (250 Hz → 50 Hz).
@@ -30,6 +31,8 @@ pub struct LoggerInput<'a> {
     pub opts: &'a GatewayOptions,
     /// The mission flown (a copy of the autopilot's), for the path error.
     pub mission: controller::Mission,
+    /// The ground-station link, fed from this thread (None: off).
+    pub mavlink: Option<MavlinkTelemetry>,
     /// Set when the control thread has ended: drain, then stop.
     pub done: &'a AtomicBool,
 }
@@ -40,6 +43,9 @@ pub struct LoggerEnd {
     pub metrics: MetricAccumulator,
     /// Time of the last record (s since the loop started).
     pub last_t: f64,
+    /// What the ground-station link did (None: off, or its thread failed,
+    /// which is then said on stderr).
+    pub mavlink: Option<MavlinkStats>,
     /// Whether every log was written and flushed.
     pub result: Result<(), GatewayError>,
 }
@@ -49,6 +55,7 @@ struct Logger<'a> {
     opts: &'a GatewayOptions,
     logs: FlightLogs,
     telemetry: Option<TelemetryPublisher>,
+    mavlink: Option<MavlinkTelemetry>,
     mission: controller::Mission,
     metrics: MetricAccumulator,
     last_t: f64,
@@ -78,6 +85,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         opts,
         logs: input.logs,
         telemetry,
+        mavlink: input.mavlink,
         mission: input.mission,
         metrics: MetricAccumulator::new(MetricAccumulator::limits_of(&opts.params)),
         last_t: 0.0,
@@ -103,9 +111,14 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         std::thread::sleep(Duration::from_millis(20));
     }
     let finished = l.logs.finish();
+    let mavlink = l.mavlink.map(MavlinkTelemetry::finish).and_then(|r| {
+        r.map_err(|e| eprintln!("warning: MAVLink: {}", crate::error::chain(&e)))
+            .ok()
+    });
     LoggerEnd {
         metrics: l.metrics,
         last_t: l.last_t,
+        mavlink,
         result: l.error.map_or(finished, Err),
     }
 }
@@ -173,6 +186,9 @@ impl Logger<'_> {
         };
         if let Some(tp) = self.telemetry.as_mut() {
             tp.publish(&sample, &stats_view(r));
+        }
+        if let Some(m) = self.mavlink.as_mut() {
+            m.push(&sample);
         }
         self.last_t = r.t;
         if self.k.is_multiple_of(LOG_EVERY)

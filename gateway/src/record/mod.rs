@@ -3,6 +3,7 @@
 //! simulator runs, the true state, kept apart. [`fields`] is the one
 //! table of what is logged and published, and how.
 
+pub mod events;
 pub mod fields;
 
 use controller::Telemetry;

@@ -1,7 +1,8 @@
 //! Telemetry off the real-time path: the zenoh session set-up, the
-//! publisher of `hil/<vehicle>/<topic>` samples, and the `hil monitor`
-//! dashboard that subscribes to them.
+//! publisher of `hil/<vehicle>/<topic>` samples, the `hil monitor`
+//! dashboard that subscribes to them, and MAVLink for ground stations.
 
+pub mod mavlink;
 pub mod monitor;
 pub mod publisher;
 pub mod session;

@@ -1,0 +1,133 @@
+//! What changed between two flight records, as the messages a pilot
+//! reads: arming, mode and phase changes, the failsafe, flagged surfaces
+//! and plant faults. The ULog writes them as logged messages, MAVLink as
+//! STATUSTEXT; both use the syslog severities (0 emergency … 7 debug)
+//! that ULog and MAVLink share.
+
+use controller::{FlightPhase, Mode};
+
+use super::{FlightRecord, RecordStatus};
+
+/// Severities (MAV_SEVERITY, ULog log levels as numbers).
+pub mod severity {
+    /// Action required now.
+    pub const CRITICAL: u8 = 2;
+    /// An error.
+    pub const ERROR: u8 = 3;
+    /// A warning.
+    pub const WARNING: u8 = 4;
+    /// Normal but significant.
+    pub const NOTICE: u8 = 5;
+    /// Informational.
+    pub const INFO: u8 = 6;
+}
+
+/// One message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Event {
+    /// Syslog severity (see [`severity`]).
+    pub severity: u8,
+    /// The text (ASCII, at most a line).
+    pub text: String,
+}
+
+fn ev(severity: u8, text: impl Into<String>) -> Event {
+    Event {
+        severity,
+        text: text.into(),
+    }
+}
+
+/// The surfaces set in `mask` (bus order), by name.
+pub fn surface_names(mask: u8) -> String {
+    let names = ["left aileron", "right aileron", "elevator", "rudder"];
+    let v: Vec<&str> = names
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| mask & (1 << i) != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    v.join(", ")
+}
+
+fn plant_channel_names(mask: u8) -> String {
+    let v: Vec<String> = plant_sim::Channel::ALL
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| mask & (1 << i) != 0)
+        .map(|(_, c)| format!("{c:?}"))
+        .collect();
+    v.join(", ")
+}
+
+/// Compares each record with the previous one.
+#[derive(Debug, Clone, Default)]
+pub struct EventTracker {
+    prev: Option<(RecordStatus, Mode, FlightPhase)>,
+}
+
+impl EventTracker {
+    /// The events of `s` against the previous record (the first record
+    /// is compared with a disarmed, healthy mission start).
+    pub fn update(&mut self, s: &FlightRecord) -> Vec<Event> {
+        let (st, mode, phase) = (s.status, s.telemetry.mode, s.telemetry.phase);
+        let (pst, pmode, pphase) =
+            self.prev
+                .unwrap_or((RecordStatus::default(), Mode::Mission, phase));
+        self.prev = Some((st, mode, phase));
+        let mut out = Vec::new();
+        if st.armed != pst.armed {
+            out.push(ev(
+                severity::NOTICE,
+                if st.armed { "Armed" } else { "Disarmed" },
+            ));
+        }
+        if mode != pmode {
+            let sev = if mode == Mode::Failsafe {
+                severity::CRITICAL
+            } else {
+                severity::NOTICE
+            };
+            out.push(ev(sev, format!("Mode: {pmode:?} -> {mode:?}")));
+        }
+        if phase != pphase {
+            out.push(ev(
+                severity::INFO,
+                format!("Phase: {pphase:?} -> {phase:?}"),
+            ));
+        }
+        if st.failsafe != pst.failsafe {
+            out.push(if st.failsafe {
+                ev(severity::CRITICAL, "Failsafe: a sensor message timed out")
+            } else {
+                ev(severity::NOTICE, "Failsafe cleared: sensors back")
+            });
+        }
+        let changes = [
+            (
+                st.faulty & !pst.faulty,
+                severity::ERROR,
+                "Surface flagged faulty",
+            ),
+            (
+                pst.faulty & !st.faulty,
+                severity::NOTICE,
+                "Surface no longer flagged",
+            ),
+        ];
+        for (mask, sev, what) in changes {
+            if mask != 0 {
+                out.push(ev(sev, format!("{what}: {}", surface_names(mask))));
+            }
+        }
+        let newp = st.plant_faults & !pst.plant_faults;
+        if newp != 0 {
+            let names = plant_channel_names(newp);
+            out.push(ev(
+                severity::WARNING,
+                format!("Plant fault injected on: {names}"),
+            ));
+        }
+        out
+    }
+}

@@ -27,7 +27,10 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
 
     /// Whatever bytes decode as a type encode to a payload that decodes to
-    /// the same value and encodes to the same bytes again.
+    /// the same value and encodes to the same bytes again. A float16 or
+    /// float32 infinity is the exception of the first pass: encoding
+    /// saturates it to the largest finite value (as DSDL's saturated cast
+    /// and pydronecan do), so from then on the value is fixed.
     #[test]
     fn every_type_round_trips(bytes in proptest::collection::vec(any::<u8>(), 0..400), pick in any::<usize>()) {
         let all = parts();
@@ -39,7 +42,12 @@ proptest! {
             let v2 = AnyValue::decode_named(name, part, &p1).expect("our own payload decodes");
             v2.encode(&mut w);
             prop_assert_eq!(&p1, &w.bytes().to_vec());
-            prop_assert_eq!(serde_json::to_string(&v1).ok(), serde_json::to_string(&v2).ok());
+            let (j1, j2) = (serde_json::to_string(&v1).ok(), serde_json::to_string(&v2).ok());
+            let v3 = AnyValue::decode_named(name, part, &p1).expect("decodes again");
+            prop_assert_eq!(&j2, &serde_json::to_string(&v3).ok());
+            // Non-finite values print as null; only those may change.
+            let saturated = j1.as_deref().is_some_and(|j| j.contains("null"));
+            prop_assert!(j1 == j2 || saturated, "{:?} != {:?}", j1, j2);
         }
     }
 

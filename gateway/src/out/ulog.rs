@@ -177,6 +177,8 @@ struct Ctx<'a> {
     meta: &'a Derived,
     /// Angular acceleration (rad/s², body), from the previous sample.
     rate_derivative: [f64; 3],
+    /// When the current navigation state began (µs).
+    nav_since: u64,
 }
 
 /// Values derived once from [`UlogMeta`].
@@ -414,7 +416,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.u8("arming_state", if st.armed { 2 } else { 1 });
             w.u8("latest_arming_reason", 3);
             w.u8("latest_disarming_reason", 3);
-            w.u64("nav_state_timestamp", c.ts);
+            w.u64("nav_state_timestamp", c.nav_since);
             w.u8("nav_state_user_intention", nav_state::AUTO_MISSION);
             w.u8("nav_state", nav);
             w.u16("failure_detector_status", 0);
@@ -528,6 +530,8 @@ pub struct UlogWriter {
     tracker: EventTracker,
     last_status_us: Option<u64>,
     notes_done: bool,
+    /// The current navigation state and when it began (µs).
+    nav: Option<(u8, u64)>,
 }
 
 impl UlogWriter {
@@ -548,6 +552,7 @@ impl UlogWriter {
             tracker: EventTracker::default(),
             last_status_us: None,
             notes_done: false,
+            nav: None,
         }
     }
 
@@ -593,6 +598,7 @@ impl UlogWriter {
             ts: 0,
             meta: &self.derived,
             rate_derivative: [0.0; 3],
+            nav_since: 0,
         };
         for name in &self.names {
             let mut f = FormatSink(format!("{name}:"));
@@ -636,11 +642,16 @@ impl UlogWriter {
             || self
                 .last_status_us
                 .is_none_or(|t| ts.saturating_sub(t) >= 1_000_000);
+        let nav = nav_state_of(&s.telemetry);
+        if self.nav.is_none_or(|(n, _)| n != nav) {
+            self.nav = Some((nav, ts));
+        }
         let ctx = Ctx {
             r: s,
             ts,
             meta: &self.derived,
             rate_derivative,
+            nav_since: self.nav.map_or(ts, |(_, t)| t),
         };
         for (id, name) in self.names.iter().enumerate() {
             let mut p = Vec::with_capacity(256);

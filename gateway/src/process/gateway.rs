@@ -163,6 +163,19 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     // --out, checked before flying: a bad one must not cost a flight.
     let socket = open_can(&o.can, &gateway_rx_ids(profile))?;
     let mut ctl = ControlPath::new(ap, profile)?;
+    let mission = *ctl.autopilot().mission();
+    // The ground-station link's socket before --out is touched: a bad
+    // endpoint (a port in use, say) must not cost a flight or its logs.
+    let mavlink = match &o.mavlink {
+        Some(url) => Some(MavlinkTelemetry::spawn(MavlinkConfig {
+            url: url.clone(),
+            system_id: 1,
+            home: profile.home,
+            mission,
+            params: o.params,
+        })?),
+        None => None,
+    };
     let _out_lock = prepare_out_dir(&o.out)?;
     let ulog_meta = UlogMeta {
         start_utc_us: std::time::SystemTime::now()
@@ -190,19 +203,6 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     let mut port = TeePort::new(socket, frame_sink);
     let (mut record_sink, records) = record_queue::<CycleRecord>(8192);
     let done = AtomicBool::new(false);
-    let mission = *ctl.autopilot().mission();
-    // The ground-station link's socket before flying: a bad endpoint
-    // must not cost a flight.
-    let mavlink = match &o.mavlink {
-        Some(url) => Some(MavlinkTelemetry::spawn(MavlinkConfig {
-            url: url.clone(),
-            system_id: 1,
-            home: profile.home,
-            mission,
-            params: o.params,
-        })?),
-        None => None,
-    };
     let (control, logged) = std::thread::scope(|s| {
         let logger = s.spawn(|| {
             super::logger::run(LoggerInput {

@@ -205,6 +205,8 @@ fn qgroundcontrol_connection_sequence_and_read_only_commands() {
 
     mission_fence_and_rally(&mut g);
 
+    information_requests(&mut g);
+
     // 6. Read-only: arming denied, a parameter write answered with the
     // unchanged value, a mission upload denied.
     g.send(&command(mc::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0));
@@ -248,6 +250,9 @@ fn qgroundcontrol_connection_sequence_and_read_only_commands() {
         _ => false,
     }));
     assert_eq!(mack, Some(mc::MavMissionResult::MAV_MISSION_DENIED));
+
+    // A command number the dialect does not know: refused on stderr.
+    send_unknown_command(&mut g, 31337);
 
     // 7. A few seconds of streams while flying.
     let t0 = g.got.len();
@@ -497,5 +502,62 @@ fn streams_while_flying(g: &Gcs, t0: usize, err: &str) {
         "{err}"
     );
     assert!(err.contains("refused PARAM_SET FW_RR_P"), "{err}");
-    assert!(err.contains("3 requests refused"), "{err}");
+    assert!(err.contains("refused unknown command 31337"), "{err}");
+    assert!(err.contains("4 requests refused"), "{err}");
+}
+
+/// A MAVLink 1 COMMAND_LONG with command number `cmd`, which no dialect
+/// enumeration has (the frame is built by hand, CRC included).
+fn send_unknown_command(g: &mut Gcs, cmd: u16) {
+    let data = mc::COMMAND_LONG_DATA {
+        target_system: 1,
+        target_component: 1,
+        ..mc::COMMAND_LONG_DATA::DEFAULT
+    };
+    let h = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut buf = Vec::new();
+    mavlink::write_versioned_msg(
+        &mut buf,
+        MavlinkVersion::V1,
+        h,
+        &MavMessage::COMMAND_LONG(data),
+    )
+    .expect("encode");
+    // MAVLink 1: STX, len, seq, sys, comp, msgid, payload, CRC; the
+    // command is at payload byte 28.
+    buf[6 + 28..6 + 30].copy_from_slice(&cmd.to_le_bytes());
+    let n = buf.len();
+    let crc = mavlink::calculate_crc(&buf[1..n - 2], 152); // COMMAND_LONG's CRC extra
+    buf[n - 2..].copy_from_slice(&crc.to_le_bytes());
+    if let Some(to) = g.vehicle {
+        g.sock.send_to(&buf, to).expect("send");
+    }
+}
+
+/// Information requests QGroundControl makes on connect: served
+/// (GET_HOME_POSITION) or unsupported, never a refusal.
+#[allow(deprecated)] // QGroundControl still sends GET_HOME_POSITION and REQUEST_PROTOCOL_VERSION
+fn information_requests(g: &mut Gcs) {
+    g.send(&command(mc::MavCmd::MAV_CMD_GET_HOME_POSITION, 0.0));
+    assert!(
+        g.until(Duration::from_secs(5), |m| matches!(
+            m,
+            MavMessage::HOME_POSITION(_)
+        )),
+        "GET_HOME_POSITION unanswered"
+    );
+    g.send(&command(mc::MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION, 1.0));
+    let mut proto = None;
+    assert!(g.until(Duration::from_secs(5), |m| match m {
+        MavMessage::COMMAND_ACK(a) if a.command == mc::MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => {
+            proto = Some(a.result);
+            true
+        }
+        _ => false,
+    }));
+    assert_eq!(proto, Some(mc::MavResult::MAV_RESULT_UNSUPPORTED));
 }

@@ -183,11 +183,20 @@ fn params_messages_and_modes(fr: &Value, ours: &ulog::ULogFile, base: &Autopilot
         assert_eq!(m[1].as_u64(), Some(o.1));
     }
     let texts: Vec<&str> = ours.messages.iter().map(|m| m.2.as_str()).collect();
+    // The supervisor's wait for the first sensor frames is a notice, not a
+    // CRITICAL failsafe: a healthy-sensor flight has none.
+    assert!(
+        !ours.messages.iter().any(|m| m.0 <= b'2'),
+        "{:?}",
+        ours.messages
+    );
     for want in [
         "flight review test",
+        "Waiting for sensor data",
+        "Sensors live",
         "Armed",
         "Phase: Takeoff -> Cruise",
-        "Plant fault injected",
+        "Plant fault injected on: left aileron",
     ] {
         assert!(
             texts.iter().any(|t| t.starts_with(want)),

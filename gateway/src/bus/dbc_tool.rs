@@ -100,6 +100,19 @@ fn signal_json(s: &dbc::signal::Signal, v: f64) -> serde_json::Value {
     if integral && v.abs() < 9.0e15 {
         return serde_json::Value::from(v as i64);
     }
+    // A scaled value to the factor's decimals: -11.04, not -11.040000000000001.
+    let decimals = if s.factor > 0.0 && s.factor < 1.0 {
+        (-s.factor.log10()).ceil().min(12.0) as i32
+    } else {
+        0
+    };
+    let scale = 10f64.powi(decimals);
+    let rounded = (v * scale).round() / scale;
+    let v = if rounded.is_finite() && (rounded - v).abs() <= s.factor.abs() * 1e-6 {
+        rounded
+    } else {
+        v
+    };
     serde_json::Number::from_f64(v)
         .map(serde_json::Value::Number)
         .unwrap_or(serde_json::Value::Null)
@@ -295,6 +308,13 @@ mod tests {
         let crc = &json["signals"]["LA_CRC"];
         assert!(crc.is_u64(), "crc {crc}");
         assert_eq!(json["e2e"]["counter"], *counter);
+        // A scaled value prints to its factor's decimals.
+        let f = encode(&db, "SERVO_CMD_LA", &["LA_PosCmd=-11.04".into()], false)
+            .expect("encode")
+            .0;
+        let j: serde_json::Value =
+            serde_json::from_str(&decode(&db, &f).expect("decode")).expect("json");
+        assert_eq!(j["signals"]["LA_PosCmd"].to_string(), "-11.04");
         let line = format!("(1436509052.249713) vcan0 {frame}");
         assert_eq!(
             decode(&db, &line).expect("candump line"),

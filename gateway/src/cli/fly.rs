@@ -69,12 +69,31 @@ struct FlySink {
     k: u64,
     telemetry: Option<(TelemetryPublisher, StatsView)>,
     mavlink: Option<MavlinkTelemetry>,
+    /// The status last published (the zenoh status and faults follow it).
+    status: Option<gateway::record::RecordStatus>,
     error: Option<gateway::GatewayError>,
+}
+
+/// The zenoh `status` and `faults` of a lockstep flight, from its record.
+fn lockstep_stats(stats: &mut StatsView, st: &gateway::record::RecordStatus) {
+    stats.status["armed"] = st.armed.into();
+    stats.status["failsafe"] = (if st.failsafe {
+        "sensor_timeout"
+    } else {
+        "none"
+    })
+    .into();
+    stats.faults["faulty_surfaces"] = st.faulty.into();
+    stats.faults["plant_faults"] = st.plant_faults.into();
 }
 
 impl FlightSink for &mut FlySink {
     fn sample(&mut self, s: &FlightRecord) {
         if let Some((tp, stats)) = self.telemetry.as_mut() {
+            if self.status != Some(s.status) {
+                self.status = Some(s.status);
+                lockstep_stats(stats, &s.status);
+            }
             tp.publish(s, stats);
         }
         if let Some(m) = self.mavlink.as_mut() {
@@ -210,6 +229,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
         k: 0,
         telemetry,
         mavlink,
+        status: None,
         error: None,
     };
     let result = fly_with(&spec, &base, opts, &mut sink).context("flight")?;

@@ -340,6 +340,7 @@ impl ControlPath {
         crate::record::StateView {
             pos: [pos[0], pos[1], rx(BaroAlt)],
             airspeed: rx(AirTas),
+            ias: rx(AirIas),
             roll: m.roll,
             pitch: m.pitch,
             yaw: m.yaw,

@@ -179,6 +179,8 @@ struct Ctx<'a> {
     rate_derivative: [f64; 3],
     /// When the current navigation state began (µs).
     nav_since: u64,
+    /// UTC of this sample (µs since 1970; 0 if the start is unknown).
+    utc_us: u64,
 }
 
 /// Values derived once from [`UlogMeta`].
@@ -348,7 +350,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.bool("vel_ned_valid", fin(s.vel[0]) && fin(s.vel[1]));
             w.u8("fix_type", if fix { 3 } else { 0 });
             w.u8("satellites_used", if fix { 12 } else { 0 });
-            w.u64("time_utc_usec", 0);
+            w.u64("time_utc_usec", if fix { c.utc_us } else { 0 });
         },
         truth_only: false,
     },
@@ -356,11 +358,11 @@ const PX4_TOPICS: &[Topic] = &[
         name: "airspeed_validated",
         write: |w, c| {
             let v = c.r.measured.airspeed;
+            let ias = c.r.measured.ias;
             w.u64("timestamp", c.ts);
-            // The gateway flies on the true airspeed; the indicated one is
-            // not part of the record.
-            w.f32("indicated_airspeed_m_s", f64::NAN);
-            w.f32("calibrated_airspeed_m_s", f64::NAN);
+            // No instrument error is modelled: calibrated = indicated.
+            w.f32("indicated_airspeed_m_s", ias);
+            w.f32("calibrated_airspeed_m_s", ias);
             w.f32("true_airspeed_m_s", v);
             w.f32("calibrated_ground_minus_wind_m_s", f64::NAN);
             w.f32("true_ground_minus_wind_m_s", f64::NAN);
@@ -599,6 +601,7 @@ impl UlogWriter {
             meta: &self.derived,
             rate_derivative: [0.0; 3],
             nav_since: 0,
+            utc_us: 0,
         };
         for name in &self.names {
             let mut f = FormatSink(format!("{name}:"));
@@ -652,6 +655,11 @@ impl UlogWriter {
             meta: &self.derived,
             rate_derivative,
             nav_since: self.nav.map_or(ts, |(_, t)| t),
+            utc_us: if self.meta.start_utc_us > 0 {
+                self.meta.start_utc_us + ts
+            } else {
+                0
+            },
         };
         for (id, name) in self.names.iter().enumerate() {
             let mut p = Vec::with_capacity(256);

@@ -55,15 +55,30 @@ fn plant_channel_names(mask: u8) -> String {
         .iter()
         .enumerate()
         .filter(|(i, _)| mask & (1 << i) != 0)
-        .map(|(_, c)| format!("{c:?}"))
+        .map(|(_, c)| c.name().replace('_', " "))
         .collect();
     v.join(", ")
 }
 
 /// Compares each record with the previous one.
+///
+/// Until every sensor has been heard once the supervisor holds its
+/// failsafe (nothing measured yet): that start-up wait is one NOTICE
+/// ("waiting for sensor data", then "sensors live"), not a CRITICAL
+/// failsafe and its mode changes.
 #[derive(Debug, Clone, Default)]
 pub struct EventTracker {
     prev: Option<(RecordStatus, Mode, FlightPhase)>,
+    sensors_live: bool,
+    waiting_said: bool,
+}
+
+impl EventTracker {
+    /// Whether every sensor has been heard once (the start-up wait is
+    /// over): a failsafe from now on is a real one.
+    pub fn sensors_live(&self) -> bool {
+        self.sensors_live
+    }
 }
 
 impl EventTracker {
@@ -71,11 +86,34 @@ impl EventTracker {
     /// is compared with a disarmed, healthy mission start).
     pub fn update(&mut self, s: &FlightRecord) -> Vec<Event> {
         let (st, mode, phase) = (s.status, s.telemetry.mode, s.telemetry.phase);
-        let (pst, pmode, pphase) =
+        let (mut pst, mut pmode, pphase) =
             self.prev
                 .unwrap_or((RecordStatus::default(), Mode::Mission, phase));
         self.prev = Some((st, mode, phase));
         let mut out = Vec::new();
+        if !self.sensors_live {
+            if st.failsafe {
+                if !self.waiting_said {
+                    self.waiting_said = true;
+                    out.push(ev(severity::NOTICE, "Waiting for sensor data"));
+                }
+                if st.armed != pst.armed {
+                    out.push(ev(
+                        severity::NOTICE,
+                        if st.armed { "Armed" } else { "Disarmed" },
+                    ));
+                }
+                return out;
+            }
+            // The start-up wait is over: its failsafe and the mode it
+            // forced are not events.
+            self.sensors_live = true;
+            if self.waiting_said {
+                out.push(ev(severity::NOTICE, "Sensors live"));
+            }
+            pst.failsafe = false;
+            pmode = mode;
+        }
         if st.armed != pst.armed {
             out.push(ev(
                 severity::NOTICE,

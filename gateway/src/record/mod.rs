@@ -16,6 +16,8 @@ pub struct StateView {
     pub pos: [f64; 3],
     /// True airspeed (m/s).
     pub airspeed: f64,
+    /// Indicated airspeed (m/s; NaN where not measured, as in the truth).
+    pub ias: f64,
     /// Bank Φ (rad).
     pub roll: f64,
     /// Elevation Θ (rad).
@@ -36,6 +38,7 @@ impl StateView {
     pub const UNKNOWN: StateView = StateView {
         pos: [f64::NAN; 3],
         airspeed: f64::NAN,
+        ias: f64::NAN,
         roll: f64::NAN,
         pitch: f64::NAN,
         yaw: f64::NAN,
@@ -49,6 +52,7 @@ impl StateView {
         Self {
             pos: [t.pos[0], t.pos[1], -t.pos[2]],
             airspeed: t.va,
+            ias: f64::NAN,
             roll: t.euler[0],
             pitch: t.euler[1],
             yaw: t.euler[2],

@@ -38,7 +38,7 @@ use mavlink::{MavHeader, MavlinkVersion};
 use serde::Serialize;
 
 use crate::error::GatewayError;
-use crate::out::ulog::nav_state_of;
+use crate::out::ulog::{nav_state, nav_state_of};
 use crate::record::events::EventTracker;
 use crate::record::{FlightRecord, StateView};
 use crate::rt::record_queue::{RecordSink, record_queue};
@@ -65,6 +65,11 @@ impl Endpoint {
         let (kind, addr) = url.split_once(':').ok_or_else(|| {
             bad("expected udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550) or udpin:HOST:PORT".into())
         })?;
+        if !matches!(kind, "udpout" | "udpin") {
+            return Err(bad(format!(
+                "unknown transport `{kind}`: use udpout:HOST:PORT or udpin:HOST:PORT"
+            )));
+        }
         let resolved = addr
             .to_socket_addrs()
             .map_err(|e| GatewayError::Mavlink {
@@ -74,13 +79,14 @@ impl Endpoint {
             })?
             .next()
             .ok_or_else(|| bad(format!("`{addr}` resolves to no address")))?;
-        match kind {
-            "udpout" | "udp-out" => Ok(Endpoint::UdpOut(resolved)),
-            "udpin" | "udp-in" | "udp" => Ok(Endpoint::UdpIn(resolved)),
-            other => Err(bad(format!(
-                "unknown transport `{other}`: use udpout:HOST:PORT or udpin:HOST:PORT"
-            ))),
+        if resolved.port() == 0 {
+            return Err(bad("port 0 is not a ground station's port".into()));
         }
+        Ok(if kind == "udpout" {
+            Endpoint::UdpOut(resolved)
+        } else {
+            Endpoint::UdpIn(resolved)
+        })
     }
 }
 
@@ -395,6 +401,35 @@ fn servo_outputs(r: &FlightRecord, m: [f64; 4], ms: u32) -> MavMessage {
     })
 }
 
+/// A command that asks for information (or a message rate), changing
+/// nothing aboard: `MAV_CMD_REQUEST_*`, `GET_*`, `SET_MESSAGE_INTERVAL`.
+fn is_information_request(c: mc::MavCmd) -> bool {
+    let name = format!("{c:?}");
+    name.starts_with("MAV_CMD_REQUEST_")
+        || name.starts_with("MAV_CMD_GET_")
+        || c == mc::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+}
+
+/// PX4's `custom_mode` of a navigation state: main mode in bits 16–23,
+/// sub mode in bits 24–31 (AUTO = 4 with TAKEOFF 2, MISSION 4, LAND 6;
+/// STABILIZED = 7), as PX4's commander packs it; the failsafe (DESCEND)
+/// is AUTO/LAND there too.
+pub fn px4_custom_mode(nav: u8) -> u32 {
+    let (main, sub): (u32, u32) = match nav {
+        nav_state::AUTO_TAKEOFF => (4, 2),
+        nav_state::AUTO_MISSION => (4, 4),
+        nav_state::AUTO_LAND | nav_state::DESCEND => (4, 6),
+        nav_state::STAB => (7, 0),
+        _ => (0, 0),
+    };
+    (main << 16) | (sub << 24)
+}
+
+/// Commands addressed to every component (0) or to the autopilot (1).
+fn for_autopilot(component: u8) -> bool {
+    component == 0 || component == 1
+}
+
 /// Rates of the periodic messages (period in ms).
 const STREAMS: [(Stream, u64); 9] = [
     (Stream::Heartbeat, 1000),
@@ -494,7 +529,10 @@ impl Link {
                     continue;
                 }
                 if now >= self.next_due[i] {
-                    self.next_due[i] = now + period;
+                    // On a fixed grid, so the rate holds whatever the
+                    // loop's wake-up jitter; a late loop skips, never bursts.
+                    let next = self.next_due[i] + period;
+                    self.next_due[i] = if next > now { next } else { now + period };
                     self.stream(*stream);
                 }
             }
@@ -646,19 +684,30 @@ impl Link {
 
     fn heartbeat(&mut self) {
         use mc::MavModeFlag as F;
+        // The supervisor's start-up wait for the first sensor frames is not
+        // a failsafe a pilot should be alarmed by.
+        let live = self.events.sensors_live();
         let (armed, failsafe, nav) = match &self.last {
             Some(r) => (
                 r.status.armed,
-                r.status.failsafe || r.telemetry.mode == Mode::Failsafe,
+                live && (r.status.failsafe || r.telemetry.mode == Mode::Failsafe),
                 nav_state_of(&r.telemetry),
             ),
             None => (false, false, 0),
         };
+        // The standard flags say what a generic ground station can show:
+        // auto (mission) or stabilized (stabilized mode and the failsafe's
+        // wings-level hold).
+        let auto = matches!(
+            nav,
+            nav_state::AUTO_MISSION | nav_state::AUTO_TAKEOFF | nav_state::AUTO_LAND
+        );
         let mut base = F::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            | F::MAV_MODE_FLAG_AUTO_ENABLED
             | F::MAV_MODE_FLAG_STABILIZE_ENABLED
-            | F::MAV_MODE_FLAG_GUIDED_ENABLED
             | F::MAV_MODE_FLAG_HIL_ENABLED;
+        if auto {
+            base |= F::MAV_MODE_FLAG_AUTO_ENABLED | F::MAV_MODE_FLAG_GUIDED_ENABLED;
+        }
         if armed {
             base |= F::MAV_MODE_FLAG_SAFETY_ARMED;
         }
@@ -669,7 +718,7 @@ impl Link {
             _ => mc::MavState::MAV_STATE_STANDBY,
         };
         self.send(&MavMessage::HEARTBEAT(mc::HEARTBEAT_DATA {
-            custom_mode: u32::from(nav),
+            custom_mode: px4_custom_mode(nav),
             mavtype: mc::MavType::MAV_TYPE_FIXED_WING,
             autopilot: mc::MavAutopilot::MAV_AUTOPILOT_GENERIC,
             base_mode: base,
@@ -724,7 +773,7 @@ impl Link {
     fn refuse(&mut self, what: &str) {
         self.stats.refused += 1;
         eprintln!("mavlink: refused {what} (telemetry is read-only)");
-        let text = format!("read-only: {what} refused");
+        let text = format!("read-only, refused: {}", what.replace("MAV_CMD_", ""));
         self.statustext(crate::record::events::severity::WARNING, &text);
     }
 
@@ -733,19 +782,58 @@ impl Link {
     }
 
     fn datagram(&mut self, bytes: &[u8], from: SocketAddr) {
-        if matches!(self.endpoint, Endpoint::UdpIn(_)) {
-            self.peer = Some(from);
+        match self.endpoint {
+            Endpoint::UdpIn(_) => self.peer = Some(from),
+            // udpout talks to one ground station: anything else on our
+            // port is ignored (and counted), never answered.
+            Endpoint::UdpOut(to) if from != to => {
+                self.stats.unparsed += 1;
+                return;
+            }
+            Endpoint::UdpOut(_) => {}
         }
         let mut reader = mavlink::MavlinkReader::new(bytes);
         let mut any = false;
-        while let Ok((header, msg)) = reader.read_any_message::<MavMessage>() {
-            any = true;
-            self.stats.received += 1;
-            self.handle(header, msg);
+        while let Ok(raw) = reader.read_any_raw_message::<MavMessage>() {
+            let header = MavHeader {
+                system_id: raw.system_id(),
+                component_id: raw.component_id(),
+                sequence: raw.sequence(),
+            };
+            match <MavMessage as mavlink::Message>::parse(
+                raw.version(),
+                raw.message_id(),
+                raw.payload(),
+            ) {
+                Ok(msg) => {
+                    any = true;
+                    self.stats.received += 1;
+                    self.handle(header, msg);
+                }
+                Err(_) => self.unknown(header, raw.message_id(), raw.payload()),
+            }
         }
         if !any {
             self.stats.unparsed += 1;
         }
+    }
+
+    /// A message the dialect cannot decode: a command with a number the
+    /// crate does not know is refused here (the crate's COMMAND_ACK
+    /// cannot carry an unknown command number, so the refusal is said on
+    /// stderr and in a STATUSTEXT only).
+    fn unknown(&mut self, header: MavHeader, msgid: u32, payload: &[u8]) {
+        // COMMAND_INT (75): command at byte 28; COMMAND_LONG (76): also 28.
+        if matches!(msgid, 75 | 76) {
+            let mut b = [0u8; 32];
+            let n = payload.len().min(32);
+            b[..n].copy_from_slice(&payload[..n]);
+            if self.for_us(b[30]) {
+                let cmd = u16::from_le_bytes([b[28], b[29]]);
+                self.refuse(&format!("unknown command {cmd}"));
+            }
+        }
+        let _ = header; // kept for a future per-system refusal log
     }
 
     // Ground stations still send the deprecated MISSION_REQUEST, SET_MODE
@@ -812,6 +900,14 @@ impl Link {
                     mc::MavMissionResult::MAV_MISSION_DENIED,
                 );
             }
+            M::MISSION_WRITE_PARTIAL_LIST(d) if self.for_us(d.target_system) => {
+                self.refuse("mission upload (partial)");
+                self.mission_ack(
+                    header,
+                    d.mission_type,
+                    mc::MavMissionResult::MAV_MISSION_DENIED,
+                );
+            }
             M::MISSION_CLEAR_ALL(d) if self.for_us(d.target_system) => {
                 self.refuse("MISSION_CLEAR_ALL");
                 self.mission_ack(
@@ -823,10 +919,14 @@ impl Link {
             M::MISSION_SET_CURRENT(d) if self.for_us(d.target_system) => {
                 self.refuse("MISSION_SET_CURRENT");
             }
-            M::COMMAND_LONG(d) if self.for_us(d.target_system) => {
+            M::COMMAND_LONG(d)
+                if self.for_us(d.target_system) && for_autopilot(d.target_component) =>
+            {
                 self.command(header, d.command, d.param1);
             }
-            M::COMMAND_INT(d) if self.for_us(d.target_system) => {
+            M::COMMAND_INT(d)
+                if self.for_us(d.target_system) && for_autopilot(d.target_component) =>
+            {
                 self.command(header, d.command, d.param1);
             }
             M::SET_MODE(_) => self.refuse("SET_MODE"),
@@ -896,6 +996,7 @@ impl Link {
         use mc::MavCmd as C;
         let served = match command {
             C::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => Some(148),
+            C::MAV_CMD_GET_HOME_POSITION => Some(242),
             C::MAV_CMD_REQUEST_MESSAGE => match param1 as u32 {
                 148 => Some(148),
                 242 => Some(242),
@@ -905,6 +1006,11 @@ impl Link {
         };
         let result = if served.is_some() {
             mc::MavResult::MAV_RESULT_ACCEPTED
+        } else if is_information_request(command) {
+            // Asked on connect by ground stations (protocol version,
+            // component metadata, message intervals): not an attempt at
+            // control, so no warning; unsupported, as MAVLink expects.
+            mc::MavResult::MAV_RESULT_UNSUPPORTED
         } else {
             self.refuse(&format!("command {command:?}"));
             mc::MavResult::MAV_RESULT_DENIED

@@ -195,7 +195,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
     let frames = exchange == Exchange::Frames;
     let ulog_meta = UlogMeta {
         has_truth: true,
-        start_utc_us: super::utc_now_us(),
+        start_utc_us: gateway::rt::clock::utc_now_us(),
         notes: vec![
             format!("profile {}, mission {}", profile.file, profile.mission_file),
             format!(

@@ -226,13 +226,6 @@ pub fn parse_cpu(s: &str) -> std::result::Result<usize, String> {
     }
 }
 
-/// The wall clock as µs since 1970 (0 if the clock is before it).
-pub(crate) fn utc_now_us() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_micros() as u64)
-}
-
 /// `--mavlink URL`: checked before anything is opened or flown.
 pub(crate) fn parse_mavlink_url(s: &str) -> Result<String, String> {
     ::gateway::telemetry::mavlink::Endpoint::parse(s)

@@ -30,6 +30,7 @@
 //! same specification ([`parse`]) checks what the writer produced.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::Path;
 
 use controller::param_table::{Param, ParamValue};
@@ -111,14 +112,18 @@ pub fn quaternion(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
 
 /// Where a topic's fields go: their format, or their bytes.
 trait Sink {
-    fn field(&mut self, ty: &str, name: &str, bytes: &[u8]);
+    /// A field of type `ty` (an array of `len` of them if `len` is given).
+    fn field(&mut self, ty: &str, len: Option<usize>, name: &str, bytes: &[u8]);
 }
 
 struct FormatSink(String);
 
 impl Sink for FormatSink {
-    fn field(&mut self, ty: &str, name: &str, _: &[u8]) {
+    fn field(&mut self, ty: &str, len: Option<usize>, name: &str, _: &[u8]) {
         self.0.push_str(ty);
+        if let Some(n) = len {
+            let _ = write!(self.0, "[{n}]");
+        }
         self.0.push(' ');
         self.0.push_str(name);
         self.0.push(';');
@@ -128,7 +133,7 @@ impl Sink for FormatSink {
 struct DataSink<'a>(&'a mut Vec<u8>);
 
 impl Sink for DataSink<'_> {
-    fn field(&mut self, _: &str, _: &str, bytes: &[u8]) {
+    fn field(&mut self, _: &str, _: Option<usize>, _: &str, bytes: &[u8]) {
         self.0.extend_from_slice(bytes);
     }
 }
@@ -138,35 +143,35 @@ struct Row<'a>(&'a mut dyn Sink);
 
 impl Row<'_> {
     fn u64(&mut self, n: &str, v: u64) {
-        self.0.field("uint64_t", n, &v.to_le_bytes());
+        self.0.field("uint64_t", None, n, &v.to_le_bytes());
     }
     fn u32(&mut self, n: &str, v: u32) {
-        self.0.field("uint32_t", n, &v.to_le_bytes());
+        self.0.field("uint32_t", None, n, &v.to_le_bytes());
     }
     fn u16(&mut self, n: &str, v: u16) {
-        self.0.field("uint16_t", n, &v.to_le_bytes());
+        self.0.field("uint16_t", None, n, &v.to_le_bytes());
     }
     fn u8(&mut self, n: &str, v: u8) {
-        self.0.field("uint8_t", n, &[v]);
+        self.0.field("uint8_t", None, n, &[v]);
     }
     fn i8(&mut self, n: &str, v: i8) {
-        self.0.field("int8_t", n, &v.to_le_bytes());
+        self.0.field("int8_t", None, n, &v.to_le_bytes());
     }
     fn bool(&mut self, n: &str, v: bool) {
-        self.0.field("bool", n, &[u8::from(v)]);
+        self.0.field("bool", None, n, &[u8::from(v)]);
     }
     fn f32(&mut self, n: &str, v: f64) {
-        self.0.field("float", n, &(v as f32).to_le_bytes());
+        self.0.field("float", None, n, &(v as f32).to_le_bytes());
     }
     fn f64(&mut self, n: &str, v: f64) {
-        self.0.field("double", n, &v.to_le_bytes());
+        self.0.field("double", None, n, &v.to_le_bytes());
     }
     fn f32s<const N: usize>(&mut self, n: &str, v: [f64; N]) {
         let mut b = [0u8; 64];
         for (i, x) in v.iter().enumerate() {
             b[4 * i..4 * i + 4].copy_from_slice(&(*x as f32).to_le_bytes());
         }
-        self.0.field(&format!("float[{N}]"), n, &b[..4 * N]);
+        self.0.field("float", Some(N), n, &b[..4 * N]);
     }
 }
 
@@ -469,7 +474,7 @@ pub fn topic_names(has_truth: bool) -> Vec<&'static str> {
 
 /// `ver_sw_release` as PX4 encodes it: 0xMMmmpp followed by the type
 /// byte (255 = release).
-fn version_release() -> u32 {
+pub fn version_release() -> u32 {
     let n = |s: &str| s.parse::<u32>().unwrap_or(0) & 0xff;
     (n(env!("CARGO_PKG_VERSION_MAJOR")) << 24)
         | (n(env!("CARGO_PKG_VERSION_MINOR")) << 16)
@@ -539,11 +544,10 @@ pub struct UlogWriter {
 impl UlogWriter {
     /// A writer for the flight `meta` describes.
     pub fn new(meta: UlogMeta) -> Self {
-        let a = &meta.params.allocation;
         let derived = Derived {
             proj: MapProjection::new(meta.home.lat, meta.home.lon),
             home: meta.home,
-            surface_max: [a.aileron_max, a.aileron_max, a.elevator_max, a.rudder_max],
+            surface_max: crate::sim::metrics::MetricAccumulator::limits_of(&meta.params),
         };
         let names = topic_names(meta.has_truth);
         Self {

@@ -178,9 +178,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
     };
     let _out_lock = prepare_out_dir(&o.out)?;
     let ulog_meta = UlogMeta {
-        start_utc_us: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_micros() as u64),
+        start_utc_us: crate::rt::clock::utc_now_us(),
         notes: vec![
             format!(
                 "profile {}, mission {}, interface {}",

@@ -38,26 +38,24 @@ fn ev(severity: u8, text: impl Into<String>) -> Event {
     }
 }
 
-/// The surfaces set in `mask` (bus order), by name.
-pub fn surface_names(mask: u8) -> String {
-    let names = ["left aileron", "right aileron", "elevator", "rudder"];
-    let v: Vec<&str> = names
-        .iter()
+/// The names (underscores as spaces) of the bits set in `mask`, bit i
+/// naming `names[i]`.
+fn names_in(mask: u8, names: impl Iterator<Item = &'static str>) -> String {
+    let v: Vec<String> = names
         .enumerate()
         .filter(|(i, _)| mask & (1 << i) != 0)
-        .map(|(_, n)| *n)
+        .map(|(_, n)| n.replace('_', " "))
         .collect();
     v.join(", ")
 }
 
+/// The surfaces set in `mask` (bus order), by name.
+pub fn surface_names(mask: u8) -> String {
+    names_in(mask, dbc::Surface::ALL.iter().map(|s| s.name()))
+}
+
 fn plant_channel_names(mask: u8) -> String {
-    let v: Vec<String> = plant_sim::Channel::ALL
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| mask & (1 << i) != 0)
-        .map(|(_, c)| c.name().replace('_', " "))
-        .collect();
-    v.join(", ")
+    names_in(mask, plant_sim::Channel::ALL.iter().map(|c| c.name()))
 }
 
 /// Compares each record with the previous one.

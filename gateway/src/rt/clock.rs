@@ -63,6 +63,14 @@ impl PeriodicTimer {
     }
 }
 
+/// The wall clock as µs since 1970 (0 if the clock is before it): for
+/// log timestamps only, never for scheduling.
+pub fn utc_now_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -486,8 +486,7 @@ impl Link {
         let takeoff_pitch = cfg.params.landing.takeoff_pitch.to_degrees() as f32;
         let items = mission_items(&cfg.mission, &proj, takeoff_pitch);
         let params = parameters(&cfg.params);
-        let a = &cfg.params.allocation;
-        let surface_max = [a.aileron_max, a.aileron_max, a.elevator_max, a.rudder_max];
+        let surface_max = crate::sim::metrics::MetricAccumulator::limits_of(&cfg.params);
         Self {
             cfg,
             socket,
@@ -743,11 +742,7 @@ impl Link {
 
     fn autopilot_version(&mut self) {
         use mc::MavProtocolCapability as C;
-        let v = |s: &str| s.parse::<u32>().unwrap_or(0) & 0xff;
-        let version = (v(env!("CARGO_PKG_VERSION_MAJOR")) << 24)
-            | (v(env!("CARGO_PKG_VERSION_MINOR")) << 16)
-            | (v(env!("CARGO_PKG_VERSION_PATCH")) << 8)
-            | 0xff;
+        let version = crate::out::ulog::version_release();
         self.send(&MavMessage::AUTOPILOT_VERSION(mc::AUTOPILOT_VERSION_DATA {
             capabilities: C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -893,28 +888,13 @@ impl Link {
                 self.mission_item(header, d.seq, d.mission_type);
             }
             M::MISSION_COUNT(d) if self.for_us(d.target_system) => {
-                self.refuse("mission upload");
-                self.mission_ack(
-                    header,
-                    d.mission_type,
-                    mc::MavMissionResult::MAV_MISSION_DENIED,
-                );
+                self.deny_mission(header, d.mission_type, "mission upload");
             }
             M::MISSION_WRITE_PARTIAL_LIST(d) if self.for_us(d.target_system) => {
-                self.refuse("mission upload (partial)");
-                self.mission_ack(
-                    header,
-                    d.mission_type,
-                    mc::MavMissionResult::MAV_MISSION_DENIED,
-                );
+                self.deny_mission(header, d.mission_type, "mission upload (partial)");
             }
             M::MISSION_CLEAR_ALL(d) if self.for_us(d.target_system) => {
-                self.refuse("MISSION_CLEAR_ALL");
-                self.mission_ack(
-                    header,
-                    d.mission_type,
-                    mc::MavMissionResult::MAV_MISSION_DENIED,
-                );
+                self.deny_mission(header, d.mission_type, "MISSION_CLEAR_ALL");
             }
             M::MISSION_SET_CURRENT(d) if self.for_us(d.target_system) => {
                 self.refuse("MISSION_SET_CURRENT");
@@ -938,6 +918,12 @@ impl Link {
             }
             _ => {} // acknowledgements, TIMESYNC, other systems' traffic
         }
+    }
+
+    /// Refuses a change to the mission (`what`) with MISSION_ACK DENIED.
+    fn deny_mission(&mut self, to: MavHeader, mission_type: mc::MavMissionType, what: &str) {
+        self.refuse(what);
+        self.mission_ack(to, mission_type, mc::MavMissionResult::MAV_MISSION_DENIED);
     }
 
     fn mission_ack(

@@ -152,6 +152,16 @@ pub enum GatewayError {
     /// A candump log holds no flight to compute metrics from.
     #[error("replay: {0}")]
     NotAFlight(String),
+    /// A Monte Carlo campaign file, or a campaign's output, is invalid.
+    #[error("{file}: {}{reason}", if field.is_empty() { String::new() } else { format!("{field}: ") })]
+    Campaign {
+        /// The campaign file or output directory.
+        file: String,
+        /// The field, e.g. `draws.mass.normal` (empty for the whole file).
+        field: String,
+        /// What is wrong, with what is accepted.
+        reason: String,
+    },
 }
 
 impl GatewayError {

@@ -23,6 +23,8 @@ enum Cmd {
     Fly(cli::fly::FlyArgs),
     /// Fly the paper's matrix in parallel and write results.json, report.md and plots.
     Sweep(cli::sweep::SweepArgs),
+    /// Fly a Monte Carlo campaign (cases × runs with drawn wind, faults and airframes); resumable, shardable; `merge` joins shards.
+    Montecarlo(cli::montecarlo::MonteCarloArgs),
     /// Run the autopilot as the real-time CAN gateway (SCHED_FIFO thread, absolute deadlines).
     Gateway(cli::gateway::GatewayArgs),
     /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the profile's rates, DBC frames or DroneCAN nodes).
@@ -52,6 +54,7 @@ fn main() -> std::process::ExitCode {
     let r = match Cli::parse().cmd {
         Cmd::Fly(a) => cli::fly::run(a),
         Cmd::Sweep(a) => cli::sweep::run(a),
+        Cmd::Montecarlo(a) => cli::montecarlo::run(a),
         Cmd::Gateway(a) => cli::gateway::run(a),
         Cmd::Plant(a) => cli::plant::run(a),
         Cmd::Latency(a) => cli::latency::run(a),

@@ -14,6 +14,7 @@
 //! | [`sensors`] | IMU, AHRS, air data, baro, GNSS |
 //! | [`wind`] | steady wind and Dryden gusts |
 //! | [`trim`] | trim solver |
+//! | [`uncertainty`] | airframe deviations from the nominal model |
 //! | [`plant`] | everything together, with catapult and ground |
 #![deny(missing_docs)]
 // Numeric kernels index several fixed-size arrays in lock step; indices read clearer there.
@@ -30,6 +31,7 @@ pub mod rng;
 pub mod sensors;
 pub mod servo;
 pub mod trim;
+pub mod uncertainty;
 pub mod wind;
 
 pub use aerodynamics::Surfaces;
@@ -37,4 +39,5 @@ pub use airframe::Airframe;
 pub use error::PlantError;
 pub use faults::{Channel, Fault, FaultKind};
 pub use plant::{Crash, Plant, PlantConfig, PlantStatus, SurfaceCommands, Truth};
+pub use uncertainty::Uncertainty;
 pub use wind::WindConfig;

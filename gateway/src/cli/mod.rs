@@ -9,6 +9,7 @@ pub mod gateway;
 pub mod latency;
 pub mod mission;
 pub mod monitor;
+pub mod montecarlo;
 pub mod params;
 pub mod plant;
 pub mod profile;

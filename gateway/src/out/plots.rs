@@ -29,19 +29,19 @@ use crate::sim::sweep::SweepResults;
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-type PlotResult<T = ()> = Result<T, Box<dyn Error>>;
+pub(super) type PlotResult<T = ()> = Result<T, Box<dyn Error>>;
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-fn register_font() {
+pub(super) fn register_font() {
     REGISTER.call_once(|| {
         // A failure leaves text unrendered; the plot itself still draws.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     });
 }
 
-fn wrap<T>(path: &Path, r: PlotResult<T>) -> Result<T, GatewayError> {
+pub(super) fn wrap<T>(path: &Path, r: PlotResult<T>) -> Result<T, GatewayError> {
     // The backend's error is not Send: its message is kept.
     r.map_err(|e| GatewayError::Plot {
         path: path.to_path_buf(),
@@ -58,12 +58,12 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 /// The nominal (fixed-gain) run's colour.
-const NOMINAL: RGBColor = COLORS[0];
+pub(super) const NOMINAL: RGBColor = COLORS[0];
 /// The adaptive (RCAC) run's colour.
-const ADAPTIVE: RGBColor = COLORS[1];
+pub(super) const ADAPTIVE: RGBColor = COLORS[1];
 /// The metric window's shading.
 const BAND: RGBColor = RGBColor(236, 236, 236);
-const GREY: RGBColor = RGBColor(120, 120, 120);
+pub(super) const GREY: RGBColor = RGBColor(120, 120, 120);
 
 /// Most points of one line: a flight's samples are thinned to this (a
 /// 50 Hz record of a two-minute flight is about 6000 samples).
@@ -142,7 +142,7 @@ enum Key {
     Band,
 }
 
-fn text_style(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
+pub(super) fn text_style(size: u32, h: HPos, v: VPos) -> TextStyle<'static> {
     ("sans-serif", size)
         .into_font()
         .color(&BLACK)

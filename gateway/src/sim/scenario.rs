@@ -32,6 +32,9 @@ pub struct RunSpec {
     pub wind: WindConfig,
     /// Seed of the plant's random processes.
     pub seed: u64,
+    /// How the airframe flown differs from the nominal model.
+    #[serde(default)]
+    pub uncertainty: plant_sim::Uncertainty,
     /// Longest flight (s of sim time) before it is declared incomplete.
     pub max_time: f64,
 }
@@ -45,6 +48,7 @@ impl RunSpec {
             fault: None,
             wind: WindConfig::calm(),
             seed,
+            uncertainty: plant_sim::Uncertainty::default(),
             max_time: 400.0,
         }
     }
@@ -63,12 +67,13 @@ impl RunSpec {
         let mut c = PlantConfig::aerosonde(self.seed);
         c.wind = self.wind;
         c.faults = self.fault.iter().copied().collect();
+        self.uncertainty.apply(&mut c);
         c
     }
 
     /// The run every metric of this one is normalised by: the healthy
     /// nominal autopilot (α_d = 1, no RCAC, no fault) with the same seed,
-    /// wind and time limit.
+    /// wind, airframe and time limit.
     pub fn reference(&self) -> Self {
         Self {
             alpha_d: 1.0,

@@ -1,0 +1,314 @@
+//! `hil montecarlo`: a campaign file flown (or resumed) into a directory,
+//! on `--jobs` workers, optionally one shard of it; `hil montecarlo merge`
+//! joins shard directories.
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use gateway::GatewayError;
+use gateway::out::{campaign_dir, campaign_report};
+use gateway::sim::campaign::Campaign;
+use gateway::sim::montecarlo::{self, CampaignOptions, RunRecord, Shard, Summary};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{ParamsArg, ProfileArgs};
+
+/// `hil montecarlo` options.
+#[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct MonteCarloArgs {
+    #[command(subcommand)]
+    cmd: Option<MonteCarloCmd>,
+    /// Campaign file (TOML: cases, runs per case, random variables, claims); see campaigns/.
+    #[arg(long, required = true)]
+    campaign: Option<PathBuf>,
+    /// Output directory: runs.jsonl, summary.json, report.md, figures. An interrupted campaign resumes here (runs already in runs.jsonl are skipped).
+    #[arg(long, default_value = "out/montecarlo")]
+    out: PathBuf,
+    /// Parallel jobs (default: available cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// The part flown here: I/N (0-based: run indices i with i mod N = I), or `auto` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX) or a Slurm job array (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT).
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    /// Shard count for `--shard auto` under Kubernetes (the Job's completions) [default: the campaign's `shards`].
+    #[arg(long)]
+    shards: Option<usize>,
+    /// Exit with status 1 if a claim of the campaign does not hold.
+    #[arg(long)]
+    require_claims: bool,
+    #[command(flatten)]
+    params: ParamsArg,
+    #[command(flatten)]
+    profile: ProfileArgs,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum MonteCarloCmd {
+    /// Merge shard directories of one campaign into one (runs.jsonl, summary.json, report.md).
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct MergeArgs {
+    /// Shard directories (each written by `hil montecarlo --shard I/N`).
+    #[arg(required = true, num_args = 1..)]
+    dirs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Exit with status 1 if a claim does not hold or runs are missing.
+    #[arg(long)]
+    require_claims: bool,
+}
+
+/// `I/N`, or `auto` from the scheduler's environment.
+fn parse_shard(s: &str, campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
+    if s == "auto" {
+        return auto_shard(campaign, shards);
+    }
+    let bad = || anyhow::anyhow!("--shard `{s}`: expected I/N with 0 ≤ I < N (e.g. 0/4), or auto");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let index: usize = i.trim().parse().map_err(|_| bad())?;
+    let count: usize = n.trim().parse().map_err(|_| bad())?;
+    if count == 0 || index >= count {
+        return Err(bad());
+    }
+    Ok(Shard { index, count })
+}
+
+fn env_usize(name: &str) -> Result<Option<usize>> {
+    match std::env::var(name) {
+        Ok(v) => v
+            .trim()
+            .parse()
+            .map(Some)
+            .with_context(|| format!("{name}=`{v}` is not a non-negative integer")),
+        Err(_) => Ok(None),
+    }
+}
+
+/// The shard of a Kubernetes Indexed Job or a Slurm job array.
+fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
+    if let Some(id) = env_usize("SLURM_ARRAY_TASK_ID")? {
+        let count = env_usize("SLURM_ARRAY_TASK_COUNT")?
+            .context("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")?;
+        let min = env_usize("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let step = env_usize("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1);
+        if step != 1 {
+            bail!(
+                "a Slurm array with a step ({step}) is not supported: use --array=0-{}",
+                count.saturating_sub(1)
+            );
+        }
+        let index = id
+            .checked_sub(min)
+            .context("SLURM_ARRAY_TASK_ID below SLURM_ARRAY_TASK_MIN")?;
+        if count == 0 || index >= count {
+            bail!("Slurm array task {id} (min {min}) is not one of {count} tasks");
+        }
+        return Ok(Shard { index, count });
+    }
+    if let Some(index) = env_usize("JOB_COMPLETION_INDEX")? {
+        let count = shards.or(campaign.shards).context(
+            "JOB_COMPLETION_INDEX is set, but not the shard count: pass --shards N (the Job's completions) or set `shards` in the campaign",
+        )?;
+        if count == 0 || index >= count {
+            bail!("JOB_COMPLETION_INDEX {index} is not below the shard count {count}");
+        }
+        return Ok(Shard { index, count });
+    }
+    bail!(
+        "--shard auto: neither a Kubernetes Indexed Job (JOB_COMPLETION_INDEX) nor a Slurm job array (SLURM_ARRAY_TASK_ID) is in the environment; pass --shard I/N"
+    )
+}
+
+/// (case index, run index) of the runs already flown.
+fn done_keys(campaign: &Campaign, done: &[RunRecord]) -> HashSet<(usize, usize)> {
+    let index_of: std::collections::HashMap<&str, usize> = campaign
+        .cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.name.as_str(), i))
+        .collect();
+    done.iter()
+        .filter_map(|r| index_of.get(r.case.as_str()).map(|k| (*k, r.index)))
+        .collect()
+}
+
+/// Runs `hil montecarlo`.
+pub fn run(a: MonteCarloArgs) -> Result<()> {
+    if let Some(MonteCarloCmd::Merge(m)) = a.cmd {
+        return merge(m);
+    }
+    let Some(file) = &a.campaign else {
+        bail!("--campaign FILE is required");
+    };
+    let campaign = Campaign::load(file).context("loading the campaign")?;
+    let base = a.params.load()?;
+    let mut profile = a.profile.load()?;
+    if let Some(t) = campaign.loiter_seconds {
+        profile = profile
+            .with_loiter_seconds(t)
+            .context("the campaign's loiter_seconds")?;
+    }
+    controller::Autopilot::new(base, profile.mission)
+        .context("the autopilot parameters and the mission")?;
+    let shard = parse_shard(&a.shard, &campaign, a.shards)?;
+    let setup = campaign_dir::setup_of(&profile, &base);
+    let (dir, done) = campaign_dir::CampaignDir::open(&a.out, &campaign, shard, &setup)?;
+    let done_set = done_keys(&campaign, &done);
+    let is_done = |k: usize, i: usize| done_set.contains(&(k, i));
+    let todo: usize = montecarlo::pending(&campaign, shard, &is_done)
+        .iter()
+        .map(|(_, k)| k.len())
+        .sum();
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let shard_total = (0..campaign.runs).filter(|i| shard.owns(*i)).count() * campaign.cases.len();
+    eprintln!(
+        "campaign `{}`: {} cases × {} runs{}; {todo} to fly{}, {jobs} jobs, into {}",
+        campaign.name,
+        campaign.cases.len(),
+        campaign.runs,
+        if shard.count > 1 {
+            format!(", shard {shard} ({shard_total} runs)")
+        } else {
+            String::new()
+        },
+        if done.is_empty() {
+            String::new()
+        } else {
+            format!(" ({} already in runs.jsonl)", done.len())
+        },
+        dir.path().display()
+    );
+    let bar = ProgressBar::new(todo as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} {per_sec} ETA {eta_precise} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let stop = super::signals::stop_flag();
+    let progress = |n: usize, _total: usize, case: &str| {
+        bar.set_message(case.to_string());
+        bar.set_position(n as u64);
+    };
+    let sink = |r: RunRecord| dir.append(&r);
+    let t0 = Instant::now();
+    let result = montecarlo::run(
+        &campaign,
+        &base,
+        &CampaignOptions {
+            jobs,
+            shard,
+            done: &is_done,
+            progress: &progress,
+            stop: Some(&stop),
+            profile: &profile,
+            sink: &sink,
+        },
+    );
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let stats = match result {
+        Err(GatewayError::Stopped { done: n, total }) => bail!(
+            "interrupted by {} after {n} of {total} runs; every finished run is in {}/runs.jsonl: run the same command again to resume",
+            super::signals::stop_signal().map_or("a signal", super::signals::name),
+            a.out.display()
+        ),
+        r => r?,
+    };
+    let line = format!(
+        "flew {} runs ({} flights with the paired references, {:.0} s simulated) in {wall:.1} s: {:.0}× real time on {jobs} jobs",
+        stats.runs,
+        stats.flights,
+        stats.sim_seconds,
+        if wall > 0.0 {
+            stats.sim_seconds / wall
+        } else {
+            0.0
+        }
+    );
+    write_outputs(&a.out, &campaign, &line, a.require_claims)
+}
+
+/// Rewrites runs.jsonl in order, writes summary.json and report.md, and
+/// prints the claims.
+fn write_outputs(
+    out: &std::path::Path,
+    campaign: &Campaign,
+    line: &str,
+    require_claims: bool,
+) -> Result<()> {
+    let mut runs = campaign_dir::read_runs(out, campaign, false)?;
+    let summary = campaign_dir::finish(out, campaign, &mut runs)?;
+    campaign_report::write_report(out, campaign, &summary, &runs)?;
+    print_claims(&summary);
+    eprintln!("{line}");
+    println!(
+        "wrote {}/runs.jsonl ({} runs), summary.json and report.md",
+        out.display(),
+        runs.len()
+    );
+    check_claims(&summary, require_claims)
+}
+
+fn merge(m: MergeArgs) -> Result<()> {
+    let (campaign, mut runs, _lock) = campaign_dir::merge(&m.dirs, &m.out)?;
+    let summary = campaign_dir::finish(&m.out, &campaign, &mut runs)?;
+    campaign_report::write_report(&m.out, &campaign, &summary, &runs)?;
+    print_claims(&summary);
+    println!(
+        "merged {} directories: {} of {} runs of `{}` into {}",
+        m.dirs.len(),
+        summary.runs,
+        summary.expected,
+        campaign.name,
+        m.out.display()
+    );
+    if summary.runs < summary.expected {
+        eprintln!(
+            "warning: {} runs missing; fly or resume the missing shards and merge again",
+            summary.expected - summary.runs
+        );
+        if m.require_claims {
+            bail!("runs missing");
+        }
+    }
+    check_claims(&summary, m.require_claims)
+}
+
+fn print_claims(s: &Summary) {
+    for k in &s.claims {
+        let v = match k.value {
+            Some(v) if k.claim.metric == "completed" => format!("{:.1} %", 100.0 * v),
+            Some(v) => format!("{v:.3}"),
+            None => "∞".into(),
+        };
+        println!(
+            "{} {} [{}]: {v} (n = {})",
+            if k.holds { "holds " } else { "FAILS " },
+            k.claim.text,
+            k.case,
+            k.n
+        );
+    }
+}
+
+fn check_claims(s: &Summary, require: bool) -> Result<()> {
+    let failed = s.claims.iter().filter(|k| !k.holds).count();
+    if require && failed > 0 {
+        bail!(
+            "{failed} of {} claims do not hold (see report.md)",
+            s.claims.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,315 @@
+//! `hil montecarlo` as a user runs it: a small campaign through CAN
+//! frames; the same campaign in two shards (one as a Kubernetes Indexed
+//! Job, one as a Slurm array task) merged gives exactly the unsharded
+//! result; an interrupted campaign (its runs.jsonl cut mid-line) resumes to
+//! the same bytes; bad campaign files are refused with the field named.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Three cases × 4 runs, every kind of random variable, a short loiter.
+const CAMPAIGN: &str = r#"
+name = "ci"
+description = "A small campaign for the tests."
+seed = 11
+runs = 4
+loiter_seconds = 5
+exchange = "frames"
+
+[draws]
+wind_speed = { uniform = [0.0, 4.0] }
+wind_from = { uniform = [0.0, 360.0] }
+turbulence = { choice = ["none", "light"] }
+stuck_angle = { symmetric = [5.0, 15.0] }
+fault_onset = { uniform = [0.0, 20.0] }
+mass = { normal = [1.0, 0.03] }
+servo_lag = { uniform = [0.8, 1.3] }
+
+[[case]]
+alpha_d = [1.0, 0.5]
+adaptive = [false, true]
+
+[[case]]
+fault = "left_aileron:stuck"
+adaptive = true
+
+[[claim]]
+case = "a0.50-adaptive"
+metric = "completed"
+min = 0.5
+"#;
+
+fn hil(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hil"));
+    c.args(args);
+    for k in [
+        "JOB_COMPLETION_INDEX",
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+    ] {
+        c.env_remove(k);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    match c.output() {
+        Ok(o) => o,
+        Err(e) => panic!("running hil: {e}"),
+    }
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "hil failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hil-mc-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn campaign_file(dir: &Path, text: &str) -> String {
+    let _ = std::fs::create_dir_all(dir);
+    let p = dir.join("campaign-in.toml");
+    if let Err(e) = std::fs::write(&p, text) {
+        panic!("{}: {e}", p.display());
+    }
+    p.to_string_lossy().into_owned()
+}
+
+fn fly(campaign: &str, out: &Path, extra: &[&str], env: &[(&str, &str)]) {
+    let o = out.to_string_lossy();
+    let mut args = vec!["montecarlo", "--campaign", campaign, "--out", &o];
+    args.extend_from_slice(extra);
+    ok(&hil(&args, env));
+}
+
+#[test]
+fn a_campaign_writes_every_run_and_its_summary() {
+    let root = tmp("whole");
+    let c = campaign_file(&root, CAMPAIGN);
+    let out = root.join("all");
+    fly(&c, &out, &["--jobs", "2"], &[]);
+    let runs: Vec<serde_json::Value> = read(&out.join("runs.jsonl"))
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(runs.len(), 5 * 4);
+    // Paired: run i of every case flew the same draws, apart from the case's own.
+    for r in &runs {
+        let twin = &runs[r["index"].as_u64().unwrap_or(0) as usize];
+        assert_eq!(r["draws"]["seed"], twin["draws"]["seed"], "{r}");
+        assert_eq!(r["draws"]["mass"], twin["draws"]["mass"]);
+        if r["case"] == "a1.00-nominal" {
+            assert_eq!(
+                r["J_traj_norm"], 1.0,
+                "the healthy nominal is its own reference: {r}"
+            );
+        }
+        for k in [
+            "completed",
+            "crashed",
+            "why_ended",
+            "J_traj",
+            "J_phi_norm",
+            "rate_ratio_max",
+        ] {
+            assert!(r.get(k).is_some(), "{k} missing in {r}");
+        }
+    }
+    let stuck: Vec<f64> = runs
+        .iter()
+        .filter(|r| r["fault"].as_str().is_some_and(|f| f.contains("stuck")))
+        .filter_map(|r| r["draws"]["stuck_angle"].as_f64())
+        .collect();
+    assert!(
+        stuck.iter().all(|a| (5.0..=15.0).contains(&a.abs())),
+        "{stuck:?}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(&out.join("summary.json"))).unwrap_or_default();
+    assert_eq!(summary["runs"], 20);
+    let case = &summary["cases"][3];
+    assert_eq!(case["case"], "a0.50-adaptive");
+    assert!(case["metrics"]["J_traj_norm"]["p90"].is_number(), "{case}");
+    let report = read(&out.join("report.md"));
+    assert!(report.contains("## Claims") && report.contains("dist_J_traj_norm.png"));
+    assert!(out.join("dist_J_traj_norm.png").is_file());
+}
+
+#[test]
+fn shards_merged_equal_the_unsharded_campaign_and_a_cut_campaign_resumes() {
+    let root = tmp("shards");
+    let c = campaign_file(&root, CAMPAIGN);
+    let all = root.join("all");
+    fly(&c, &all, &["--jobs", "2"], &[]);
+    // Shard 0 as a Kubernetes Indexed Job, shard 1 as a Slurm array task.
+    let s0 = root.join("shard-0");
+    let s1 = root.join("shard-1");
+    fly(
+        &c,
+        &s0,
+        &["--jobs", "1", "--shard", "auto", "--shards", "2"],
+        &[("JOB_COMPLETION_INDEX", "0")],
+    );
+    fly(
+        &c,
+        &s1,
+        &["--jobs", "1", "--shard", "auto"],
+        &[
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ],
+    );
+    assert_eq!(read(&s0.join("runs.jsonl")).lines().count(), 10);
+    let merged = root.join("merged");
+    let (a, b, m) = (
+        s0.to_string_lossy(),
+        s1.to_string_lossy(),
+        merged.to_string_lossy(),
+    );
+    ok(&hil(&["montecarlo", "merge", &a, &b, "--out", &m], &[]));
+    for f in ["runs.jsonl", "summary.json"] {
+        assert!(
+            read(&all.join(f)) == read(&merged.join(f)),
+            "{f} of the merged shards differs from the unsharded campaign"
+        );
+    }
+    // Interrupted: 7 runs kept and half of the 8th (a process killed mid-write).
+    let text = read(&all.join("runs.jsonl"));
+    let lines: Vec<&str> = text.lines().collect();
+    let cut = format!("{}\n{}", lines[..7].join("\n"), &lines[7][..40]);
+    let resumed = root.join("resumed");
+    let _ = std::fs::create_dir_all(&resumed);
+    for (f, t) in [
+        ("runs.jsonl", cut.as_str()),
+        ("campaign.toml", &read(&all.join("campaign.toml"))),
+        ("shard.json", &read(&all.join("shard.json"))),
+    ] {
+        if let Err(e) = std::fs::write(resumed.join(f), t) {
+            panic!("{e}");
+        }
+    }
+    let r = resumed.to_string_lossy();
+    let o = hil(&["montecarlo", "--campaign", &c, "--out", &r], &[]);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("7 already in runs.jsonl"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for f in ["runs.jsonl", "summary.json"] {
+        assert!(
+            read(&all.join(f)) == read(&resumed.join(f)),
+            "{f} of the resumed campaign differs"
+        );
+    }
+    // Another campaign in the same directory is refused, nothing touched.
+    let other = campaign_file(
+        &root.join("other"),
+        &CAMPAIGN.replace("seed = 11", "seed = 12"),
+    );
+    let o = hil(&["montecarlo", "--campaign", &other, "--out", &r], &[]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("another campaign"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(read(&all.join("runs.jsonl")) == read(&resumed.join("runs.jsonl")));
+}
+
+#[test]
+fn bad_campaigns_and_shards_are_refused_with_the_field_named() {
+    let root = tmp("bad");
+    for (edit, needle) in [
+        (("runs = 4", "runs = -1"), "runs"),
+        (
+            ("{ normal = [1.0, 0.03] }", "{ normal = [1.0, 0.3] }"),
+            "draws.mass",
+        ),
+        (
+            (
+                "servo_lag = { uniform = [0.8, 1.3] }",
+                "servo_lag = { uniform = [0.8, 12.0] }",
+            ),
+            "draws.servo_lag",
+        ),
+        (
+            ("\"left_aileron:stuck\"", "\"left_aileron:stuk\""),
+            "case[1].fault[0]",
+        ),
+        (
+            ("metric = \"completed\"", "metric = \"J\""),
+            "claim[0].metric",
+        ),
+        (
+            (
+                "turbulence = { choice = [\"none\", \"light\"] }",
+                "turbulence = \"severe\"",
+            ),
+            "draws.turbulence",
+        ),
+    ] {
+        let c = campaign_file(&root, &CAMPAIGN.replace(edit.0, edit.1));
+        let o = hil(
+            &[
+                "montecarlo",
+                "--campaign",
+                &c,
+                "--out",
+                &root.join("o").to_string_lossy(),
+            ],
+            &[],
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{edit:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let c = campaign_file(&root, CAMPAIGN);
+    for (shard, env, needle) in [
+        ("2/2", vec![], "--shard"),
+        ("auto", vec![], "neither a Kubernetes"),
+        ("auto", vec![("JOB_COMPLETION_INDEX", "1")], "--shards N"),
+        (
+            "auto",
+            vec![
+                ("SLURM_ARRAY_TASK_ID", "5"),
+                ("SLURM_ARRAY_TASK_COUNT", "2"),
+            ],
+            "not one of 2",
+        ),
+    ] {
+        let o = hil(
+            &[
+                "montecarlo",
+                "--campaign",
+                &c,
+                "--out",
+                &root.join("s").to_string_lossy(),
+                "--shard",
+                shard,
+            ],
+            &env,
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{shard} {env:?}: {err}"
+        );
+    }
+}

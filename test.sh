@@ -40,10 +40,11 @@ fi
 # in a virtual environment of their own: pydronecan (PyPI `dronecan`),
 # frame for frame (dronecan/tests/pydronecan.rs); pyulog, which loads a
 # flight's ULog as Flight Review does (tests/tests/flight_review.rs);
-# pymavlink, which parses the MAVLink telemetry (gateway/tests/mavlink.rs).
+# pymavlink, which parses the MAVLink telemetry (gateway/tests/mavlink.rs);
+# PyYAML, which reads the Kubernetes manifests (gateway/tests/montecarlo.rs).
 pyenv=target/pyenv
-pydeps=('dronecan==1.0.27' 'pyulog==1.3.0' 'pymavlink==2.4.50')
-if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink' >/dev/null 2>&1; then
+pydeps=('dronecan==1.0.27' 'pyulog==1.3.0' 'pymavlink==2.4.50' 'PyYAML==6.0.2')
+if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink, yaml' >/dev/null 2>&1; then
   echo "test.sh: installing ${pydeps[*]} into $pyenv (python3 -m venv; pip install)"
   python3 -m venv "$pyenv" || {
     echo "test.sh: python3 -m venv failed; install python3-venv (Debian: sudo apt-get install -y python3-venv)" >&2

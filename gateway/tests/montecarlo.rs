@@ -313,3 +313,124 @@ fn bad_campaigns_and_shards_are_refused_with_the_field_named() {
         );
     }
 }
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+}
+
+/// PyYAML reads the Kubernetes manifests (installed by test.sh).
+fn python() -> PathBuf {
+    let p = std::env::var_os("HIL_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace().join("target/pyenv/bin/python"));
+    assert!(
+        p.exists(),
+        "PyYAML is needed: {} does not exist. Run ./test.sh, or set HIL_PYTHON to a Python with `yaml` installed",
+        p.display()
+    );
+    p
+}
+
+fn sh(script: &str, env: &[(&str, String)]) {
+    let mut c = Command::new("sh");
+    c.arg("-c").arg(script);
+    for k in [
+        "JOB_COMPLETION_INDEX",
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+    ] {
+        c.env_remove(k);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    match c.output() {
+        Ok(o) => ok(&o),
+        Err(e) => panic!("sh: {e}"),
+    }
+}
+
+fn same_as(all: &Path, merged: &Path, how: &str) {
+    for f in ["runs.jsonl", "summary.json"] {
+        assert!(
+            read(&all.join(f)) == read(&merged.join(f)),
+            "{f} flown as {how} differs from the unsharded campaign"
+        );
+    }
+}
+
+/// deploy/montecarlo-job.yaml's container command, run once per index as
+/// the Indexed Job's pods would, then the merge Job's; and
+/// deploy/montecarlo.sbatch run once per array task as Slurm would: both
+/// give exactly the unsharded campaign.
+#[test]
+fn the_kubernetes_job_and_the_slurm_array_fly_the_campaign_as_one_machine_does() {
+    let root = tmp("deploy");
+    let c = campaign_file(&root, CAMPAIGN);
+    let all = root.join("all");
+    fly(&c, &all, &["--jobs", "2"], &[]);
+    let deploy = workspace().join("deploy");
+    let o = match Command::new(python())
+        .arg(workspace().join("tests/interop/k8s_job.py"))
+        .arg(deploy.join("montecarlo-job.yaml"))
+        .arg(deploy.join("montecarlo-merge.yaml"))
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => panic!("python: {e}"),
+    };
+    ok(&o);
+    let job: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let bin = env!("CARGO_BIN_EXE_hil");
+    let k8s = root.join("k8s");
+    let local = |cmd: &str| {
+        cmd.replacen("exec hil ", &format!("exec {bin} "), 1)
+            .replace("/campaigns/robustness.toml", &c)
+            .replace(
+                job["results"].as_str().unwrap_or("/results"),
+                &k8s.to_string_lossy(),
+            )
+    };
+    let n = job["completions"].as_u64().unwrap_or(0);
+    assert!(n > 1, "{job}");
+    for i in 0..n {
+        sh(
+            &local(job["command"].as_str().unwrap_or("")),
+            &[("JOB_COMPLETION_INDEX", i.to_string())],
+        );
+    }
+    sh(&local(job["merge"].as_str().unwrap_or("")), &[]);
+    same_as(&all, &k8s.join("merged"), "a Kubernetes Indexed Job");
+
+    let sbatch = deploy.join("montecarlo.sbatch");
+    let text = read(&sbatch);
+    let tasks: u64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --array=0-"))
+        .and_then(|n| n.trim().parse().ok())
+        .map(|last: u64| last + 1)
+        .unwrap_or_else(|| panic!("no #SBATCH --array=0-N in {}", sbatch.display()));
+    let slurm = root.join("slurm");
+    for i in 0..tasks {
+        let env = [
+            ("HIL", bin.to_string()),
+            ("CAMPAIGN", c.clone()),
+            ("RESULTS", slurm.to_string_lossy().into_owned()),
+            ("SLURM_ARRAY_TASK_ID", i.to_string()),
+            ("SLURM_ARRAY_TASK_COUNT", tasks.to_string()),
+            ("SLURM_ARRAY_TASK_MIN", "0".into()),
+            ("SLURM_CPUS_PER_TASK", "1".into()),
+        ];
+        sh(&format!("bash {}", sbatch.display()), &env);
+    }
+    let s = slurm.to_string_lossy();
+    sh(
+        &format!("{bin} montecarlo merge {s}/shard-* --out {s}/merged"),
+        &[],
+    );
+    same_as(&all, &slurm.join("merged"), "a Slurm array");
+}

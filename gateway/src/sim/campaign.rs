@@ -1179,6 +1179,17 @@ max = 1.1
         );
     }
 
+    /// The shipped campaigns load, with the cases the README promises.
+    #[test]
+    fn the_shipped_campaigns_are_valid() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
+        for (file, cases, runs) in [("paper.toml", 12, 100), ("robustness.toml", 102, 100)] {
+            let c = Campaign::load(&dir.join(file)).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((c.cases.len(), c.runs), (cases, runs), "{file}");
+            assert!(!c.claims.is_empty(), "{file}");
+        }
+    }
+
     #[test]
     fn patterns_match_names() {
         assert!(matches("a*-adaptive", "a0.50-adaptive"));

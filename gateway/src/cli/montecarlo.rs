@@ -39,6 +39,9 @@ pub struct MonteCarloArgs {
     /// Exit with status 1 if a claim of the campaign does not hold.
     #[arg(long)]
     require_claims: bool,
+    /// Also write every run's time series at this rate (Hz, 1..250) to timeseries/CASE/run-INDEX.csv (off by default: a campaign keeps no time series).
+    #[arg(long, value_name = "HZ")]
+    timeseries: Option<f64>,
     #[command(flatten)]
     params: ParamsArg,
     #[command(flatten)]
@@ -146,6 +149,11 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
     let Some(file) = &a.campaign else {
         bail!("--campaign FILE is required");
     };
+    if let Some(hz) = a.timeseries
+        && !(1.0..=250.0).contains(&hz)
+    {
+        bail!("--timeseries must be within 1..250 Hz, got {hz}");
+    }
     let campaign = Campaign::load(file).context("loading the campaign")?;
     let base = a.params.load()?;
     let mut profile = a.profile.load()?;
@@ -201,6 +209,12 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
         bar.set_position(n as u64);
     };
     let sink = |r: RunRecord| dir.append(&r);
+    let ts_dir = a.out.join("timeseries");
+    let write_ts = |case: &str, index: usize, samples: &[gateway::record::FlightRecord]| {
+        let d = ts_dir.join(case.replace('/', "_"));
+        std::fs::create_dir_all(&d).map_err(|e| GatewayError::io(&d, "cannot create it", e))?;
+        gateway::out::report::write_timeseries(&d.join(format!("run-{index}.csv")), samples)
+    };
     let t0 = Instant::now();
     let result = montecarlo::run(
         &campaign,
@@ -213,6 +227,9 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
             stop: Some(&stop),
             profile: &profile,
             sink: &sink,
+            timeseries: a
+                .timeseries
+                .map(|hz| (hz, &write_ts as &montecarlo::TimeseriesSink)),
         },
     );
     bar.finish_and_clear();

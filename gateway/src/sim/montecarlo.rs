@@ -177,7 +177,15 @@ pub struct CampaignOptions<'a> {
     pub profile: &'a Profile,
     /// Takes each finished run, as it lands (from any worker).
     pub sink: &'a (dyn Fn(RunRecord) -> Result<(), GatewayError> + Sync),
+    /// When set, every run is recorded at this rate (Hz) and its samples
+    /// handed here with its case and index before its record reaches the
+    /// sink (only the flights of one run index are held at a time).
+    pub timeseries: Option<(f64, &'a TimeseriesSink<'a>)>,
 }
+
+/// Takes a run's recorded samples: (case, run index, samples).
+pub type TimeseriesSink<'a> =
+    dyn Fn(&str, usize, &[crate::record::FlightRecord]) -> Result<(), GatewayError> + Sync + 'a;
 
 /// What a campaign invocation flew.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -268,6 +276,29 @@ pub fn run(
     Ok(stats)
 }
 
+/// A flight of one run index: its spec, metrics and recorded samples.
+type Flown = (RunSpec, RunMetrics, Vec<crate::record::FlightRecord>);
+
+/// The flight of `spec` among this index's `flown`, flown if it is not
+/// yet: a reference flown for one case serves the others, and a case
+/// identical to its reference is not flown twice.
+fn fly_memo(
+    flown: &mut Vec<Flown>,
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions<'_>,
+    st: &mut CampaignStats,
+) -> Result<usize, GatewayError> {
+    if let Some(i) = flown.iter().position(|(s, _, _)| s == spec) {
+        return Ok(i);
+    }
+    let f = fly(spec, base, opts)?;
+    st.flights += 1;
+    st.sim_seconds += f.sim_time;
+    flown.push((spec.clone(), f.metrics, f.samples));
+    Ok(flown.len() - 1)
+}
+
 /// Flies the cases `cases` of run `index`, each reference once.
 #[allow(clippy::too_many_arguments)]
 fn fly_index(
@@ -281,25 +312,14 @@ fn fly_index(
     landed: &dyn Fn(&str),
 ) -> Result<CampaignStats, GatewayError> {
     let mut st = CampaignStats::default();
-    let mut flown: Vec<(RunSpec, RunMetrics)> = Vec::new();
+    let mut flown: Vec<Flown> = Vec::new();
     let opts = RunnerOptions {
-        record_hz: 0.0,
+        record_hz: o.timeseries.map_or(0.0, |(hz, _)| hz),
         exchange: c.exchange,
         stop: o.stop,
         profile: Some(o.profile),
         ..RunnerOptions::default()
     };
-    let mut fly_once =
-        |spec: &RunSpec, st: &mut CampaignStats| -> Result<RunMetrics, GatewayError> {
-            if let Some((_, m)) = flown.iter().find(|(s, _)| s == spec) {
-                return Ok(m.clone());
-            }
-            let f = fly(spec, base, opts)?;
-            st.flights += 1;
-            st.sim_seconds += f.sim_time;
-            flown.push((spec.clone(), f.metrics.clone()));
-            Ok(f.metrics)
-        };
     for &k in cases {
         if stopped() {
             break;
@@ -308,17 +328,16 @@ fn fly_index(
         let draws = c.case_draws(case, index);
         let mut spec = c.spec_of(case, &draws);
         spec.max_time = max_time;
-        let mut reference = fly_once(&spec.reference(), &mut st)?;
-        let mut m = if spec.is_reference() {
-            reference.clone()
-        } else {
-            fly_once(&spec, &mut st)?
-        };
-        if [&m, &reference].iter().any(|x| x.why_ended == INTERRUPTED) {
+        let r = fly_memo(&mut flown, &spec.reference(), base, opts, &mut st)?;
+        let k = fly_memo(&mut flown, &spec, base, opts, &mut st)?;
+        let (reference, mut m) = (&flown[r].1, flown[k].1.clone());
+        if [&m, reference].iter().any(|x| x.why_ended == INTERRUPTED) {
             break;
         }
-        reference.label = "reference".into();
-        m.normalise(&reference);
+        m.normalise(reference);
+        if let Some((_, write)) = o.timeseries {
+            write(&case.name, index, &flown[k].2)?;
+        }
         (o.sink)(RunRecord::of(
             case,
             index,

@@ -141,6 +141,44 @@ fn done_keys(campaign: &Campaign, done: &[RunRecord]) -> HashSet<(usize, usize)>
         .collect()
 }
 
+/// Says what is about to be flown; returns the progress bar.
+fn announce(
+    campaign: &Campaign,
+    shard: Shard,
+    todo: usize,
+    done: usize,
+    jobs: usize,
+    dir: &std::path::Path,
+) -> ProgressBar {
+    let shard_total = (0..campaign.runs).filter(|i| shard.owns(*i)).count() * campaign.cases.len();
+    eprintln!(
+        "campaign `{}`: {} cases × {} runs{}; {todo} to fly{}, {jobs} jobs, into {}",
+        campaign.name,
+        campaign.cases.len(),
+        campaign.runs,
+        if shard.count > 1 {
+            format!(", shard {shard} ({shard_total} runs)")
+        } else {
+            String::new()
+        },
+        if done == 0 {
+            String::new()
+        } else {
+            format!(" ({} already in runs.jsonl)", done)
+        },
+        dir.display()
+    );
+    let bar = ProgressBar::new(todo as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} {per_sec} ETA {eta_precise} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
+}
+
 /// Runs `hil montecarlo`.
 pub fn run(a: MonteCarloArgs) -> Result<()> {
     if let Some(MonteCarloCmd::Merge(m)) = a.cmd {
@@ -177,32 +215,7 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let shard_total = (0..campaign.runs).filter(|i| shard.owns(*i)).count() * campaign.cases.len();
-    eprintln!(
-        "campaign `{}`: {} cases × {} runs{}; {todo} to fly{}, {jobs} jobs, into {}",
-        campaign.name,
-        campaign.cases.len(),
-        campaign.runs,
-        if shard.count > 1 {
-            format!(", shard {shard} ({shard_total} runs)")
-        } else {
-            String::new()
-        },
-        if done.is_empty() {
-            String::new()
-        } else {
-            format!(" ({} already in runs.jsonl)", done.len())
-        },
-        dir.path().display()
-    );
-    let bar = ProgressBar::new(todo as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} {per_sec} ETA {eta_precise} {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let bar = announce(&campaign, shard, todo, done.len(), jobs, dir.path());
     let stop = super::signals::stop_flag();
     let progress = |n: usize, _total: usize, case: &str| {
         bar.set_message(case.to_string());

@@ -434,3 +434,86 @@ fn the_kubernetes_job_and_the_slurm_array_fly_the_campaign_as_one_machine_does()
     );
     same_as(&all, &slurm.join("merged"), "a Slurm array");
 }
+
+/// A directory that holds something else is refused before anything in
+/// it is touched: other parameters (by content), a non-campaign
+/// directory, a merge into one of its shards. An edited description is
+/// taken over.
+#[test]
+fn a_directory_is_resumed_only_by_the_same_flights() {
+    let root = tmp("guard");
+    let c = campaign_file(&root, &CAMPAIGN.replace("runs = 4", "runs = 2"));
+    let done = root.join("done");
+    fly(&c, &done, &["--jobs", "2"], &[]);
+    let report = read(&done.join("report.md"));
+    let params = root.join("params.toml");
+    let _ = std::fs::write(&params, "[attitude]\nroll_tc = 0.5\n");
+    let d = done.to_string_lossy();
+    let o = hil(
+        &[
+            "montecarlo",
+            "--campaign",
+            &c,
+            "--out",
+            &d,
+            "--params",
+            &params.to_string_lossy(),
+        ],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("another airframe, mission or parameters"),
+        "{err}"
+    );
+    assert!(
+        read(&done.join("report.md")) == report,
+        "a refused resume touched report.md"
+    );
+    // The same parameters in a file: the same flights.
+    let _ = std::fs::write(&params, "[attitude]\nroll_tc = 0.4\n");
+    let o = hil(
+        &[
+            "montecarlo",
+            "--campaign",
+            &c,
+            "--out",
+            &d,
+            "--params",
+            &params.to_string_lossy(),
+        ],
+        &[],
+    );
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nothing left to fly"));
+    // A new description is not another campaign.
+    let c2 = campaign_file(
+        &root.join("c2"),
+        &read(Path::new(&c)).replace("A small campaign", "Another text"),
+    );
+    ok(&hil(&["montecarlo", "--campaign", &c2, "--out", &d], &[]));
+    assert!(read(&done.join("campaign.toml")).contains("Another text"));
+    let stray = root.join("stray");
+    let _ = std::fs::create_dir_all(&stray);
+    let _ = std::fs::write(stray.join("notes.md"), "mine");
+    let o = hil(
+        &[
+            "montecarlo",
+            "--campaign",
+            &c,
+            "--out",
+            &stray.to_string_lossy(),
+        ],
+        &[],
+    );
+    assert!(
+        !o.status.success()
+            && String::from_utf8_lossy(&o.stderr).contains("not a campaign directory")
+    );
+    assert_eq!(read(&stray.join("notes.md")), "mine");
+    let o = hil(&["montecarlo", "merge", &d, "--out", &d], &[]);
+    assert!(
+        !o.status.success()
+            && String::from_utf8_lossy(&o.stderr).contains("merge into a new directory")
+    );
+}

@@ -2,7 +2,7 @@
 //! on `--jobs` workers, optionally one shard of it; `hil montecarlo merge`
 //! joins shard directories.
 
-use std::collections::HashSet;
+use std::io::IsTerminal as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -72,6 +72,11 @@ fn parse_shard(s: &str, campaign: &Campaign, shards: Option<usize>) -> Result<Sh
     if s == "auto" {
         return auto_shard(campaign, shards);
     }
+    if shards.is_some() {
+        bail!(
+            "--shards N goes with --shard auto (a Kubernetes Indexed Job); --shard {s} says the count itself"
+        );
+    }
     let bad = || anyhow::anyhow!("--shard `{s}`: expected I/N with 0 ≤ I < N (e.g. 0/4), or auto");
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
     let index: usize = i.trim().parse().map_err(|_| bad())?;
@@ -95,7 +100,19 @@ fn env_usize(name: &str) -> Result<Option<usize>> {
 
 /// The shard of a Kubernetes Indexed Job or a Slurm job array.
 fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
+    if std::env::var_os("SLURM_ARRAY_TASK_ID").is_some()
+        && std::env::var_os("JOB_COMPLETION_INDEX").is_some()
+    {
+        bail!(
+            "--shard auto: both SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX are set; pass --shard I/N"
+        );
+    }
     if let Some(id) = env_usize("SLURM_ARRAY_TASK_ID")? {
+        if shards.is_some() {
+            bail!(
+                "--shards N is for Kubernetes; in a Slurm array the count is SLURM_ARRAY_TASK_COUNT"
+            );
+        }
         let count = env_usize("SLURM_ARRAY_TASK_COUNT")?
             .context("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")?;
         let min = env_usize("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
@@ -106,9 +123,9 @@ fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
                 count.saturating_sub(1)
             );
         }
-        let index = id
-            .checked_sub(min)
-            .context("SLURM_ARRAY_TASK_ID below SLURM_ARRAY_TASK_MIN")?;
+        let index = id.checked_sub(min).with_context(|| {
+            format!("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}")
+        })?;
         if count == 0 || index >= count {
             bail!("Slurm array task {id} (min {min}) is not one of {count} tasks");
         }
@@ -126,19 +143,6 @@ fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
     bail!(
         "--shard auto: neither a Kubernetes Indexed Job (JOB_COMPLETION_INDEX) nor a Slurm job array (SLURM_ARRAY_TASK_ID) is in the environment; pass --shard I/N"
     )
-}
-
-/// (case index, run index) of the runs already flown.
-fn done_keys(campaign: &Campaign, done: &[RunRecord]) -> HashSet<(usize, usize)> {
-    let index_of: std::collections::HashMap<&str, usize> = campaign
-        .cases
-        .iter()
-        .enumerate()
-        .map(|(i, c)| (c.name.as_str(), i))
-        .collect();
-    done.iter()
-        .filter_map(|r| index_of.get(r.case.as_str()).map(|k| (*k, r.index)))
-        .collect()
 }
 
 /// Says what is about to be flown; returns the progress bar.
@@ -171,7 +175,7 @@ fn announce(
     let bar = ProgressBar::new(todo as u64);
     bar.set_style(
         ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} {per_sec} ETA {eta_precise} {msg}",
+            "{elapsed_precise} [{bar:30}] {pos}/{len} runs, ETA {eta} {wide_msg}",
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
@@ -179,11 +183,15 @@ fn announce(
     bar
 }
 
-/// Runs `hil montecarlo`.
-pub fn run(a: MonteCarloArgs) -> Result<()> {
-    if let Some(MonteCarloCmd::Merge(m)) = a.cmd {
-        return merge(m);
-    }
+/// The campaign, the parameters and the profile (the campaign's loiter
+/// applied), checked against each other.
+fn load(
+    a: &MonteCarloArgs,
+) -> Result<(
+    Campaign,
+    controller::AutopilotParams,
+    gateway::profile::Profile,
+)> {
     let Some(file) = &a.campaign else {
         bail!("--campaign FILE is required");
     };
@@ -202,24 +210,57 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
     }
     controller::Autopilot::new(base, profile.mission)
         .context("the autopilot parameters and the mission")?;
+    let landing = gateway::profile::mission_file::time_to_landing(&profile.mission);
+    if let Some(t) = campaign.latest_fault_onset()
+        && t >= landing
+    {
+        eprintln!(
+            "warning: a fault may strike {t:.0} s after launch, but the mission reaches its landing leg (the end of the metric window) after about {landing:.0} s: such runs fly healthy through the window"
+        );
+    }
+    Ok((campaign, base, profile))
+}
+
+/// Runs `hil montecarlo`.
+pub fn run(a: MonteCarloArgs) -> Result<()> {
+    if let Some(MonteCarloCmd::Merge(m)) = a.cmd {
+        return merge(m);
+    }
+    let (campaign, base, profile) = load(&a)?;
     let shard = parse_shard(&a.shard, &campaign, a.shards)?;
     let setup = campaign_dir::setup_of(&profile, &base);
     let (dir, done) = campaign_dir::CampaignDir::open(&a.out, &campaign, shard, &setup)?;
-    let done_set = done_keys(&campaign, &done);
+    let done_set = done.keys();
     let is_done = |k: usize, i: usize| done_set.contains(&(k, i));
-    let todo: usize = montecarlo::pending(&campaign, shard, &is_done)
-        .iter()
-        .map(|(_, k)| k.len())
-        .sum();
+    let todo = montecarlo::pending_count(&campaign, shard, &is_done);
+    if a.jobs == Some(0) {
+        bail!("--jobs 0: at least one job");
+    }
     let jobs = a
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
-    let bar = announce(&campaign, shard, todo, done.len(), jobs, dir.path());
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let bar = announce(&campaign, shard, todo, done.stats.len(), jobs, dir.path());
     let stop = super::signals::stop_flag();
-    let progress = |n: usize, _total: usize, case: &str| {
+    // Without a terminal (a pod's or a Slurm task's log) the bar is
+    // hidden: a plain line every 30 s instead.
+    let t0 = Instant::now();
+    let plain = !std::io::stderr().is_terminal();
+    let last_line = std::sync::Mutex::new(Instant::now());
+    let progress = |n: usize, total: usize, case: &str| {
         bar.set_message(case.to_string());
         bar.set_position(n as u64);
+        if plain
+            && let Ok(mut last) = last_line.lock()
+            && (last.elapsed().as_secs() >= 30 || n == total)
+        {
+            *last = Instant::now();
+            let t = t0.elapsed().as_secs_f64();
+            let eta = t / n.max(1) as f64 * total.saturating_sub(n) as f64;
+            eprintln!(
+                "montecarlo: {n}/{total} runs ({:.0} %), {t:.0} s, ETA {eta:.0} s",
+                100.0 * n as f64 / total.max(1) as f64
+            );
+        }
     };
     let sink = |r: RunRecord| dir.append(&r);
     let ts_dir = a.out.join("timeseries");
@@ -228,7 +269,6 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
         std::fs::create_dir_all(&d).map_err(|e| GatewayError::io(&d, "cannot create it", e))?;
         gateway::out::report::write_timeseries(&d.join(format!("run-{index}.csv")), samples)
     };
-    let t0 = Instant::now();
     let result = montecarlo::run(
         &campaign,
         &base,
@@ -255,17 +295,21 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
         ),
         r => r?,
     };
-    let line = format!(
-        "flew {} runs ({} flights with the paired references, {:.0} s simulated) in {wall:.1} s: {:.0}× real time on {jobs} jobs",
-        stats.runs,
-        stats.flights,
-        stats.sim_seconds,
-        if wall > 0.0 {
-            stats.sim_seconds / wall
-        } else {
-            0.0
-        }
-    );
+    let line = if stats.runs == 0 {
+        "nothing left to fly: every run of this shard is in runs.jsonl".to_string()
+    } else {
+        format!(
+            "flew {} runs ({} flights with the paired references, {:.0} s simulated) in {wall:.1} s: {:.0}× real time on {jobs} jobs",
+            stats.runs,
+            stats.flights,
+            stats.sim_seconds,
+            if wall > 0.0 {
+                stats.sim_seconds / wall
+            } else {
+                0.0
+            }
+        )
+    };
     write_outputs(&a.out, &campaign, &line, a.require_claims)
 }
 
@@ -277,22 +321,20 @@ fn write_outputs(
     line: &str,
     require_claims: bool,
 ) -> Result<()> {
-    let mut runs = campaign_dir::read_runs(out, campaign, false)?;
-    let summary = campaign_dir::finish(out, campaign, &mut runs)?;
+    let (summary, runs) = campaign_dir::finish(out, campaign)?;
     campaign_report::write_report(out, campaign, &summary, &runs)?;
     print_claims(&summary);
     eprintln!("{line}");
     println!(
         "wrote {}/runs.jsonl ({} runs), summary.json and report.md",
         out.display(),
-        runs.len()
+        runs.stats.len()
     );
     check_claims(&summary, require_claims)
 }
 
 fn merge(m: MergeArgs) -> Result<()> {
-    let (campaign, mut runs, _lock) = campaign_dir::merge(&m.dirs, &m.out)?;
-    let summary = campaign_dir::finish(&m.out, &campaign, &mut runs)?;
+    let (campaign, summary, runs) = campaign_dir::merge(&m.dirs, &m.out)?;
     campaign_report::write_report(&m.out, &campaign, &summary, &runs)?;
     print_claims(&summary);
     println!(

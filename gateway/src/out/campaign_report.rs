@@ -10,9 +10,10 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use crate::error::GatewayError;
+use crate::out::campaign_dir::Scan;
 use crate::out::plots::{ADAPTIVE, GREY, NOMINAL, PlotResult, register_font, text_style, wrap};
 use crate::sim::campaign::{Campaign, VARIABLES, fmt_value};
-use crate::sim::montecarlo::{RunRecord, Summary};
+use crate::sim::montecarlo::{METRICS, Summary, sorted_values};
 
 /// The metrics drawn, with their axis labels.
 const FIGURES: [(&str, &str); 4] = [
@@ -50,7 +51,7 @@ pub fn write_report(
     dir: &Path,
     c: &Campaign,
     s: &Summary,
-    runs: &[RunRecord],
+    runs: &Scan,
 ) -> Result<(), GatewayError> {
     let mut r = String::new();
     let _ = writeln!(r, "# Monte Carlo campaign `{}`\n", c.name);
@@ -85,9 +86,53 @@ pub fn write_report(
     }
     claims_table(&mut r, s);
     envelope(&mut r, c, s);
-    r.push_str("## Cases\n\nPercentiles p50 / p90 / p99; ∞: the percentile falls on a run that did not complete.\n\n| case | runs | completed | crashed | J_traj_norm | J_phi_norm | J_theta_norm | rate ratio | at limit | J_traj (m) |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    cases_table(&mut r, s);
+    let mut why: Vec<(usize, usize)> = Vec::new();
+    for run in runs.stats.iter().filter(|r| !r.completed) {
+        match why.iter_mut().find(|(k, _)| *k == run.why) {
+            Some((_, n)) => *n += 1,
+            None => why.push((run.why, 1)),
+        }
+    }
+    if !why.is_empty() {
+        r.push_str("\n## Why runs did not complete\n\n| reason | runs |\n|---|---|\n");
+        for (k, n) in &why {
+            let reason = runs.reasons.get(*k).map_or("?", String::as_str);
+            let _ = writeln!(r, "| {reason} | {n} |");
+        }
+    }
+    register_font();
+    let sorted = sorted_values(c, &runs.stats);
+    r.push_str("\n## Distributions\n");
+    for (k, (metric, label)) in FIGURES.iter().enumerate() {
+        let file = format!("dist_{metric}.png");
+        let path = dir.join(&file);
+        let m = METRICS.iter().position(|x| x == metric).unwrap_or(0);
+        let values: Vec<&[f64]> = sorted.iter().map(|v| v[m].as_slice()).collect();
+        wrap(&path, distribution(&path, c, &values, label))?;
+        let _ = writeln!(
+            r,
+            "\n![Figure {n}]({file})\n\n*Figure {n}: {label}, one dot per run (nominal blue, adaptive red); ticks at p50 (black), p90 (red) and p99 (grey); runs that did not complete drawn at the right edge as ×; the axis is cut at 20.*",
+            n = k + 1
+        );
+    }
+    let path = dir.join("report.md");
+    std::fs::write(&path, r).map_err(|e| GatewayError::io(&path, "write", e))
+}
+
+/// Per case: completion, and p50 / p90 / p99 of every metric.
+fn cases_table(r: &mut String, s: &Summary) {
+    r.push_str("## Cases\n\nPercentiles p50 / p90 / p99. ∞: the percentile falls on a run that did not complete; n/a: no run counts (for normalised figures: no paired reference completed).\n\n| case | runs | completed | crashed | J_traj_norm | J_phi_norm | J_theta_norm | rate ratio | roughness ratio | at limit | J_traj (m) |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for cs in &s.cases {
         let three = |m: &str| {
+            let n = cs
+                .metrics
+                .get(m)
+                .and_then(|v| v.get("n"))
+                .and_then(serde_json::Value::as_u64);
+            if n == Some(0) {
+                return "n/a".to_string();
+            }
             format!(
                 "{} / {} / {}",
                 num(p(&cs.metrics, m, "p50")),
@@ -97,7 +142,7 @@ pub fn write_report(
         };
         let _ = writeln!(
             r,
-            "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             cs.case,
             cs.n,
             pct(cs.completed, cs.n),
@@ -106,38 +151,11 @@ pub fn write_report(
             three("J_phi_norm"),
             three("J_theta_norm"),
             three("rate_ratio_max"),
+            three("roughness_ratio_max"),
             three("at_limit_max"),
             three("J_traj"),
         );
     }
-    let mut why: Vec<(String, usize)> = Vec::new();
-    for run in runs.iter().filter(|r| !r.completed) {
-        let key = run.why_ended.split(':').next().unwrap_or("").to_string();
-        match why.iter_mut().find(|(k, _)| *k == key) {
-            Some((_, n)) => *n += 1,
-            None => why.push((key, 1)),
-        }
-    }
-    if !why.is_empty() {
-        r.push_str("\n## Why runs did not complete\n\n| reason | runs |\n|---|---|\n");
-        for (k, n) in &why {
-            let _ = writeln!(r, "| {k} | {n} |");
-        }
-    }
-    register_font();
-    r.push_str("\n## Distributions\n");
-    for (k, (metric, label)) in FIGURES.iter().enumerate() {
-        let file = format!("dist_{metric}.png");
-        let path = dir.join(&file);
-        wrap(&path, distribution(&path, c, runs, metric, label))?;
-        let _ = writeln!(
-            r,
-            "\n![Figure {n}]({file})\n\n*Figure {n}: {label}, one dot per run (nominal blue, adaptive red); ticks at p50 (black), p90 (red) and p99 (grey); runs that did not complete drawn at the right edge as ×.*",
-            n = k + 1
-        );
-    }
-    let path = dir.join("report.md");
-    std::fs::write(&path, r).map_err(|e| GatewayError::io(&path, "write", e))
 }
 
 /// The claims, each on each case it names.
@@ -219,93 +237,96 @@ fn envelope(r: &mut String, c: &Campaign, s: &Summary) {
     r.push('\n');
 }
 
-/// One row per case: a dot per run, percentile ticks.
-fn distribution(
-    path: &Path,
-    c: &Campaign,
-    runs: &[RunRecord],
-    metric: &str,
-    label: &str,
-) -> PlotResult {
+/// One row per case: a dot per run, percentile ticks on top. The axis
+/// spans the flown values (1 always shown), cut at 20.
+fn distribution(path: &Path, c: &Campaign, values: &[&[f64]], label: &str) -> PlotResult {
     let rows = c.cases.len().max(1);
-    let row_h = if rows > 40 { 14 } else { 26 };
-    let (w, h) = (1200u32, 90 + row_h * rows as u32);
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let values: Vec<Vec<f64>> = c
+    let row_h: u32 = if rows > 40 { 16 } else { 28 };
+    let longest = c
         .cases
         .iter()
-        .map(|k| {
-            let mut v: Vec<f64> = runs
-                .iter()
-                .filter(|r| r.case == k.name)
-                .filter_map(|r| r.metric(metric))
-                .collect();
-            v.sort_by(f64::total_cmp);
-            v
-        })
-        .collect();
-    let finite_max = values
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|x| x.is_finite())
-        .fold(0.0f64, f64::max);
-    let x_max = (finite_max * 1.05).clamp(1.2, 20.0);
-    let label_w: u32 = 430;
+        .map(|k| k.name.chars().count())
+        .max()
+        .unwrap_or(8) as u32;
+    let small = rows > 40;
+    let label_w: u32 = (longest * if small { 6 } else { 8 } + 16).clamp(120, 760);
+    let (w, h) = (label_w + 900, 110 + row_h * rows as u32);
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let finite = || {
+        values
+            .iter()
+            .flat_map(|v| v.iter())
+            .copied()
+            .filter(|x| x.is_finite())
+    };
+    let lo = finite().fold(1.0f64, f64::min);
+    let hi = finite().fold(1.0f64, f64::max);
+    let pad = ((hi - lo) * 0.05).max(0.02);
+    let (x0, x1) = ((lo - pad).max(0.0), (hi + pad).min(20.0));
     let (left, right) = root.split_horizontally(label_w);
     let mut chart = ChartBuilder::on(&right)
         .margin(10)
         .x_label_area_size(40)
-        .caption(label, ("sans-serif", 18))
-        .build_cartesian_2d(0.0..x_max, 0.0..rows as f64)?;
+        .caption(
+            format!("{label}   (● nominal  ● adaptive;  | p50  | p90  | p99)"),
+            ("sans-serif", 16),
+        )
+        .build_cartesian_2d(x0..x1, 0.0..rows as f64)?;
     chart
         .configure_mesh()
         .disable_y_mesh()
         .disable_y_axis()
+        .x_labels(12)
+        .label_style(("sans-serif", 14))
         .x_desc(label)
         .draw()?;
     chart.draw_series(std::iter::once(PathElement::new(
         vec![(1.0, 0.0), (1.0, rows as f64)],
         BLACK.mix(0.4),
     )))?;
-    for (i, (k, v)) in c.cases.iter().zip(&values).enumerate() {
+    let (_, ph) = left.dim_in_pixel();
+    let plot_top = 10 + 16 + 10;
+    let plot_h = ph as i32 - plot_top - 10 - 40;
+    for (i, (k, v)) in c.cases.iter().zip(values).enumerate() {
         let y = rows as f64 - i as f64 - 0.5;
         let color = if k.adaptive { ADAPTIVE } else { NOMINAL };
+        for (q, col) in [(50.0, BLACK), (90.0, ADAPTIVE), (99.0, GREY)] {
+            if let Some(x) = crate::sim::montecarlo::percentile(v, q).filter(|x| x.is_finite()) {
+                let x = x.clamp(x0, x1);
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, y - 0.45), (x, y + 0.45)],
+                    col.stroke_width(2),
+                )))?;
+            }
+        }
         for (j, x) in v.iter().enumerate() {
             // A deterministic jitter spreads the dots over the row.
             let dy = ((j * 37 % 17) as f64 / 17.0 - 0.5) * 0.6;
             if x.is_finite() {
                 chart.draw_series(std::iter::once(Circle::new(
-                    (x.min(x_max), y + dy),
-                    2,
-                    color.mix(0.5).filled(),
+                    (x.clamp(x0, x1), y + dy),
+                    3,
+                    color.mix(0.6).filled(),
                 )))?;
             } else {
                 chart.draw_series(std::iter::once(Cross::new(
-                    (x_max * 0.995, y + dy),
-                    3,
-                    color.stroke_width(1),
+                    (x1 - (x1 - x0) * 0.005, y + dy),
+                    4,
+                    color.stroke_width(2),
                 )))?;
             }
         }
-        for (q, col) in [(50.0, BLACK), (90.0, ADAPTIVE), (99.0, GREY)] {
-            if let Some(x) = crate::sim::montecarlo::percentile(v, q).filter(|x| x.is_finite()) {
-                let x = x.min(x_max);
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x, y - 0.42), (x, y + 0.42)],
-                    col.stroke_width(3),
-                )))?;
-            }
-        }
-        let (_, ph) = left.dim_in_pixel();
-        let plot_top = 10 + 18 + 10; // margin + caption
-        let plot_h = ph as i32 - plot_top - 10 - 40;
         let py = plot_top + ((i as f64 + 0.5) / rows as f64 * plot_h as f64) as i32;
+        let name = if v.is_empty() {
+            format!("{} (no runs)", k.name)
+        } else {
+            k.name.clone()
+        };
         left.draw(&Text::new(
-            k.name.clone(),
+            name,
             (label_w as i32 - 6, py),
-            text_style(if rows > 40 { 10 } else { 13 }, HPos::Right, VPos::Center),
+            text_style(if small { 10 } else { 13 }, HPos::Right, VPos::Center),
         ))?;
     }
     root.present()?;

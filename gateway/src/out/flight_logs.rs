@@ -46,10 +46,10 @@ pub struct OutDirLock {
     _file: File,
 }
 
-/// Creates `dir`, takes its lock, checks that it is writable and removes
-/// stale outputs of an earlier run, before any flying. Keep the returned
-/// lock for as long as the run writes into `dir`.
-pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
+/// Creates `dir`, takes its lock and checks that it is writable, touching
+/// nothing else in it. Keep the returned lock for as long as the run
+/// writes into `dir`.
+pub fn lock_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
     if std::fs::metadata(dir).is_ok_and(|m| !m.is_dir()) {
         return Err(err(
             dir,
@@ -82,6 +82,14 @@ pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
         }
         Err(e) => return Err(err(dir, "not writable", e)),
     }
+    Ok(OutDirLock { _file: file })
+}
+
+/// Creates `dir`, takes its lock, checks that it is writable and removes
+/// stale outputs of an earlier run, before any flying. Keep the returned
+/// lock for as long as the run writes into `dir`.
+pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
+    let lock = lock_out_dir(dir)?;
     for name in OUTPUTS {
         let p = dir.join(name);
         // symlink_metadata does not follow a link: a planted symlink is
@@ -97,7 +105,7 @@ pub fn prepare_out_dir(dir: &Path) -> Result<OutDirLock, GatewayError> {
             std::fs::remove_file(&p).map_err(|e| err(&p, "cannot remove this stale output", e))?;
         }
     }
-    Ok(OutDirLock { _file: file })
+    Ok(lock)
 }
 
 /// Creates a new file; fails if anything (a file or a symlink) is there.

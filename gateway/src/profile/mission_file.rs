@@ -396,28 +396,39 @@ pub fn paper_mission(loiter_seconds: Option<f64>) -> Result<ResolvedMission, Pro
 /// (legs, loiters with the turn onto the circle, the final and roll-out)
 /// plus two minutes, and never less than the 400 s the paper's runs have.
 pub fn time_limit(m: &Mission) -> f64 {
-    let v = m.cruise_airspeed.max(1.0);
-    let mut t = 0.0;
-    for i in 0..m.len() {
-        let start = m.leg_start(i);
-        t += match m.leg(i) {
-            Some(Leg::Takeoff { target, .. } | Leg::Waypoint { target, .. }) => {
-                (target - start).norm() / v
-            }
-            Some(Leg::Loiter {
-                center,
-                radius,
-                duration,
-                ..
-            }) => ((center - start).norm() + std::f64::consts::TAU * radius) / v + duration,
-            Some(Leg::Land {
-                approach,
-                touchdown,
-            }) => ((approach - start).norm() + (approach - touchdown).norm() + 300.0) / v,
-            None => 0.0,
-        };
-    }
+    let t: f64 = (0..m.len()).map(|i| leg_time(m, i)).sum();
     (2.0 * t + 120.0).max(400.0)
+}
+
+/// About when the landing leg starts (s after launch, at cruise speed):
+/// the end of the metric window.
+pub fn time_to_landing(m: &Mission) -> f64 {
+    (0..m.len())
+        .filter(|i| !matches!(m.leg(*i), Some(Leg::Land { .. })))
+        .map(|i| leg_time(m, i))
+        .sum()
+}
+
+/// Leg `i`'s duration at cruise speed (s).
+fn leg_time(m: &Mission, i: usize) -> f64 {
+    let v = m.cruise_airspeed.max(1.0);
+    let start = m.leg_start(i);
+    match m.leg(i) {
+        Some(Leg::Takeoff { target, .. } | Leg::Waypoint { target, .. }) => {
+            (target - start).norm() / v
+        }
+        Some(Leg::Loiter {
+            center,
+            radius,
+            duration,
+            ..
+        }) => ((center - start).norm() + std::f64::consts::TAU * radius) / v + duration,
+        Some(Leg::Land {
+            approach,
+            touchdown,
+        }) => ((approach - start).norm() + (approach - touchdown).norm() + 300.0) / v,
+        None => 0.0,
+    }
 }
 
 /// The legs of a mission, one line each, for `hil mission show`.

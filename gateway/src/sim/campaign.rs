@@ -457,6 +457,12 @@ impl Ctx<'_> {
     fn dist(&self, field: &str, k: usize, v: &Value) -> Result<Dist, GatewayError> {
         let t = match v {
             Value::Table(t) => t,
+            Value::Array(_) => {
+                return Err(self.err(
+                    field,
+                    "a list: write { choice = [...] } to draw one of them, or list them in a [[case]] to fly each",
+                ));
+            }
             _ => return Ok(Dist::Constant(self.var_value(field, k, v)?)),
         };
         let mut keys = t.keys();
@@ -537,6 +543,9 @@ impl Ctx<'_> {
 fn get_u64(c: &Ctx, t: &Table, key: &str, default: Option<u64>) -> Result<u64, GatewayError> {
     match t.get(key) {
         Some(Value::Integer(i)) if *i >= 0 => Ok(*i as u64),
+        Some(v) if key == "runs" => {
+            Err(c.err(key, format!("expected 1..1000000 runs per case, got `{v}`")))
+        }
         Some(v) => Err(c.err(key, format!("expected a non-negative integer, got `{v}`"))),
         None => default.ok_or_else(|| c.err(key, "missing")),
     }
@@ -559,7 +568,7 @@ impl Campaign {
         let t: Table = text
             .parse()
             .map_err(|e: toml::de::Error| c.err("", e.to_string()))?;
-        const KEYS: [&str; 11] = [
+        const KEYS: [&str; 10] = [
             "name",
             "description",
             "seed",
@@ -567,11 +576,16 @@ impl Campaign {
             "exchange",
             "loiter_seconds",
             "shards",
-            "max_time",
             "draws",
             "case",
             "claim",
         ];
+        if t.contains_key("max_time") {
+            return Err(c.err(
+                "max_time",
+                "the time limit comes from the mission (its legs at cruise speed)",
+            ));
+        }
         if let Some(k) = t.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(c.err(
                 k,
@@ -618,12 +632,6 @@ impl Campaign {
             }
             None => None,
         };
-        if t.contains_key("max_time") {
-            return Err(c.err(
-                "max_time",
-                "the time limit comes from the mission (its legs at cruise speed)",
-            ));
-        }
         let draws = parse_draws(&c, t.get("draws"))?;
         let cases = parse_cases(&c, t.get("case"))?;
         let claims = parse_claims(&c, t.get("claim"), &cases)?;
@@ -749,6 +757,42 @@ impl Campaign {
         }
     }
 
+    /// What the runs depend on in the campaign: its seed, exchange,
+    /// mission change, distributions and cases (not its name, description,
+    /// run count or claims). A directory resumes, and shards merge, only
+    /// under the same key; more runs per case extend a campaign.
+    pub fn flight_key(&self) -> String {
+        format!(
+            "{:?}",
+            (
+                self.seed,
+                self.exchange,
+                self.loiter_seconds,
+                &self.draws,
+                &self.cases
+            )
+        )
+    }
+
+    /// The latest a fault of any case can strike (s), if a case has one.
+    pub fn latest_fault_onset(&self) -> Option<f64> {
+        let drawn = match &self.draws[4] {
+            Some(d) => d.support().1,
+            None => VARIABLES[4].default,
+        };
+        self.cases
+            .iter()
+            .filter_map(|k| {
+                let f = k.fault.as_ref()?;
+                Some(if f.drawn_onset {
+                    k.fixed[4].unwrap_or(drawn)
+                } else {
+                    f.fault.at
+                })
+            })
+            .reduce(f64::max)
+    }
+
     /// Runs in all (cases × runs per case).
     pub fn total_runs(&self) -> usize {
         self.cases.len() * self.runs
@@ -816,12 +860,12 @@ fn parse_cases(c: &Ctx, v: Option<&Value>) -> Result<Vec<Case>, GatewayError> {
         let at = format!("case[{n}]");
         let t = v.as_table().ok_or_else(|| c.err(&at, "expected a table"))?;
         for case in expand_case(c, &at, t)? {
+            if cases.iter().any(|o| o.name == case.name) {
+                return Err(c.err(&at, format!("two cases named `{}`", case.name)));
+            }
             // Calm air has no direction: cases that differ only there are one.
             if cases.iter().any(|o| same_flight(o, &case)) {
                 continue;
-            }
-            if cases.iter().any(|o| o.name == case.name) {
-                return Err(c.err(&at, format!("two cases named `{}`", case.name)));
             }
             cases.push(case);
         }
@@ -856,8 +900,11 @@ fn case_lists(
     {
         let f = format!("{at}.alpha_d[{i}]");
         let a = c.number(&f, v)?;
-        if !(0.0..=2.0).contains(&a) {
-            return Err(c.err(&f, format!("α_d {a} outside 0..2")));
+        if !(0.0..=1.0).contains(&a) {
+            return Err(c.err(
+                &f,
+                format!("α_d {a} outside 0..1 (1 nominal, 0 cold start)"),
+            ));
         }
         alphas.push(a);
     }
@@ -893,7 +940,13 @@ fn case_lists(
 
 fn expand_case(c: &Ctx, at: &str, t: &Table) -> Result<Vec<Case>, GatewayError> {
     let prefix = match t.get("name") {
-        Some(Value::String(s)) if !s.trim().is_empty() => Some(s.clone()),
+        Some(Value::String(s)) if s.contains(['|', '*']) => {
+            return Err(c.err(
+                &format!("{at}.name"),
+                "`|` and `*` are the claims' pattern characters",
+            ));
+        }
+        Some(Value::String(s)) if !s.trim().is_empty() => Some(s.trim().to_string()),
         Some(_) => return Err(c.err(&format!("{at}.name"), "expected a non-empty string")),
         None => None,
     };
@@ -919,8 +972,14 @@ fn expand_case(c: &Ctx, at: &str, t: &Table) -> Result<Vec<Case>, GatewayError> 
         }
         fixed.push((i, xs));
     }
-    if alphas.is_empty() || modes.is_empty() || faults.is_empty() {
-        return Err(c.err(at, "an empty list of α_d, adaptive or fault"));
+    for (what, empty) in [
+        ("alpha_d", alphas.is_empty()),
+        ("adaptive", modes.is_empty()),
+        ("fault", faults.is_empty()),
+    ] {
+        if empty {
+            return Err(c.err(&format!("{at}.{what}"), "an empty list"));
+        }
     }
     let mut out = Vec::new();
     let mut combos: Vec<Vec<(usize, f64)>> = vec![Vec::new()];
@@ -1030,8 +1089,14 @@ fn parse_claims(c: &Ctx, v: Option<&Value>, cases: &[Case]) -> Result<Vec<Claim>
         let s = |k: &str| t.get(k).and_then(Value::as_str).map(str::to_string);
         let case = s("case")
             .ok_or_else(|| c.err(&format!("{at}.case"), "missing (a case name, `*` allowed)"))?;
-        if !cases.iter().any(|x| matches(&case, &x.name)) {
-            return Err(c.err(&format!("{at}.case"), format!("`{case}` matches no case")));
+        if let Some(alt) = case
+            .split('|')
+            .find(|alt| !cases.iter().any(|x| matches_one(alt.trim(), &x.name)))
+        {
+            return Err(c.err(
+                &format!("{at}.case"),
+                format!("`{}` matches no case", alt.trim()),
+            ));
         }
         let metric = s("metric").ok_or_else(|| c.err(&format!("{at}.metric"), "missing"))?;
         if metric != "completed" && !CLAIM_METRICS.contains(&metric.as_str()) {
@@ -1058,6 +1123,24 @@ fn parse_claims(c: &Ctx, v: Option<&Value>, cases: &[Case]) -> Result<Vec<Claim>
         let (max, min) = (bound("max")?, bound("min")?);
         if max.is_none() && min.is_none() {
             return Err(c.err(&at, "a claim needs `max` or `min`"));
+        }
+        if metric == "completed" {
+            if t.contains_key("percentile") {
+                return Err(c.err(
+                    &format!("{at}.percentile"),
+                    "`completed` is a fraction of the runs, not a percentile of a metric",
+                ));
+            }
+            if let Some(x) = [min, max]
+                .into_iter()
+                .flatten()
+                .find(|x| !(0.0..=1.0).contains(x))
+            {
+                return Err(c.err(
+                    &at,
+                    format!("`completed` is a fraction 0..1 (0.99 for 99 %), got {x}"),
+                ));
+            }
         }
         let text = s("text").unwrap_or_else(|| {
             let mut b = String::new();

@@ -136,6 +136,52 @@ impl RunRecord {
 /// The metrics summarised per case, in `summary.json` and the report.
 pub const METRICS: [&str; 9] = crate::sim::campaign::CLAIM_METRICS;
 
+/// What a summary keeps of a run (about 100 bytes, whatever the run
+/// object holds): its case, index, outcome and the value of each metric
+/// of [`METRICS`] for the percentiles (NaN: left out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunStats {
+    /// Case index in the campaign.
+    pub case: usize,
+    /// Run index.
+    pub index: usize,
+    /// Completed and landed.
+    pub completed: bool,
+    /// Crashed.
+    pub crashed: bool,
+    /// Its paired reference completed.
+    pub reference_completed: bool,
+    /// Why it ended, as an index into the reader's list of reasons.
+    pub why: usize,
+    /// [`RunRecord::metric`] of each of [`METRICS`] (NaN for `None`).
+    pub values: [f64; METRICS.len()],
+}
+
+impl RunStats {
+    /// The stats of `r`, case `case`, reason number `why`.
+    pub fn of(r: &RunRecord, case: usize, why: usize) -> Self {
+        Self {
+            case,
+            index: r.index,
+            completed: r.completed,
+            crashed: r.crashed,
+            reference_completed: r.reference_completed,
+            why,
+            values: METRICS.map(|m| r.metric(m).unwrap_or(f64::NAN)),
+        }
+    }
+
+    /// The value of metric number `k` of [`METRICS`] (`None`: left out).
+    pub fn value(&self, k: usize) -> Option<f64> {
+        self.values.get(k).copied().filter(|x| !x.is_nan())
+    }
+}
+
+/// Why a run ended, shortened to its kind ("crashed", "time limit", …).
+pub fn reason_kind(why: &str) -> &str {
+    why.split(':').next().unwrap_or(why).trim()
+}
+
 /// Which part of the campaign this process flies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
@@ -199,19 +245,17 @@ pub struct CampaignStats {
     pub sim_seconds: f64,
 }
 
-/// Runs this shard has to fly: (case index, run index), by run index.
-pub fn pending(
-    c: &Campaign,
-    shard: Shard,
-    done: &dyn Fn(usize, usize) -> bool,
-) -> Vec<(usize, Vec<usize>)> {
-    (0..c.runs)
-        .filter(|i| shard.owns(*i))
-        .filter_map(|i| {
-            let cases: Vec<usize> = (0..c.cases.len()).filter(|k| !done(*k, i)).collect();
-            (!cases.is_empty()).then_some((i, cases))
-        })
-        .collect()
+/// This shard's run indices, in order.
+pub fn shard_indices(c: &Campaign, shard: Shard) -> impl Iterator<Item = usize> + '_ {
+    (shard.index..c.runs).step_by(shard.count.max(1))
+}
+
+/// Runs this shard still has to fly (counted, not listed: a campaign of
+/// a million runs costs no memory here).
+pub fn pending_count(c: &Campaign, shard: Shard, done: &dyn Fn(usize, usize) -> bool) -> usize {
+    shard_indices(c, shard)
+        .map(|i| (0..c.cases.len()).filter(|k| !done(*k, i)).count())
+        .sum()
 }
 
 /// Flies this shard's pending runs of `c`.
@@ -220,8 +264,7 @@ pub fn run(
     base: &AutopilotParams,
     o: &CampaignOptions<'_>,
 ) -> Result<CampaignStats, GatewayError> {
-    let work = pending(c, o.shard, o.done);
-    let total: usize = work.iter().map(|(_, k)| k.len()).sum();
+    let total = pending_count(c, o.shard, o.done);
     let max_time = crate::profile::mission_file::time_limit(&o.profile.mission);
     let next = AtomicUsize::new(0);
     let flown = AtomicUsize::new(0);
@@ -231,14 +274,22 @@ pub fn run(
     let stopped =
         || o.stop.is_some_and(|f| f.load(Ordering::Relaxed)) || failed.load(Ordering::Relaxed);
     std::thread::scope(|s| {
-        for _ in 0..o.jobs.max(1).min(work.len().max(1)) {
+        for _ in 0..o.jobs.max(1).min(total.max(1)) {
             s.spawn(|| {
                 while !stopped() {
-                    let Some((index, cases)) = work.get(next.fetch_add(1, Ordering::Relaxed))
-                    else {
+                    // The k-th index of this shard; runs already flown are skipped.
+                    let index =
+                        o.shard.index + next.fetch_add(1, Ordering::Relaxed) * o.shard.count;
+                    if index >= c.runs {
                         break;
-                    };
-                    let r = fly_index(c, base, o, *index, cases, max_time, &stopped, &|label| {
+                    }
+                    let cases: Vec<usize> = (0..c.cases.len())
+                        .filter(|k| !(o.done)(*k, index))
+                        .collect();
+                    if cases.is_empty() {
+                        continue;
+                    }
+                    let r = fly_index(c, base, o, index, &cases, max_time, &stopped, &|label| {
                         let n = flown.fetch_add(1, Ordering::Relaxed) + 1;
                         (o.progress)(n, total, label);
                     });
@@ -446,17 +497,37 @@ pub struct Summary {
     pub claims: Vec<ClaimResult>,
 }
 
-/// Summarises `records` (any order) of campaign `c`.
-pub fn summarise(c: &Campaign, records: &[RunRecord]) -> Summary {
-    let mut cases = Vec::with_capacity(c.cases.len());
-    let mut sorted_of = std::collections::HashMap::new();
-    for case in &c.cases {
-        let runs: Vec<&RunRecord> = records.iter().filter(|r| r.case == case.name).collect();
-        let mut metrics = serde_json::Map::new();
-        for name in METRICS {
-            let mut v: Vec<f64> = runs.iter().filter_map(|r| r.metric(name)).collect();
+/// The sorted values of each metric of each case, from `runs`.
+pub fn sorted_values(c: &Campaign, runs: &[RunStats]) -> Vec<[Vec<f64>; METRICS.len()]> {
+    let mut per_case: Vec<[Vec<f64>; METRICS.len()]> =
+        (0..c.cases.len()).map(|_| Default::default()).collect();
+    for r in runs {
+        if let Some(slot) = per_case.get_mut(r.case) {
+            for (k, v) in slot.iter_mut().enumerate() {
+                if let Some(x) = r.value(k) {
+                    v.push(x);
+                }
+            }
+        }
+    }
+    for slot in &mut per_case {
+        for v in slot.iter_mut() {
             v.sort_by(f64::total_cmp);
-            let p = |q| percentile(&v, q).filter(|x| x.is_finite());
+        }
+    }
+    per_case
+}
+
+/// Summarises `runs` (any order) of campaign `c`.
+pub fn summarise(c: &Campaign, runs: &[RunStats]) -> Summary {
+    let sorted = sorted_values(c, runs);
+    let mut cases = Vec::with_capacity(c.cases.len());
+    for (k, case) in c.cases.iter().enumerate() {
+        let mine = || runs.iter().filter(move |r| r.case == k);
+        let mut metrics = serde_json::Map::new();
+        for (m, name) in METRICS.iter().enumerate() {
+            let v = &sorted[k][m];
+            let p = |q| percentile(v, q).filter(|x| x.is_finite());
             let pc = Percentiles {
                 n: v.len(),
                 p50: p(50.0),
@@ -467,32 +538,33 @@ pub fn summarise(c: &Campaign, records: &[RunRecord]) -> Summary {
                 name.to_string(),
                 serde_json::to_value(pc).unwrap_or_default(),
             );
-            sorted_of.insert((case.name.clone(), name), v);
         }
         cases.push(CaseSummary {
             case: case.name.clone(),
             alpha_d: case.alpha_d,
             adaptive: case.adaptive,
             fault: case.fault.as_ref().map(|f| f.spec.clone()),
-            n: runs.len(),
+            n: mine().count(),
             expected: c.runs,
-            completed: runs.iter().filter(|r| r.completed).count(),
-            crashed: runs.iter().filter(|r| r.crashed).count(),
-            reference_incomplete: runs.iter().filter(|r| !r.reference_completed).count(),
+            completed: mine().filter(|r| r.completed).count(),
+            crashed: mine().filter(|r| r.crashed).count(),
+            reference_incomplete: mine().filter(|r| !r.reference_completed).count(),
             metrics,
         });
     }
     let mut claims = Vec::new();
     for claim in &c.claims {
-        for cs in cases.iter().filter(|s| matches(&claim.case, &s.case)) {
+        for (k, cs) in cases
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| matches(&claim.case, &s.case))
+        {
             let (value, n) = if claim.metric == "completed" {
                 let v = (cs.n > 0).then(|| cs.completed as f64 / cs.n as f64);
                 (v, cs.n)
             } else {
-                let v = sorted_of
-                    .get(&(cs.case.clone(), claim.metric.as_str()))
-                    .map(Vec::as_slice)
-                    .unwrap_or(&[]);
+                let m = METRICS.iter().position(|x| *x == claim.metric).unwrap_or(0);
+                let v = &sorted[k][m];
                 (percentile(v, claim.percentile), v.len())
             };
             let holds = value.is_some_and(|x| {

@@ -107,6 +107,8 @@ pub struct Autopilot {
     telemetry: Telemetry,
     time: f64,
     rejected_measurements: u64,
+    /// Throttle at the start of the flare (held and blended out).
+    flare_throttle0: f64,
     /// Whether the adaptive laws ran in the previous step.
     adapting: bool,
 }
@@ -168,6 +170,7 @@ impl Autopilot {
             telemetry: Telemetry::default(),
             time: 0.0,
             rejected_measurements: 0,
+            flare_throttle0: 0.0,
             adapting: false,
             params,
         })
@@ -276,15 +279,31 @@ impl Autopilot {
                     roll: m.roll,
                 };
                 let td = TecsDemand {
-                    altitude: d.altitude,
-                    tas: d.airspeed,
-                    pitch_min: d.pitch_min,
-                    pitch_max: p.attitude.pitch_limit_max,
                     climbout: d.climbout,
-                    throttle_max: p.tecs.thr_max,
+                    height_rate: d.height_rate,
+                    height_rate_ff: d.height_rate_ff,
+                    alt_tc_scale: d.alt_tc_scale,
+                    speed_weight: d.speed_weight,
+                    pitch_damp: d.pitch_damp,
+                    sink_max: d.sink_max,
+                    ..TecsDemand::new(
+                        d.altitude,
+                        d.airspeed,
+                        d.pitch_min,
+                        d.pitch_max,
+                        d.throttle_max,
+                    )
                 };
                 let t = self.tecs.update(&tin, &td, dt);
-                let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, t.throttle));
+                // The flare blends the TECS throttle with the throttle held
+                // from its start (PX4: continuity from altitude to height-rate
+                // control).
+                if d.phase != FlightPhase::Flare {
+                    self.flare_throttle0 = self.telemetry.axis.throttle;
+                }
+                let blend = d.throttle_blend.limit(0.0, 1.0);
+                let thr = blend * t.throttle + (1.0 - blend) * self.flare_throttle0;
+                let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, thr));
                 self.telemetry.altitude_sp = d.altitude;
                 self.telemetry.airspeed_sp = d.airspeed;
                 (

@@ -254,7 +254,27 @@ pub struct NavDemand {
     pub climbout: bool,
     /// Minimum pitch setpoint (rad).
     pub pitch_min: f64,
-    /// Override: fixed pitch setpoint and throttle (flare, landed).
+    /// Maximum pitch setpoint (rad).
+    pub pitch_max: f64,
+    /// Maximum throttle (0..1).
+    pub throttle_max: f64,
+    /// Height-rate setpoint for TECS (m/s), bypassing its altitude loop
+    /// (the flare).
+    pub height_rate: Option<f64>,
+    /// Rate of the altitude setpoint (m/s): the glide slope's sink.
+    pub height_rate_ff: f64,
+    /// FW_THRTC_SC on this step (1 outside the landing).
+    pub alt_tc_scale: f64,
+    /// FW_T_SPDWEIGHT on this step, if not the parameter's.
+    pub speed_weight: Option<f64>,
+    /// FW_T_PTCH_DAMP on this step, if not the parameter's.
+    pub pitch_damp: Option<f64>,
+    /// Sink-rate limit on this step (m/s), if not FW_T_SINK_MAX.
+    pub sink_max: Option<f64>,
+    /// Weight of the TECS throttle against the throttle held from the
+    /// flare's start (1 outside the flare; ramps 0 → 1 over FW_LND_FL_TIME).
+    pub throttle_blend: f64,
+    /// Override: fixed pitch setpoint and throttle (landed).
     pub pitch_throttle_override: Option<(f64, f64)>,
     /// Phase.
     pub phase: FlightPhase,
@@ -272,6 +292,10 @@ pub struct Navigator {
     on_circle: bool,
     phase: FlightPhase,
     complete: bool,
+    /// Time since the flare started (s).
+    flare_time: f64,
+    /// Height rate when the flare started (m/s).
+    flare_hdot0: f64,
 }
 
 /// The vehicle state the navigator needs.
@@ -297,6 +321,8 @@ impl Navigator {
             on_circle: false,
             phase: FlightPhase::Takeoff,
             complete: false,
+            flare_time: 0.0,
+            flare_hdot0: 0.0,
         }
     }
 
@@ -361,6 +387,15 @@ impl Navigator {
             roll_limit,
             climbout: false,
             pitch_min: p.attitude.pitch_limit_min,
+            pitch_max: p.attitude.pitch_limit_max,
+            throttle_max: p.tecs.thr_max,
+            height_rate: None,
+            height_rate_ff: 0.0,
+            alt_tc_scale: 1.0,
+            speed_weight: None,
+            pitch_damp: None,
+            sink_max: None,
+            throttle_blend: 1.0,
             pitch_throttle_override: None,
             phase,
             leg: 0, // filled in by `update`
@@ -428,10 +463,20 @@ impl Navigator {
             Leg::Land {
                 approach,
                 touchdown,
-            } => self.land(g, p, x, approach, touchdown, cruise),
+            } => self.land(g, p, x, approach, touchdown, cruise, dt),
         }
     }
 
+    /// The landing leg as PX4's `control_auto_landing_straight`: the glide
+    /// slope at FW_LND_AIRSPD_SC × FW_AIRSPD_MIN with its sink fed forward
+    /// and FW_T_ALT_TC scaled by FW_THRTC_SC; the flare from
+    /// max(FW_LND_FL_TIME × sink rate, FW_LND_FLALT), where over
+    /// FW_LND_FL_TIME (with √ of the elapsed fraction, as PX4) the
+    /// height-rate setpoint goes from the sink at the flare's start to
+    /// −FW_LND_FL_SINK, the pitch limits to FW_LND_FL_PMIN/PMAX and the
+    /// throttle limit to idle, the throttle blended from its value at the
+    /// flare's start; on the ground, pitch 0 and throttle idle.
+    #[allow(clippy::too_many_arguments)]
     fn land(
         &mut self,
         g: &L1Guidance,
@@ -440,6 +485,7 @@ impl Navigator {
         approach: Ne,
         touchdown: Ne,
         cruise: f64,
+        dt: f64,
     ) -> NavDemand {
         let dir = touchdown.sub(approach).unit();
         let far = Ne::new(touchdown.n + dir.n * 1000.0, touchdown.e + dir.e * 1000.0);
@@ -451,16 +497,22 @@ impl Navigator {
             | Some(Leg::Takeoff { altitude, .. }) => altitude,
             _ => 20.0,
         };
-        let slope_alt = (to_go.max(0.0) * p.landing.glide_angle.tan()).min(start_alt);
+        let lnd = &p.landing;
+        let tan_glide = lnd.glide_angle.tan();
+        let slope_alt = (to_go.max(0.0) * tan_glide).min(start_alt);
         let approach_len = approach.sub(touchdown).norm();
         let on_final = to_go < approach_len;
-        let lnd = &p.landing;
+        let on_slope = on_final && to_go > 0.0 && to_go * tan_glide < start_alt;
+        let sink = -x.climb_rate;
         // phase transitions (monotonic)
         if self.phase != FlightPhase::Flare && self.phase != FlightPhase::Landed {
             self.phase = FlightPhase::Approach;
         }
-        if self.phase == FlightPhase::Approach && x.altitude < lnd.flare_alt {
+        let flare_alt = (lnd.flare_time * sink).max(lnd.flare_alt);
+        if self.phase == FlightPhase::Approach && x.altitude < flare_alt {
             self.phase = FlightPhase::Flare;
+            self.flare_time = 0.0;
+            self.flare_hdot0 = x.climb_rate;
         }
         if self.phase == FlightPhase::Flare && x.altitude < 0.3 && x.climb_rate.abs() < 0.5 {
             self.phase = FlightPhase::Landed;
@@ -468,6 +520,7 @@ impl Navigator {
         if self.phase == FlightPhase::Landed && x.vel.norm() < 1.0 {
             self.complete = true;
         }
+        let a = &p.attitude;
         let base = NavDemand {
             l1,
             altitude: if on_final { slope_alt } else { start_alt },
@@ -476,36 +529,64 @@ impl Navigator {
             } else {
                 cruise
             },
-            roll_limit: p.attitude.roll_limit,
+            roll_limit: a.roll_limit,
             climbout: false,
-            pitch_min: p.attitude.pitch_limit_min,
+            pitch_min: a.pitch_limit_min,
+            pitch_max: a.pitch_limit_max,
+            throttle_max: p.tecs.thr_max,
+            height_rate: None,
+            height_rate_ff: if on_slope {
+                -x.vel.dot(dir).max(0.0) * tan_glide
+            } else {
+                0.0
+            },
+            alt_tc_scale: if on_final { lnd.alt_tc_scale } else { 1.0 },
+            speed_weight: None,
+            pitch_damp: on_final.then_some(lnd.pitch_damp),
+            // PX4: the sink limit opened to the glide slope's sink (at the
+            // landing airspeed) or FW_T_SINK_R_SP, whichever is more.
+            sink_max: on_final.then_some(
+                (lnd.approach_airspeed * lnd.glide_angle.sin()).max(lnd.sink_rate_target),
+            ),
+            throttle_blend: 1.0,
             pitch_throttle_override: None,
             phase: self.phase,
             leg: self.leg,
         };
         match self.phase {
-            FlightPhase::Flare => NavDemand {
-                roll_limit: lnd.roll_limit_ground,
-                pitch_throttle_override: Some((lnd.flare_pitch, 0.0)),
-                ..base
-            },
+            FlightPhase::Flare => {
+                let k = (self.flare_time / lnd.flare_time).limit(0.0, 1.0);
+                self.flare_time += dt;
+                let ks = k.sqrt();
+                let mix = |to: f64, from: f64| ks * to + (1.0 - ks) * from;
+                NavDemand {
+                    roll_limit: lnd.roll_limit_ground,
+                    height_rate: Some(mix(-lnd.flare_sink, self.flare_hdot0)),
+                    height_rate_ff: 0.0,
+                    pitch_min: mix(lnd.flare_pitch_min, a.pitch_limit_min),
+                    pitch_max: mix(lnd.flare_pitch_max, a.pitch_limit_max),
+                    throttle_max: mix(p.tecs.thr_min, p.tecs.thr_max),
+                    speed_weight: Some(lnd.flare_speed_weight),
+                    pitch_damp: Some(lnd.pitch_damp),
+                    sink_max: None,
+                    throttle_blend: k,
+                    ..base
+                }
+            }
             FlightPhase::Landed => NavDemand {
                 roll_limit: lnd.roll_limit_ground,
-                pitch_throttle_override: Some((0.0, 0.0)),
+                pitch_throttle_override: Some((0.0, p.tecs.thr_min)),
                 ..base
             },
             FlightPhase::Approach => NavDemand {
                 roll_limit: if x.altitude < 8.0 {
                     lnd.roll_limit_ground
                 } else {
-                    p.attitude.roll_limit
+                    a.roll_limit
                 },
                 ..base
             },
-            _ => {
-                let _ = g;
-                base
-            }
+            _ => base,
         }
     }
 }
@@ -610,5 +691,33 @@ mod tests {
             nav.update(&g, &p, &x, 0.004);
         }
         assert_eq!(nav.leg_index(), 2);
+    }
+
+    #[test]
+    fn flare_starts_at_flare_time_times_sink_and_ramps_to_its_sink_rate() {
+        let m = mission();
+        let mut nav = Navigator::new(m);
+        let g = L1Guidance::new(Default::default());
+        let p = AutopilotParams::default();
+        nav.advance();
+        nav.advance();
+        let at = |alt: f64, climb: f64| NavInput {
+            pos: Ne::new(50.0, -100.0),
+            vel: Ne::new(-19.0, 0.0),
+            altitude: alt,
+            climb_rate: climb,
+        };
+        // 3.5 m sinking at 4 m/s: above FW_LND_FLALT, below 1 s × 4 m/s.
+        let d = nav.update(&g, &p, &at(3.5, -4.0), 0.004);
+        assert_eq!(d.phase, FlightPhase::Flare);
+        assert_eq!(d.height_rate, Some(-4.0));
+        let mut d = d;
+        for _ in 0..(1.1 / 0.004) as usize {
+            d = nav.update(&g, &p, &at(2.0, -1.0), 0.004);
+        }
+        assert_eq!(d.height_rate, Some(-p.landing.flare_sink));
+        assert!((d.pitch_min - p.landing.flare_pitch_min).abs() < 1e-12);
+        assert!((d.throttle_max - p.tecs.thr_min).abs() < 1e-12);
+        assert!((d.throttle_blend - 1.0).abs() < 1e-12);
     }
 }

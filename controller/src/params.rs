@@ -280,10 +280,32 @@ impl Default for TecsParams {
 pub struct LandingParams {
     /// FW_LND_ANG (rad): glide-slope angle. PX4 5°.
     pub glide_angle: f64,
-    /// FW_LND_FLALT (m): flare altitude. PX4 3 m.
+    /// FW_LND_FLALT (m): lowest flare altitude. PX4 3 m. The flare starts
+    /// at max(FW_LND_FL_TIME × sink rate, FW_LND_FLALT).
     pub flare_alt: f64,
-    /// Flare pitch setpoint (rad), within PX4's 2.5–15°.
-    pub flare_pitch: f64,
+    /// FW_LND_FL_TIME (s): time over which the flare ramps its height-rate
+    /// setpoint, pitch limits and throttle limit in. PX4 1 s.
+    pub flare_time: f64,
+    /// FW_LND_FL_SINK (m/s): the flare's final sink-rate setpoint. PX4 0.25.
+    pub flare_sink: f64,
+    /// FW_LND_FL_PMIN (rad): pitch-setpoint minimum in the flare. PX4 2.5°.
+    pub flare_pitch_min: f64,
+    /// FW_LND_FL_PMAX (rad): pitch-setpoint maximum in the flare. PX4 15°.
+    pub flare_pitch_max: f64,
+    /// FW_THRTC_SC: factor on FW_T_ALT_TC on the landing approach (tighter
+    /// glide-slope tracking). PX4 1 (range 0.2–1).
+    pub alt_tc_scale: f64,
+    /// FW_T_SPDWEIGHT in the flare (no PX4 parameter): 0 gives pitch the
+    /// height rate alone while the throttle is brought to idle.
+    pub flare_speed_weight: f64,
+    /// FW_T_PTCH_DAMP on the final approach and in the flare (no PX4
+    /// parameter; PX4 flies its FW_T_PTCH_DAMP throughout): the pitch
+    /// setpoint's response to a height-rate error, which near the ground
+    /// must hold a vertical gust off.
+    pub pitch_damp: f64,
+    /// FW_T_SINK_R_SP (m/s): the approach's sink-rate limit is the glide
+    /// slope's sink or this, whichever is more (PX4 2 m/s).
+    pub sink_rate_target: f64,
     /// Approach airspeed (m/s) = FW_LND_AIRSPD_SC × FW_AIRSPD_MIN.
     pub approach_airspeed: f64,
     /// Roll limit near the ground (rad). PX4 15°.
@@ -297,7 +319,14 @@ impl Default for LandingParams {
         Self {
             glide_angle: 5f64.to_radians(),
             flare_alt: 3.0,
-            flare_pitch: 4f64.to_radians(),
+            flare_time: 1.0,
+            flare_sink: 0.25,
+            flare_pitch_min: 2.5f64.to_radians(),
+            flare_pitch_max: 15f64.to_radians(),
+            alt_tc_scale: 1.0,
+            flare_speed_weight: 0.0,
+            pitch_damp: 1.0,
+            sink_rate_target: 2.0,
             approach_airspeed: 19.0,
             roll_limit_ground: 15f64.to_radians(),
             takeoff_pitch: 10f64.to_radians(),
@@ -642,7 +671,14 @@ impl AutopilotParams {
         let g = &self.landing;
         check_range("landing.glide_angle", g.glide_angle, 0.01, 0.5)?;
         check_range("landing.flare_alt", g.flare_alt, 0.1, 50.0)?;
-        check_range("landing.flare_pitch", g.flare_pitch, 0.0, 0.5)?;
+        check_range("landing.flare_time", g.flare_time, 0.1, 5.0)?;
+        check_range("landing.flare_sink", g.flare_sink, 0.0, 2.0)?;
+        check_range("landing.flare_pitch_min", g.flare_pitch_min, -0.5, 0.5)?;
+        check_range("landing.flare_pitch_max", g.flare_pitch_max, 0.0, 0.8)?;
+        check_range("landing.alt_tc_scale", g.alt_tc_scale, 0.2, 1.0)?;
+        check_range("landing.flare_speed_weight", g.flare_speed_weight, 0.0, 2.0)?;
+        check_range("landing.pitch_damp", g.pitch_damp, 0.0, 2.0)?;
+        check_range("landing.sink_rate_target", g.sink_rate_target, 0.1, 10.0)?;
         check_positive("landing.approach_airspeed", g.approach_airspeed)?;
         check_range("landing.roll_limit_ground", g.roll_limit_ground, 0.0, 1.0)?;
         check_range("landing.takeoff_pitch", g.takeoff_pitch, 0.0, 0.6)?;
@@ -703,10 +739,17 @@ impl AutopilotParams {
             "must not exceed attitude.pitch_limit_max (TECS clamps the climb-out pitch between them)",
         )?;
         order(
-            "landing.flare_pitch",
-            self.landing.flare_pitch,
-            self.landing.flare_pitch <= a.pitch_limit_max,
+            "landing.flare_pitch_max",
+            self.landing.flare_pitch_max,
+            self.landing.flare_pitch_max <= a.pitch_limit_max,
             "must not exceed attitude.pitch_limit_max",
+        )?;
+        order(
+            "landing.flare_pitch_min",
+            self.landing.flare_pitch_min,
+            self.landing.flare_pitch_min < self.landing.flare_pitch_max
+                && self.landing.flare_pitch_min >= a.pitch_limit_min,
+            "must lie between attitude.pitch_limit_min and landing.flare_pitch_max",
         )?;
         order(
             "failsafe.pitch",

@@ -36,6 +36,43 @@ pub struct TecsDemand {
     pub climbout: bool,
     /// Maximum throttle allowed this step.
     pub throttle_max: f64,
+    /// PX4's `hgt_rate_sp` (m/s): when set, TECS tracks this height rate
+    /// and the altitude loop is bypassed (the flare).
+    pub height_rate: Option<f64>,
+    /// The rate of a moving altitude setpoint (m/s, the glide slope's sink):
+    /// fed forward in full, the (1 − FW_T_HRATE_FF) part that the altitude
+    /// filter's own feed-forward leaves out added to the height-rate demand.
+    pub height_rate_ff: f64,
+    /// FW_THRTC_SC: factor on FW_T_ALT_TC (1 outside the landing).
+    pub alt_tc_scale: f64,
+    /// FW_T_SPDWEIGHT for this step, if not the parameter's.
+    pub speed_weight: Option<f64>,
+    /// FW_T_PTCH_DAMP for this step, if not the parameter's.
+    pub pitch_damp: Option<f64>,
+    /// Largest sink-rate demand this step (m/s), if below FW_T_SINK_MAX.
+    pub sink_max: Option<f64>,
+}
+
+impl TecsDemand {
+    /// Altitude and airspeed demands with the default extras: no
+    /// height-rate setpoint or feed-forward, FW_T_ALT_TC unscaled,
+    /// FW_T_SPDWEIGHT as set.
+    pub fn new(altitude: f64, tas: f64, pitch_min: f64, pitch_max: f64, throttle_max: f64) -> Self {
+        Self {
+            altitude,
+            tas,
+            pitch_min,
+            pitch_max,
+            climbout: false,
+            throttle_max,
+            height_rate: None,
+            height_rate_ff: 0.0,
+            alt_tc_scale: 1.0,
+            speed_weight: None,
+            pitch_damp: None,
+            sink_max: None,
+        }
+    }
 }
 
 /// TECS outputs.
@@ -116,15 +153,25 @@ impl Tecs {
         let v = self.tas_est;
         let v_dot = x.tas_rate + self.tas_rate_est;
 
-        // Height demand.
-        let h_sp_raw = 0.5 * (d.altitude + self.h_demand);
-        let h_prev = self.h_demand;
-        self.h_demand = h_sp_raw.limit(h_prev - p.sink_max * dt, h_prev + p.climb_max * dt);
-        let h_adj_prev = self.h_adj;
-        self.h_adj = 0.1 * self.h_demand + 0.9 * self.h_adj;
-        let hdot_sp = ((self.h_adj - x.altitude) / p.alt_tc
-            + p.hrate_ff * (self.h_adj - h_adj_prev) / dt)
-            .limit(-p.sink_max, p.climb_max);
+        // Height demand (or, in the flare, a height-rate demand with the
+        // altitude demand following the aircraft, as PX4's hgt_rate_sp).
+        let sink_max = d.sink_max.map_or(p.sink_max, |s| s.limit(0.0, p.sink_max));
+        let hdot_sp = if let Some(hdot) = d.height_rate.filter(|h| h.is_finite()) {
+            self.h_demand = x.altitude;
+            self.h_adj = x.altitude;
+            hdot.limit(-sink_max, p.climb_max)
+        } else {
+            let h_sp_raw = 0.5 * (d.altitude + self.h_demand);
+            let h_prev = self.h_demand;
+            self.h_demand = h_sp_raw.limit(h_prev - sink_max * dt, h_prev + p.climb_max * dt);
+            let h_adj_prev = self.h_adj;
+            self.h_adj = 0.1 * self.h_demand + 0.9 * self.h_adj;
+            let alt_tc = p.alt_tc * d.alt_tc_scale.limit(0.05, 1.0);
+            ((self.h_adj - x.altitude) / alt_tc
+                + p.hrate_ff * (self.h_adj - h_adj_prev) / dt
+                + (1.0 - p.hrate_ff).max(0.0) * d.height_rate_ff)
+                .limit(-sink_max, p.climb_max)
+        };
 
         // Speed demand.
         let ste_max = G * p.climb_max;
@@ -167,7 +214,7 @@ impl Tecs {
         self.throttle = throttle.limit(p.thr_min, thr_max);
 
         // Pitch: specific energy balance.
-        let mut w_k = p.spdweight;
+        let mut w_k = d.speed_weight.unwrap_or(p.spdweight);
         if d.climbout {
             w_k = 2.0;
         }
@@ -183,7 +230,8 @@ impl Tecs {
             pin = pin.max(0.0);
         }
         self.pitch_integ += pin * dt;
-        let seb_corr = seb_rate_err * p.ptch_damp + self.pitch_integ + seb_rate_sp;
+        let ptch_damp = d.pitch_damp.unwrap_or(p.ptch_damp);
+        let seb_corr = seb_rate_err * ptch_damp + self.pitch_integ + seb_rate_sp;
         self.pitch_unc = seb_corr / climb_to_seb + p.pitch_offset;
         let target = self.pitch_unc.limit(d.pitch_min, d.pitch_max);
         let max_step = dt * p.vert_acc / v;
@@ -224,14 +272,7 @@ mod tests {
     }
 
     fn demand(alt: f64, tas: f64) -> TecsDemand {
-        TecsDemand {
-            altitude: alt,
-            tas,
-            pitch_min: -0.5,
-            pitch_max: 0.5,
-            climbout: false,
-            throttle_max: 1.0,
-        }
+        TecsDemand::new(alt, tas, -0.5, 0.5, 1.0)
     }
 
     #[test]
@@ -267,5 +308,53 @@ mod tests {
         let o = run(20.0, 26.0, 20.0, 22.0);
         assert!(o.throttle < TecsParams::default().thr_cruise - 0.01);
         assert!(o.pitch > 0.001);
+    }
+
+    #[test]
+    fn height_rate_demand_bypasses_the_altitude_loop() {
+        let mut t = Tecs::new(TecsParams::default());
+        let sinking = TecsInput {
+            altitude: 2.0,
+            climb_rate: -3.0,
+            tas: 19.0,
+            tas_rate: 0.0,
+            roll: 0.0,
+        };
+        let d = TecsDemand {
+            height_rate: Some(-0.25),
+            pitch_damp: Some(1.0),
+            ..demand(20.0, 19.0)
+        };
+        let mut out = TecsOutput::default();
+        for _ in 0..100 {
+            out = t.update(&sinking, &d, 0.004);
+        }
+        assert!(
+            (out.climb_rate_sp + 0.25).abs() < 1e-12,
+            "{}",
+            out.climb_rate_sp
+        );
+        assert!(out.pitch > 0.01, "pitch {}", out.pitch);
+    }
+
+    #[test]
+    fn sink_limit_caps_the_height_rate_demand() {
+        let mut t = Tecs::new(TecsParams::default());
+        let x = TecsInput {
+            altitude: 30.0,
+            climb_rate: 0.0,
+            tas: 19.0,
+            tas_rate: 0.0,
+            roll: 0.0,
+        };
+        let d = TecsDemand {
+            sink_max: Some(2.0),
+            ..demand(0.0, 19.0)
+        };
+        let mut out = TecsOutput::default();
+        for _ in 0..250 {
+            out = t.update(&x, &d, 0.004);
+        }
+        assert!(out.climb_rate_sp >= -2.0 - 1e-12, "{}", out.climb_rate_sp);
     }
 }

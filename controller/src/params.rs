@@ -668,20 +668,7 @@ impl AutopilotParams {
         check_range("tecs.thr_cruise", t.thr_cruise, t.thr_min, t.thr_max)?;
         check_range("tecs.pitch_offset", t.pitch_offset, -0.5, 0.5)?;
 
-        let g = &self.landing;
-        check_range("landing.glide_angle", g.glide_angle, 0.01, 0.5)?;
-        check_range("landing.flare_alt", g.flare_alt, 0.1, 50.0)?;
-        check_range("landing.flare_time", g.flare_time, 0.1, 5.0)?;
-        check_range("landing.flare_sink", g.flare_sink, 0.0, 2.0)?;
-        check_range("landing.flare_pitch_min", g.flare_pitch_min, -0.5, 0.5)?;
-        check_range("landing.flare_pitch_max", g.flare_pitch_max, 0.0, 0.8)?;
-        check_range("landing.alt_tc_scale", g.alt_tc_scale, 0.2, 1.0)?;
-        check_range("landing.flare_speed_weight", g.flare_speed_weight, 0.0, 2.0)?;
-        check_range("landing.pitch_damp", g.pitch_damp, 0.0, 2.0)?;
-        check_range("landing.sink_rate_target", g.sink_rate_target, 0.1, 10.0)?;
-        check_positive("landing.approach_airspeed", g.approach_airspeed)?;
-        check_range("landing.roll_limit_ground", g.roll_limit_ground, 0.0, 1.0)?;
-        check_range("landing.takeoff_pitch", g.takeoff_pitch, 0.0, 0.6)?;
+        self.validate_landing()?;
 
         let al = &self.allocation;
         check_range("allocation.aileron_max", al.aileron_max, 0.01, 1.0)?;
@@ -709,6 +696,25 @@ impl AutopilotParams {
         check_range("failsafe.pitch", self.failsafe.pitch, -0.5, 0.5)?;
         check_range("alpha_d", self.alpha_d, 0.0, 1.0)?;
         self.validate_pairs()
+    }
+
+    /// The landing parameters' ranges.
+    fn validate_landing(&self) -> Result<(), ControllerError> {
+        let g = &self.landing;
+        check_range("landing.glide_angle", g.glide_angle, 0.01, 0.5)?;
+        check_range("landing.flare_alt", g.flare_alt, 0.1, 50.0)?;
+        check_range("landing.flare_time", g.flare_time, 0.1, 5.0)?;
+        check_range("landing.flare_sink", g.flare_sink, 0.0, 2.0)?;
+        check_range("landing.flare_pitch_min", g.flare_pitch_min, -0.5, 0.5)?;
+        check_range("landing.flare_pitch_max", g.flare_pitch_max, 0.0, 0.8)?;
+        check_range("landing.alt_tc_scale", g.alt_tc_scale, 0.2, 1.0)?;
+        check_range("landing.flare_speed_weight", g.flare_speed_weight, 0.0, 2.0)?;
+        check_range("landing.pitch_damp", g.pitch_damp, 0.0, 2.0)?;
+        check_range("landing.sink_rate_target", g.sink_rate_target, 0.1, 10.0)?;
+        check_positive("landing.approach_airspeed", g.approach_airspeed)?;
+        check_range("landing.roll_limit_ground", g.roll_limit_ground, 0.0, 1.0)?;
+        check_range("landing.takeoff_pitch", g.takeoff_pitch, 0.0, 0.6)?;
+        Ok(())
     }
 
     /// The cross-field constraints: every lower bound below its upper bound,

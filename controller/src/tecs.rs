@@ -127,6 +127,32 @@ impl Tecs {
         self.initialised = false;
     }
 
+    /// The height-rate demand: the altitude loop (h_sp, h_adj, FW_T_ALT_TC
+    /// scaled by FW_THRTC_SC, the feed-forwards), or in the flare the
+    /// height-rate setpoint with the altitude demand following the aircraft.
+    fn height_rate_demand(&mut self, x: &TecsInput, d: &TecsDemand, dt: f64) -> f64 {
+        let p = self.p;
+        // Height demand (or, in the flare, a height-rate demand with the
+        // altitude demand following the aircraft, as PX4's hgt_rate_sp).
+        let sink_max = d.sink_max.map_or(p.sink_max, |s| s.limit(0.0, p.sink_max));
+        if let Some(hdot) = d.height_rate.filter(|h| h.is_finite()) {
+            self.h_demand = x.altitude;
+            self.h_adj = x.altitude;
+            hdot.limit(-sink_max, p.climb_max)
+        } else {
+            let h_sp_raw = 0.5 * (d.altitude + self.h_demand);
+            let h_prev = self.h_demand;
+            self.h_demand = h_sp_raw.limit(h_prev - sink_max * dt, h_prev + p.climb_max * dt);
+            let h_adj_prev = self.h_adj;
+            self.h_adj = 0.1 * self.h_demand + 0.9 * self.h_adj;
+            let alt_tc = p.alt_tc * d.alt_tc_scale.limit(0.05, 1.0);
+            ((self.h_adj - x.altitude) / alt_tc
+                + p.hrate_ff * (self.h_adj - h_adj_prev) / dt
+                + (1.0 - p.hrate_ff).max(0.0) * d.height_rate_ff)
+                .limit(-sink_max, p.climb_max)
+        }
+    }
+
     /// One TECS step.
     pub fn update(&mut self, x: &TecsInput, d: &TecsDemand, dt: f64) -> TecsOutput {
         let p = self.p;
@@ -153,25 +179,7 @@ impl Tecs {
         let v = self.tas_est;
         let v_dot = x.tas_rate + self.tas_rate_est;
 
-        // Height demand (or, in the flare, a height-rate demand with the
-        // altitude demand following the aircraft, as PX4's hgt_rate_sp).
-        let sink_max = d.sink_max.map_or(p.sink_max, |s| s.limit(0.0, p.sink_max));
-        let hdot_sp = if let Some(hdot) = d.height_rate.filter(|h| h.is_finite()) {
-            self.h_demand = x.altitude;
-            self.h_adj = x.altitude;
-            hdot.limit(-sink_max, p.climb_max)
-        } else {
-            let h_sp_raw = 0.5 * (d.altitude + self.h_demand);
-            let h_prev = self.h_demand;
-            self.h_demand = h_sp_raw.limit(h_prev - sink_max * dt, h_prev + p.climb_max * dt);
-            let h_adj_prev = self.h_adj;
-            self.h_adj = 0.1 * self.h_demand + 0.9 * self.h_adj;
-            let alt_tc = p.alt_tc * d.alt_tc_scale.limit(0.05, 1.0);
-            ((self.h_adj - x.altitude) / alt_tc
-                + p.hrate_ff * (self.h_adj - h_adj_prev) / dt
-                + (1.0 - p.hrate_ff).max(0.0) * d.height_rate_ff)
-                .limit(-sink_max, p.climb_max)
-        };
+        let hdot_sp = self.height_rate_demand(x, d, dt);
 
         // Speed demand.
         let ste_max = G * p.climb_max;

@@ -508,7 +508,12 @@ impl Navigator {
         if self.phase != FlightPhase::Flare && self.phase != FlightPhase::Landed {
             self.phase = FlightPhase::Approach;
         }
-        let flare_alt = (lnd.flare_time * sink).max(lnd.flare_alt);
+        // PX4 flares at FW_LND_FL_TIME × the sink rate (or FW_LND_FLALT);
+        // the sink is taken at most at the approach's sink limit, so a gust
+        // that drops the aircraft for a moment does not start the flare
+        // (throttle to idle) metres too high, where it would float and stall.
+        let sink_limit = (lnd.approach_airspeed * lnd.glide_angle.sin()).max(lnd.sink_rate_target);
+        let flare_alt = (lnd.flare_time * sink.min(sink_limit)).max(lnd.flare_alt);
         if self.phase == FlightPhase::Approach && x.altitude < flare_alt {
             self.phase = FlightPhase::Flare;
             self.flare_time = 0.0;
@@ -541,13 +546,11 @@ impl Navigator {
                 0.0
             },
             alt_tc_scale: if on_final { lnd.alt_tc_scale } else { 1.0 },
-            speed_weight: None,
+            speed_weight: on_final.then_some(lnd.approach_speed_weight),
             pitch_damp: on_final.then_some(lnd.pitch_damp),
             // PX4: the sink limit opened to the glide slope's sink (at the
             // landing airspeed) or FW_T_SINK_R_SP, whichever is more.
-            sink_max: on_final.then_some(
-                (lnd.approach_airspeed * lnd.glide_angle.sin()).max(lnd.sink_rate_target),
-            ),
+            sink_max: on_final.then_some(sink_limit),
             throttle_blend: 1.0,
             pitch_throttle_override: None,
             phase: self.phase,

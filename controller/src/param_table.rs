@@ -150,6 +150,7 @@ fn landing_and_adaptive(p: &AutopilotParams, v: &mut Vec<Param>) {
         deg("FW_LND_FL_PMAX", l.flare_pitch_max),
         f("FW_THRTC_SC", l.alt_tc_scale),
         f("HIL_LND_FL_SPDW", l.flare_speed_weight),
+        f("HIL_LND_APP_SPDW", l.approach_speed_weight),
         f("HIL_LND_PTCH_DMP", l.pitch_damp),
         f("FW_T_SINK_R_SP", l.sink_rate_target),
         f("HIL_LND_AIRSPD", l.approach_airspeed),

@@ -298,6 +298,12 @@ pub struct LandingParams {
     /// FW_T_SPDWEIGHT in the flare (no PX4 parameter): 0 gives pitch the
     /// height rate alone while the throttle is brought to idle.
     pub flare_speed_weight: f64,
+    /// FW_T_SPDWEIGHT on the final approach (no PX4 parameter; PX4 flies
+    /// its FW_T_SPDWEIGHT until the flare). 0: pitch holds the glide slope
+    /// alone and the throttle the airspeed, so a gust that takes airspeed
+    /// away near the ground is not answered by pitching down (in moderate
+    /// turbulence, 86 of 108 landings completed with 1, 105 with 0).
+    pub approach_speed_weight: f64,
     /// FW_T_PTCH_DAMP on the final approach and in the flare (no PX4
     /// parameter; PX4 flies its FW_T_PTCH_DAMP throughout): the pitch
     /// setpoint's response to a height-rate error, which near the ground
@@ -306,7 +312,12 @@ pub struct LandingParams {
     /// FW_T_SINK_R_SP (m/s): the approach's sink-rate limit is the glide
     /// slope's sink or this, whichever is more (PX4 2 m/s).
     pub sink_rate_target: f64,
-    /// Approach airspeed (m/s) = FW_LND_AIRSPD_SC × FW_AIRSPD_MIN.
+    /// Approach airspeed (m/s) = FW_LND_AIRSPD_SC × FW_AIRSPD_MIN. 22 m/s
+    /// (FW_LND_AIRSPD_SC ≈ 1.47 over 15 m/s, above PX4's default 1.3 as
+    /// pilots add a gust margin): at 19 m/s a gust that took 4 m/s away
+    /// in the flare left the Aerosonde's elevator at its stop without
+    /// the pitch-up (135 of 144 moderate-turbulence landings completed;
+    /// 144 of 144 at 22 m/s).
     pub approach_airspeed: f64,
     /// Roll limit near the ground (rad). PX4 15°.
     pub roll_limit_ground: f64,
@@ -325,9 +336,10 @@ impl Default for LandingParams {
             flare_pitch_max: 15f64.to_radians(),
             alt_tc_scale: 1.0,
             flare_speed_weight: 0.0,
+            approach_speed_weight: 0.0,
             pitch_damp: 1.0,
             sink_rate_target: 2.0,
-            approach_airspeed: 19.0,
+            approach_airspeed: 22.0,
             roll_limit_ground: 15f64.to_radians(),
             takeoff_pitch: 10f64.to_radians(),
         }
@@ -709,6 +721,7 @@ impl AutopilotParams {
         check_range("landing.flare_pitch_max", g.flare_pitch_max, 0.0, 0.8)?;
         check_range("landing.alt_tc_scale", g.alt_tc_scale, 0.2, 1.0)?;
         check_range("landing.flare_speed_weight", g.flare_speed_weight, 0.0, 2.0)?;
+        check_range("landing.approach_speed_weight", g.approach_speed_weight, 0.0, 2.0)?;
         check_range("landing.pitch_damp", g.pitch_damp, 0.0, 2.0)?;
         check_range("landing.sink_rate_target", g.sink_rate_target, 0.1, 10.0)?;
         check_positive("landing.approach_airspeed", g.approach_airspeed)?;

@@ -491,7 +491,7 @@ impl Plant {
         let thr_eff = self.step_actuators(dt);
 
         // Environment.
-        self.wind.step(dt);
+        self.wind.step(dt, -self.x[2]);
         let wind = self.wind_input();
         let surf = self.surfaces_effective();
         let af = &self.cfg.airframe;

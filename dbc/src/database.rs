@@ -6,7 +6,6 @@
 //! rejected: a saturated actuator command is the safe behaviour on a bus
 //! that must keep flying, and the flag lets the sender count it.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use serde::Serialize;
@@ -14,6 +13,7 @@ use serde::Serialize;
 use crate::e2e::{Crc8Variant, E2eLayout};
 use crate::error::DbcError;
 use crate::frame::Frame;
+use crate::id_index::IdIndex;
 use crate::signal::{ByteOrder, Mux, Signal, ValueKind, layout};
 
 /// A compiled message.
@@ -187,7 +187,7 @@ pub struct Database {
     /// The `VERSION` string (may be empty).
     pub version: String,
     #[serde(skip)]
-    by_id: HashMap<(u32, bool), usize>,
+    by_id: IdIndex,
 }
 
 /// The largest DBC or bus-map file read (bytes).
@@ -270,13 +270,10 @@ impl Database {
     pub fn from_str_named(text: &str, file: &str) -> Result<Self, DbcError> {
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| syntax_error(e, file))?;
         let mut messages = Vec::with_capacity(dbc.messages.len());
-        let mut by_id = HashMap::new();
+        let mut by_id = IdIndex::new();
         for m in &dbc.messages {
             let msg = compile_message(&dbc, m, file)?;
-            if by_id
-                .insert((msg.id, msg.extended), messages.len())
-                .is_some()
-            {
+            if !by_id.insert(msg.id, msg.extended, messages.len()) {
                 let at = find_line(text, &format!("BO_ {} ", m.id.raw()));
                 return Err(DbcError::Invalid {
                     file: file.into(),
@@ -308,12 +305,13 @@ impl Database {
 
     /// The message with this ID.
     pub fn by_id(&self, id: u32, extended: bool) -> Option<&Message> {
-        self.by_id.get(&(id, extended)).map(|&i| &self.messages[i])
+        self.by_id.get(id, extended).map(|i| &self.messages[i])
     }
 
     /// Index of the message with this ID (stable for the database's life).
+    #[inline]
     pub fn index_of_id(&self, id: u32, extended: bool) -> Option<usize> {
-        self.by_id.get(&(id, extended)).copied()
+        self.by_id.get(id, extended)
     }
 
     /// The message with this name.

@@ -19,6 +19,7 @@ pub mod database;
 pub mod e2e;
 pub mod error;
 pub mod frame;
+mod id_index;
 pub mod signal;
 pub mod surface;
 

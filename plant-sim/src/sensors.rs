@@ -237,6 +237,9 @@ const GNSS_BUF: usize = 16;
 pub struct Sensors {
     p: SensorParams,
     periods: [u64; 5],
+    /// Steps until each sensor is next due (0: this step): the schedule
+    /// `tick % period == 0` without a division per sensor and step.
+    countdown: [u64; 5],
     tick: u64,
     gyro_bias: [f64; 3],
     accel_bias: [f64; 3],
@@ -272,6 +275,7 @@ impl Sensors {
                 per(p.gnss_hz),
             ],
             p,
+            countdown: [0; 5],
             tick: 0,
             gyro_bias,
             accel_bias,
@@ -287,10 +291,18 @@ impl Sensors {
     /// Samples every sensor that is due at this physics step.
     pub fn step(&mut self, t: &SensorTruth, dt: f64) {
         let p = self.p;
-        let due = |i: usize, tick: u64, periods: &[u64; 5]| tick.is_multiple_of(periods[i]);
+        let mut due_now = [false; 5];
+        for ((d, c), period) in due_now
+            .iter_mut()
+            .zip(&mut self.countdown)
+            .zip(self.periods)
+        {
+            *d = *c == 0;
+            *c = if *d { period - 1 } else { *c - 1 };
+        }
         let mut fresh_bits = 0;
         let r = &mut self.rng;
-        if due(0, self.tick, &self.periods) {
+        if due_now[0] {
             for i in 0..3 {
                 self.out.imu.gyro[i] = t.rates[i] + self.gyro_bias[i] + p.gyro_noise * r.normal();
                 self.out.imu.accel[i] =
@@ -298,24 +310,24 @@ impl Sensors {
             }
             fresh_bits |= fresh::IMU;
         }
-        if due(1, self.tick, &self.periods) {
+        if due_now[1] {
             for i in 0..3 {
                 self.out.ahrs.euler[i] = t.euler[i] + p.ahrs_angle_noise * r.normal();
                 self.out.ahrs.rates[i] = t.rates[i] + p.ahrs_rate_noise * r.normal();
             }
             fresh_bits |= fresh::AHRS;
         }
-        if due(2, self.tick, &self.periods) {
+        if due_now[2] {
             let qd = (0.5 * t.rho * t.va * t.va + p.diff_pressure_noise * r.normal()).max(0.0);
             self.out.air.ias = (2.0 * qd / RHO0).sqrt();
             self.out.air.tas = (2.0 * qd / t.rho).sqrt();
             fresh_bits |= fresh::AIR;
         }
-        if due(3, self.tick, &self.periods) {
+        if due_now[3] {
             self.out.baro_altitude = -t.pos[2] + p.baro_noise * r.normal();
             fresh_bits |= fresh::BARO;
         }
-        if due(4, self.tick, &self.periods) {
+        if due_now[4] {
             let ts = self.periods[4] as f64 * dt;
             let phi = (-ts / p.gnss_tau).exp();
             let drive = (1.0 - phi * phi).sqrt();

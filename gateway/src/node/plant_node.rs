@@ -15,20 +15,70 @@ use crate::bus::port::CanPort;
 use crate::node::dronecan_link::Role;
 use crate::node::link::Link;
 
-/// A periodic transmission.
+/// A periodic transmission, sent at the physics ticks `phase + k·period_ticks`.
 #[derive(Debug, Clone, Copy)]
 struct TxSlot {
     message: usize,
     period_ticks: u64,
     /// The surface whose servo this message reports, if it is feedback.
     servo: Option<Surface>,
-    phase: u64,
+    /// The next tick at which the message is due (starts at its phase,
+    /// then advances by its period: no division per tick).
+    next: u64,
 }
 
 impl TxSlot {
     /// Whether the message is sent at physics tick `tick`.
     fn due(&self, tick: u64) -> bool {
-        tick % self.period_ticks == self.phase
+        self.next == tick
+    }
+}
+
+/// The transmit schedule: the slots, and the earliest tick any is due.
+#[derive(Debug, Clone)]
+struct TxSchedule {
+    slots: Vec<TxSlot>,
+    /// The smallest `next` of the slots (`u64::MAX` without slots).
+    next: u64,
+}
+
+impl Default for TxSchedule {
+    fn default() -> Self {
+        Self {
+            slots: Vec::new(),
+            next: u64::MAX,
+        }
+    }
+}
+
+impl TxSchedule {
+    /// Adds a slot first due at `phase` (< `period_ticks`).
+    fn push(&mut self, message: usize, period_ticks: u64, servo: Option<Surface>, phase: u64) {
+        self.slots.push(TxSlot {
+            message,
+            period_ticks,
+            servo,
+            next: phase,
+        });
+        self.next = self.slots.iter().map(|s| s.next).min().unwrap_or(u64::MAX);
+    }
+
+    /// Whether anything is due at `tick`.
+    fn any_due(&self, tick: u64) -> bool {
+        self.next == tick
+    }
+
+    /// Moves every slot due at `tick` to its next period (called once per
+    /// tick at which something was due).
+    fn advance(&mut self, tick: u64) {
+        let mut next = u64::MAX;
+        for s in &mut self.slots {
+            if s.next == tick {
+                s.next += s.period_ticks;
+            }
+            next = next.min(s.next);
+        }
+        self.next = next;
     }
 }
 
@@ -38,7 +88,7 @@ pub struct PlantNode {
     codec: Link,
     rx: ChannelValues,
     out: ChannelValues,
-    tx: Vec<TxSlot>,
+    tx: TxSchedule,
     tick: u64,
     cmd: SurfaceCommands,
     /// The ESC is armed by the latest command.
@@ -75,7 +125,7 @@ impl PlantNode {
     pub fn new(plant: Plant, profile: &Profile) -> Self {
         let codec = Link::new(profile, Role::Plant, is_command);
         let dt_ms = plant.dt() * 1000.0;
-        let mut tx = Vec::new();
+        let mut tx = TxSchedule::default();
         let mut status = None;
         let mut longest = 8;
         let mut gnss_layout = Some(GnssLayout::Geodetic);
@@ -95,13 +145,8 @@ impl PlantNode {
                     })
                     .find_map(Surface::of_feedback);
                 // spread the slow messages over the ticks of their period
-                let phase = (tx.len() as u64) % period_ticks;
-                tx.push(TxSlot {
-                    message: i,
-                    period_ticks,
-                    servo,
-                    phase,
-                });
+                let phase = (tx.slots.len() as u64) % period_ticks;
+                tx.push(i, period_ticks, servo, phase);
             }
             status = PlantStatus::layout(codec.database()).ok();
             longest = codec.database().widest_message();
@@ -287,19 +332,23 @@ impl PlantNode {
             return;
         }
         let tick = self.tick;
-        if !self.tx.iter().any(|s| s.due(tick)) {
+        if !self.tx.any_due(tick) {
             return;
         }
         self.fill_sensors(now);
         // servo feedback draws noise: sample it only when a feedback frame is due
-        let fb_due = self.tx.iter().any(|s| s.servo.is_some() && s.due(tick));
+        let fb_due = self
+            .tx
+            .slots
+            .iter()
+            .any(|s| s.servo.is_some() && s.due(tick));
         let fb = if fb_due {
             self.plant.servo_feedback()
         } else {
             [plant_sim::servo::ServoFeedback::default(); 4]
         };
-        for k in 0..self.tx.len() {
-            let s = self.tx[k];
+        for k in 0..self.tx.slots.len() {
+            let s = self.tx.slots[k];
             if !s.due(tick) {
                 continue;
             }
@@ -320,6 +369,7 @@ impl PlantNode {
                 port.send(&frame, now);
             }
         }
+        self.tx.advance(tick);
     }
 
     fn fill_sensors(&mut self, now: f64) {

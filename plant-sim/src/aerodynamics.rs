@@ -38,6 +38,11 @@ pub struct AirData {
     pub alpha: f64,
     /// Sideslip β (rad).
     pub beta: f64,
+    /// sin α, from the air-relative velocity (w_r / √(u_r² + w_r²)): the
+    /// loads need it, and a division is cheaper than `sin_cos(α)`.
+    pub sin_alpha: f64,
+    /// cos α (u_r / √(u_r² + w_r²)).
+    pub cos_alpha: f64,
 }
 
 impl AirData {
@@ -45,12 +50,23 @@ impl AirData {
     pub fn from_body(ur: f64, vr: f64, wr: f64) -> Self {
         let va = (ur * ur + vr * vr + wr * wr).sqrt();
         if va < 1e-6 {
-            return Self::default();
+            return Self {
+                cos_alpha: 1.0,
+                ..Self::default()
+            };
         }
+        let h = (ur * ur + wr * wr).sqrt();
+        let (sin_alpha, cos_alpha) = if h > 0.0 {
+            (wr / h, ur / h)
+        } else {
+            (0.0, 1.0)
+        };
         Self {
             va,
             alpha: wr.atan2(ur),
             beta: (vr / va).clamp(-1.0, 1.0).asin(),
+            sin_alpha,
+            cos_alpha,
         }
     }
 }
@@ -71,8 +87,52 @@ pub fn stall_blend(alpha: f64, m: f64, alpha0: f64) -> f64 {
     (1.0 + a + b) / ((1.0 + a) * (1.0 + b))
 }
 
+/// [`stall_blend`] with one exponential: a·b = e^(2Mα₀) is a constant of
+/// the airframe (`exp_2m_alpha0`), so b = e^(2Mα₀)/a. Equal to it within
+/// rounding; an `a` beyond f64's range (|α| ≫ 10 rad) falls back to it.
+pub fn stall_blend_with(alpha: f64, m: f64, alpha0: f64, exp_2m_alpha0: f64) -> f64 {
+    let a = (-m * (alpha - alpha0)).exp();
+    if !(a.is_normal() && a < 1e300) {
+        return stall_blend(alpha, m, alpha0);
+    }
+    let b = exp_2m_alpha0 / a;
+    (1.0 + a + b) / ((1.0 + a) * (1.0 + b))
+}
+
+/// The airframe's constants of [`aero_loads`], computed once per plant
+/// instead of in every one of the RK4 stages.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AeroConstants {
+    /// e^(2Mα₀) of the stall blend.
+    exp_2m_alpha0: f64,
+    /// π·e·AR of the induced drag.
+    induced_drag_denominator: f64,
+}
+
+impl AeroConstants {
+    /// From the airframe.
+    pub fn new(af: &Airframe) -> Self {
+        let lo = &af.longitudinal;
+        Self {
+            exp_2m_alpha0: (2.0 * lo.m * lo.alpha0).exp(),
+            induced_drag_denominator: std::f64::consts::PI * af.geometry.e * af.aspect_ratio(),
+        }
+    }
+}
+
 /// Aerodynamic loads for air data `ad`, body rates `pqr` and surfaces `d`.
 pub fn aero_loads(af: &Airframe, ad: &AirData, pqr: [f64; 3], d: &Surfaces) -> AeroLoads {
+    aero_loads_with(af, &AeroConstants::new(af), ad, pqr, d)
+}
+
+/// [`aero_loads`] with the airframe's constants `k` computed beforehand.
+pub fn aero_loads_with(
+    af: &Airframe,
+    k: &AeroConstants,
+    ad: &AirData,
+    pqr: [f64; 3],
+    d: &Surfaces,
+) -> AeroLoads {
     let va = ad.va;
     if va < 0.1 {
         return AeroLoads::default();
@@ -85,11 +145,11 @@ pub fn aero_loads(af: &Airframe, ad: &AirData, pqr: [f64; 3], d: &Surfaces) -> A
     let qbar = 0.5 * g.rho * va * va;
     let (de, da, dr, df) = (d.elevator, d.delta_a(), d.rudder, d.delta_f());
 
-    let sig = stall_blend(alpha, lo.m, lo.alpha0);
-    let (sa, ca) = alpha.sin_cos();
+    let sig = stall_blend_with(alpha, lo.m, lo.alpha0, k.exp_2m_alpha0);
+    let (sa, ca) = (ad.sin_alpha, ad.cos_alpha);
     let cl_lin = lo.c_l_0 + lo.c_l_alpha * alpha;
     let cl_alpha = (1.0 - sig) * cl_lin + sig * 2.0 * alpha.signum() * sa * sa * ca;
-    let cd_alpha = lo.c_d_p + cl_lin * cl_lin / (std::f64::consts::PI * g.e * af.aspect_ratio());
+    let cd_alpha = lo.c_d_p + cl_lin * cl_lin / k.induced_drag_denominator;
     let c_half = g.c / (2.0 * va);
     let b_half = g.b / (2.0 * va);
     let lift = qbar

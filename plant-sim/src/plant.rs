@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::aerodynamics::Surfaces;
+use crate::aerodynamics::{AeroConstants, Surfaces};
 use crate::airframe::Airframe;
 use crate::error::{PlantError, check};
 use crate::faults::{ActiveFaults, Channel, Fault, FaultKind};
@@ -272,6 +272,7 @@ pub struct PlantStatus {
 pub struct Plant {
     cfg: PlantConfig,
     gm: Gammas,
+    aero: AeroConstants,
     dt: f64,
     x: StateVec,
     time: f64,
@@ -309,6 +310,7 @@ impl Plant {
         x[6..10].copy_from_slice(&q);
         let mut p = Self {
             gm: Gammas::new(&cfg.airframe),
+            aero: AeroConstants::new(&cfg.airframe),
             dt,
             x,
             time: 0.0,
@@ -497,6 +499,7 @@ impl Plant {
         let af = &self.cfg.airframe;
         let mass = af.mass.mass;
         let gm = self.gm;
+        let aero = self.aero;
         let ground = self.cfg.ground;
         let on_rail = self.status.on_rail;
         let launch = self.cfg.launch;
@@ -506,7 +509,7 @@ impl Plant {
         let prop =
             crate::propulsion::propeller(&af.propulsion, af.geometry.rho, self.truth.va, thr_eff);
         let mut f = |x: &StateVec| -> StateVec {
-            let l = loads_with_prop(af, x, &wind, &surf, prop);
+            let l = loads_with_prop(af, &aero, x, &wind, &surf, prop);
             let mut force = l.force;
             let mut moment = l.moment;
             if on_rail {
@@ -537,7 +540,7 @@ impl Plant {
         self.touch_down(&mut x1, airborne_before);
         self.x = x1;
         // Truth and sensors at the new state, with this step's propeller.
-        let l = loads_with_prop(&self.cfg.airframe, &self.x, &wind, &surf, prop);
+        let l = loads_with_prop(&self.cfg.airframe, &self.aero, &self.x, &wind, &surf, prop);
         self.update_truth(&l);
         self.sample_sensors();
     }

@@ -3,7 +3,7 @@
 //!
 //! State x = [p_n p_e p_d u v w e0 e1 e2 e3 p q r].
 
-use crate::aerodynamics::{AirData, Surfaces, aero_loads};
+use crate::aerodynamics::{AeroConstants, AirData, Surfaces, aero_loads_with};
 use crate::airframe::Airframe;
 use crate::propulsion::{PropOutput, propeller};
 
@@ -127,7 +127,14 @@ pub struct Loads {
 
 /// Forces and moments of the airframe (aerodynamics, propeller, gravity).
 pub fn loads(af: &Airframe, x: &StateVec, wind: &WindInput, d: &Surfaces, throttle: f64) -> Loads {
-    loads_inner(af, x, wind, d, PropInput::Throttle(throttle))
+    loads_inner(
+        af,
+        &AeroConstants::new(af),
+        x,
+        wind,
+        d,
+        PropInput::Throttle(throttle),
+    )
 }
 
 /// The propeller for [`loads_with_prop`]: solved from the throttle, or held.
@@ -140,18 +147,21 @@ enum PropInput {
 /// Like [`loads`], with the propeller's thrust and torque held at `prop`
 /// (the plant solves the motor once per physics step and holds it over the
 /// RK4 stages: Ω follows the airspeed, which changes negligibly in 1 ms).
+/// `k` holds the airframe's aerodynamic constants.
 pub fn loads_with_prop(
     af: &Airframe,
+    k: &AeroConstants,
     x: &StateVec,
     wind: &WindInput,
     d: &Surfaces,
     prop: PropOutput,
 ) -> Loads {
-    loads_inner(af, x, wind, d, PropInput::Held(prop))
+    loads_inner(af, k, x, wind, d, PropInput::Held(prop))
 }
 
 fn loads_inner(
     af: &Airframe,
+    k: &AeroConstants,
     x: &StateVec,
     wind: &WindInput,
     d: &Surfaces,
@@ -165,7 +175,7 @@ fn loads_inner(
         x[4] - w_body[1] - wind.gust_body[1],
         x[5] - w_body[2] - wind.gust_body[2],
     );
-    let aero = aero_loads(af, &air, [x[10], x[11], x[12]], d);
+    let aero = aero_loads_with(af, k, &air, [x[10], x[11], x[12]], d);
     let prop = match prop {
         PropInput::Throttle(t) => propeller(&af.propulsion, af.geometry.rho, air.va, t),
         PropInput::Held(p) => p,

@@ -15,7 +15,7 @@ use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
     let cfg = PlantConfig::aerosonde(1);
-    let af = cfg.airframe.clone();
+    let af = cfg.airframe;
     let trim = trim_level(&af, 25.0, 100.0).expect("trim");
     let surfaces = trim.surfaces();
 

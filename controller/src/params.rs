@@ -288,7 +288,10 @@ pub struct LandingParams {
     pub flare_time: f64,
     /// FW_LND_FL_SINK (m/s): the flare's final sink-rate setpoint. PX4 0.25.
     pub flare_sink: f64,
-    /// FW_LND_FL_PMIN (rad): pitch-setpoint minimum in the flare. PX4 2.5°.
+    /// FW_LND_FL_PMIN (rad): pitch-setpoint minimum in the flare. PX4
+    /// 2.5°; here 0°: on the 22 m/s approach an updraft in the flare made
+    /// the aircraft balloon metres up at 2.5° and stall from there (322 of
+    /// 340 moderate-turbulence landings completed; 327 at 0°).
     pub flare_pitch_min: f64,
     /// FW_LND_FL_PMAX (rad): pitch-setpoint maximum in the flare. PX4 15°.
     pub flare_pitch_max: f64,
@@ -332,7 +335,7 @@ impl Default for LandingParams {
             flare_alt: 3.0,
             flare_time: 1.0,
             flare_sink: 0.25,
-            flare_pitch_min: 2.5f64.to_radians(),
+            flare_pitch_min: 0.0,
             flare_pitch_max: 15f64.to_radians(),
             alt_tc_scale: 1.0,
             flare_speed_weight: 0.0,
@@ -721,7 +724,12 @@ impl AutopilotParams {
         check_range("landing.flare_pitch_max", g.flare_pitch_max, 0.0, 0.8)?;
         check_range("landing.alt_tc_scale", g.alt_tc_scale, 0.2, 1.0)?;
         check_range("landing.flare_speed_weight", g.flare_speed_weight, 0.0, 2.0)?;
-        check_range("landing.approach_speed_weight", g.approach_speed_weight, 0.0, 2.0)?;
+        check_range(
+            "landing.approach_speed_weight",
+            g.approach_speed_weight,
+            0.0,
+            2.0,
+        )?;
         check_range("landing.pitch_damp", g.pitch_damp, 0.0, 2.0)?;
         check_range("landing.sink_rate_target", g.sink_rate_target, 0.1, 10.0)?;
         check_positive("landing.approach_airspeed", g.approach_airspeed)?;

@@ -697,7 +697,7 @@ mod tests {
     }
 
     #[test]
-    fn flare_starts_at_flare_time_times_sink_and_ramps_to_its_sink_rate() {
+    fn flare_starts_at_flare_time_times_the_capped_sink_and_ramps_to_its_sink_rate() {
         let m = mission();
         let mut nav = Navigator::new(m);
         let g = L1Guidance::new(Default::default());
@@ -710,8 +710,12 @@ mod tests {
             altitude: alt,
             climb_rate: climb,
         };
-        // 3.5 m sinking at 4 m/s: above FW_LND_FLALT, below 1 s × 4 m/s.
+        // 3.5 m sinking at 4 m/s: below 1 s × 4 m/s, but the sink counts
+        // only up to the approach's limit (2 m/s): a gust's sink does not
+        // start the flare above FW_LND_FLALT.
         let d = nav.update(&g, &p, &at(3.5, -4.0), 0.004);
+        assert_eq!(d.phase, FlightPhase::Approach);
+        let d = nav.update(&g, &p, &at(2.9, -4.0), 0.004);
         assert_eq!(d.phase, FlightPhase::Flare);
         assert_eq!(d.height_rate, Some(-4.0));
         let mut d = d;

@@ -39,9 +39,10 @@ metric = "completed"
 min = 0.5
 "#;
 
-fn hil(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_hil"));
-    c.args(args);
+/// Runs `c` with no scheduler variables of the test's own environment,
+/// only `env`'s (a CI runner inside Kubernetes or Slurm must not leak its
+/// shard into the tests).
+fn run_clean<V: AsRef<std::ffi::OsStr>>(mut c: Command, env: &[(&str, V)]) -> Output {
     for k in [
         "JOB_COMPLETION_INDEX",
         "SLURM_ARRAY_TASK_ID",
@@ -55,8 +56,14 @@ fn hil(args: &[&str], env: &[(&str, &str)]) -> Output {
     }
     match c.output() {
         Ok(o) => o,
-        Err(e) => panic!("running hil: {e}"),
+        Err(e) => panic!("running {:?}: {e}", c.get_program()),
     }
+}
+
+fn hil(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hil"));
+    c.args(args);
+    run_clean(c, env)
 }
 
 fn ok(o: &Output) {
@@ -337,21 +344,7 @@ fn python() -> PathBuf {
 fn sh(script: &str, env: &[(&str, String)]) {
     let mut c = Command::new("sh");
     c.arg("-c").arg(script);
-    for k in [
-        "JOB_COMPLETION_INDEX",
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-    ] {
-        c.env_remove(k);
-    }
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    match c.output() {
-        Ok(o) => ok(&o),
-        Err(e) => panic!("sh: {e}"),
-    }
+    ok(&run_clean(c, env));
 }
 
 fn same_as(all: &Path, merged: &Path, how: &str) {

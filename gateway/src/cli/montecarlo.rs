@@ -154,7 +154,7 @@ fn announce(
     jobs: usize,
     dir: &std::path::Path,
 ) -> ProgressBar {
-    let shard_total = (0..campaign.runs).filter(|i| shard.owns(*i)).count() * campaign.cases.len();
+    let shard_total = montecarlo::shard_indices(campaign, shard).count() * campaign.cases.len();
     eprintln!(
         "campaign `{}`: {} cases × {} runs{}; {todo} to fly{}, {jobs} jobs, into {}",
         campaign.name,

@@ -233,11 +233,6 @@ pub struct Draws {
 }
 
 impl Draws {
-    /// The value of variable `name`.
-    pub fn get(&self, name: &str) -> Option<f64> {
-        var_index(name).map(|i| self.values[i])
-    }
-
     /// As a JSON object: `seed`, then each variable (turbulence by name).
     pub fn to_json(&self) -> serde_json::Value {
         let mut m = serde_json::Map::new();

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::GatewayError;
 use crate::profile::Profile;
-use crate::sim::campaign::{Campaign, Case, Claim, VARIABLES, fmt_value, matches};
+use crate::sim::campaign::{Campaign, Case, Claim, matches};
 use crate::sim::lockstep::{INTERRUPTED, RunnerOptions, fly};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::scenario::RunSpec;
@@ -589,17 +589,6 @@ pub fn summarise(c: &Campaign, runs: &[RunStats]) -> Summary {
         cases,
         claims,
     }
-}
-
-/// A variable's value in a case's name or the report.
-pub fn describe_case_variables(case: &Case) -> String {
-    let mut parts = Vec::new();
-    for (v, f) in VARIABLES.iter().zip(case.fixed) {
-        if let Some(x) = f {
-            parts.push(format!("{} {}", v.name, fmt_value(v, x)));
-        }
-    }
-    parts.join(", ")
 }
 
 #[cfg(test)]

@@ -217,6 +217,19 @@ impl SocketCanPort {
     }
 }
 
+/// A frame's arrival on the port's clock (`now`, s) from its kernel
+/// receive stamp (wall clock, s) and the wall clock now (µs): `now` less
+/// the frame's age. An age outside 0..1 s (a wall-clock step) is not
+/// trusted: the frame is dated `now`.
+fn arrival(now: f64, stamp: f64, wall_now_us: u64) -> f64 {
+    let age = wall_now_us as f64 * 1e-6 - stamp;
+    if (0.0..1.0).contains(&age) {
+        now - age
+    } else {
+        now
+    }
+}
+
 /// Error and remote frames one `recv` skips at most before it returns.
 const MAX_NON_DATA_PER_RECV: usize = 64;
 
@@ -268,21 +281,23 @@ impl CanPort for SocketCanPort {
             let s = self.sock.as_ref()?;
             match s.read_frame_with_timestamps() {
                 Ok((frame, ts)) => {
+                    // The frame is dated by its arrival, not by this read:
+                    // a reader that was starved sees how old it really is.
+                    let mut time = now;
                     if let Some(t) = ts
                         .socket
                         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
                     {
-                        self.last_kernel_stamp = t.as_secs_f64();
+                        let stamp = t.as_secs_f64();
+                        self.last_kernel_stamp = stamp;
                         self.stamped += 1;
+                        time = arrival(now, stamp, crate::rt::clock::utc_now_us());
                     }
                     match frame {
                         CanFrame::Data(d) => {
                             self.stats.received += 1;
                             let f = dbc::Frame::new(d.raw_id(), d.is_extended(), d.data());
-                            return Some(RxFrame {
-                                frame: f,
-                                time: now,
-                            });
+                            return Some(RxFrame { frame: f, time });
                         }
                         CanFrame::Remote(_) => self.errors.remote_frames += 1,
                         CanFrame::Error(e) => {
@@ -354,5 +369,21 @@ mod tests {
             "0x88 decodes as flags, not 'unknown'"
         );
         assert_eq!(decode(RESTARTED, &[]), BusState::Active);
+    }
+
+    #[test]
+    fn a_frame_is_dated_by_its_kernel_stamp_unless_the_wall_clock_jumped() {
+        // arrived 30 ms before the read
+        let t = arrival(100.0, 1_700_000_000.0, 1_700_000_000_030_000);
+        assert!((t - 99.97).abs() < 1e-6, "{t}");
+        // a stamp from the future, or seconds old: the read's time
+        assert_eq!(
+            arrival(100.0, 1_700_000_000.5, 1_700_000_000_000_000),
+            100.0
+        );
+        assert_eq!(
+            arrival(100.0, 1_699_999_990.0, 1_700_000_000_000_000),
+            100.0
+        );
     }
 }

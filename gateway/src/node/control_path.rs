@@ -56,8 +56,6 @@ pub struct ControlPath {
     arm_requested: bool,
     disarmed: bool,
     dt: f64,
-    /// The deflections commanded last cycle (surface frame, after limits).
-    commanded: [f64; 4],
     /// The latest geodetic fix projected about home, and the arrival
     /// times of its latitude, longitude and altitude.
     gnss_local: ([f64; 3], [f64; 3]),
@@ -153,7 +151,6 @@ impl ControlPath {
             arm_requested: false,
             disarmed: false,
             dt: 0.004,
-            commanded: [0.0; 4],
             gnss_local: ([f64::NEG_INFINITY; 3], [0.0; 3]),
         })
     }
@@ -300,7 +297,6 @@ impl ControlPath {
     /// and rate limits applied to `act`, in the surface frame.
     pub fn limit_outputs(&mut self, act: &ActuatorCommands, dt: f64) -> ActuatorCommands {
         let out = self.output.apply(act, dt);
-        self.commanded = out.deflections;
         let [left_aileron, right_aileron, elevator, rudder] = out.deflections;
         ActuatorCommands {
             left_aileron,
@@ -397,11 +393,10 @@ impl ControlPath {
         self.project_gnss();
         let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
         let view = SurfaceView {
-            commanded: self.commanded,
             measured: self.surface_feedback(),
             node_faults: self.codec.dronecan().map_or(0, |l| l.node_faults(now)),
         };
-        let st = *self.sup.update(now, dt, &self.rx, &view, request);
+        let st = *self.sup.update(now, &self.rx, &view, request);
         if let Link::DroneCan(_) = self.codec {
             self.send_node_status(port, now);
         } else if self.cycles.is_multiple_of(25) {
@@ -538,7 +533,7 @@ impl ControlPath {
     /// Limits, calibrates, encodes and sends the actuator commands.
     pub fn send_commands(&mut self, port: &mut impl CanPort, act: &ActuatorCommands, now: f64) {
         let out = self.output.apply(act, self.dt);
-        self.commanded = out.deflections;
+        self.sup.commanded(now, &out.deflections);
         self.send_servo(port, &out, 1.0, now);
     }
 

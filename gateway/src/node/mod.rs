@@ -4,6 +4,7 @@
 //! as its profile says (`link.rs`: the DBC codec of `bus/`, or
 //! `dronecan_link.rs`: DroneCAN transfers, node table, emulated nodes).
 
+pub mod actuator_monitor;
 pub mod actuator_output;
 pub mod control_path;
 pub mod dronecan_link;

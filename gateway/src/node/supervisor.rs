@@ -1,12 +1,14 @@
 //! Safety supervision of the control path, on the node's own clock:
 //! per-message receive timeouts (sensor loss → failsafe, and recovery),
 //! arming only when every servo's feedback is live, and actuator fault
-//! detection (commanded against measured position). Fixed-size state, no
-//! allocation after construction.
+//! detection (the [`ActuatorMonitor`]: fresh feedback against the commands
+//! the servo could be following). Fixed-size state, no allocation after
+//! construction.
 
 use serde::{Deserialize, Serialize};
 
 use crate::bus::codec::ChannelValues;
+use crate::node::actuator_monitor::{ActuatorMonitor, MonitorConfig, MonitorCounts};
 use dbc::{Channel, Surface};
 
 /// Supervisor settings.
@@ -22,9 +24,14 @@ pub struct SupervisorConfig {
     pub recovery_time: f64,
     /// Servo feedback older than this is "not live" (s).
     pub feedback_timeout: f64,
-    /// Commanded − measured position beyond this (rad, low-passed) …
+    /// A healthy servo reaches a command within this time (s): the
+    /// actuator monitor judges each feedback sample against the commands
+    /// of this long before it (see [`ActuatorMonitor`]).
+    pub follow_time: f64,
+    /// Measured position outside the commands' range by more than this
+    /// (rad, low-passed) …
     pub fault_threshold: f64,
-    /// … for this long flags the surface as faulty (s).
+    /// … for this long (of feedback) flags the surface as faulty (s).
     pub fault_time: f64,
     /// Time constant of the error low-pass (s).
     pub fault_filter_tau: f64,
@@ -37,6 +44,7 @@ impl Default for SupervisorConfig {
             min_timeout: 0.020,
             recovery_time: 0.2,
             feedback_timeout: 0.2,
+            follow_time: 0.15,
             fault_threshold: 4f64.to_radians(),
             fault_time: 0.4,
             fault_filter_tau: 0.1,
@@ -160,13 +168,12 @@ pub struct SupervisorState {
 
 /// The safety supervisor of the control path: receive timeouts and
 /// failsafe, arming, the actuator monitor.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Supervisor {
     cfg: SupervisorConfig,
     state: SupervisorState,
     healthy_since: f64,
-    err_f: [f64; 4],
-    over_since: [f64; 4],
+    monitor: ActuatorMonitor,
     /// The watched sensor channels.
     watched: [Channel; N_WATCHED],
     /// Cycle time (s) of each watched channel's message.
@@ -175,13 +182,13 @@ pub struct Supervisor {
     explicit: bool,
 }
 
-/// Each surface's commanded and measured deflection (rad, bus order), in
-/// the surface's frame (after calibration).
+/// Each surface's measured deflection (rad, bus order), in the surface's
+/// frame (after calibration); the commands reach the supervisor through
+/// [`Supervisor::commanded`] as they are sent.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SurfaceView {
-    /// What the gateway commanded last cycle.
-    pub commanded: [f64; 4],
-    /// What the servos' feedback says.
+    /// What the servos' latest feedback says (its arrival times are the
+    /// received channels' times).
     pub measured: [f64; 4],
     /// Surfaces whose servo node reports trouble (DroneCAN: its
     /// NodeStatus stopped, or its health is not OK): flagged faulty like a
@@ -207,9 +214,24 @@ impl Supervisor {
             cfg,
             state: SupervisorState::default(),
             healthy_since: f64::NEG_INFINITY,
-            err_f: [0.0; 4],
-            over_since: [f64::INFINITY; 4],
+            monitor: ActuatorMonitor::new(MonitorConfig {
+                follow_time: cfg.follow_time,
+                threshold: cfg.fault_threshold,
+                fault_time: cfg.fault_time,
+                filter_tau: cfg.fault_filter_tau,
+            }),
         }
+    }
+
+    /// Records the deflections (rad, surface frame, after limits) sent to
+    /// the servos at `t`, for the actuator monitor.
+    pub fn commanded(&mut self, t: f64, deflections: &[f64; 4]) {
+        self.monitor.commanded(t, deflections);
+    }
+
+    /// Feedback samples the actuator monitor judged, and left unjudged.
+    pub fn monitor_counts(&self) -> MonitorCounts {
+        self.monitor.counts()
     }
 
     /// The latest decision.
@@ -218,12 +240,11 @@ impl Supervisor {
     }
 
     /// One cycle at time `now` with the received channels `rx` (for their
-    /// arrival times), the surfaces' commanded and measured deflections,
-    /// and whether arming was requested this cycle.
+    /// arrival times), the surfaces' measured deflections, and whether
+    /// arming was requested this cycle.
     pub fn update(
         &mut self,
         now: f64,
-        dt: f64,
         rx: &ChannelValues,
         surfaces: &SurfaceView,
         arm_request: bool,
@@ -275,27 +296,17 @@ impl Supervisor {
             }
             (None, FailsafeCause::None) => {}
         }
-        // Actuator monitor (only with live feedback and while armed).
-        let a = (dt / (dt + c.fault_filter_tau)).clamp(0.0, 1.0);
-        for s in Surface::ALL {
-            let i = s.index();
-            if missing & (1 << i) != 0 || !self.state.armed {
-                continue;
-            }
-            let e = (surfaces.commanded[i] - surfaces.measured[i]).abs();
-            if !e.is_finite() {
-                continue;
-            }
-            self.err_f[i] += a * (e - self.err_f[i]);
-            if self.err_f[i] > c.fault_threshold {
-                if self.over_since[i] == f64::INFINITY {
-                    self.over_since[i] = now;
+        // Actuator monitor (only with live feedback and while armed), on
+        // fresh samples only.
+        if self.state.armed {
+            for s in Surface::ALL {
+                let i = s.index();
+                if missing & (1 << i) == 0 {
+                    let f = self
+                        .monitor
+                        .feedback(i, rx.time(s.position()), surfaces.measured[i]);
+                    self.state.faulty |= f;
                 }
-                if now - self.over_since[i] >= c.fault_time {
-                    self.state.faulty |= 1 << i;
-                }
-            } else {
-                self.over_since[i] = f64::INFINITY;
             }
         }
         &self.state
@@ -326,7 +337,6 @@ mod tests {
     }
 
     const NONE: SurfaceView = SurfaceView {
-        commanded: [0.0; 4],
         measured: [0.0; 4],
         node_faults: 0,
     };
@@ -337,13 +347,13 @@ mod tests {
         let mut rx = all_fresh(0.0);
         rx.t[Channel::FbRudderPos as usize] = f64::NEG_INFINITY;
         // a request before every servo answers is refused, not remembered
-        let st = *s.update(0.01, 0.004, &rx, &NONE, true);
+        let st = *s.update(0.01, &rx, &NONE, true);
         assert!(!st.armed && !st.ready_to_arm);
         assert_eq!(st.arm_refusals, 1);
         rx.set(Channel::FbRudderPos, 0.0, 0.012);
-        let st = *s.update(0.012, 0.004, &rx, &NONE, false);
+        let st = *s.update(0.012, &rx, &NONE, false);
         assert!(st.ready_to_arm && !st.armed, "no request, no arming");
-        assert!(s.update(0.016, 0.004, &rx, &NONE, true).armed);
+        assert!(s.update(0.016, &rx, &NONE, true).armed);
     }
 
     /// The timeouts come from the DBC: the bench's 4, 4, 4, 20 and 100 ms.
@@ -368,7 +378,7 @@ mod tests {
         let mut s = bench_supervisor(false);
         let mut rx = all_fresh(0.0);
         rx.t[Channel::FbElevatorPos as usize] = f64::NEG_INFINITY;
-        let st = *s.update(0.01, 0.004, &rx, &NONE, false);
+        let st = *s.update(0.01, &rx, &NONE, false);
         assert!(!st.armed);
         assert_eq!(st.missing_feedback, 0b0100);
         assert_eq!(
@@ -376,7 +386,7 @@ mod tests {
             Surface::Elevator
         );
         rx.set(Channel::FbElevatorPos, 0.0, 0.01);
-        assert!(s.update(0.012, 0.004, &rx, &NONE, false).armed);
+        assert!(s.update(0.012, &rx, &NONE, false).armed);
     }
 
     #[test]
@@ -387,10 +397,7 @@ mod tests {
         for _ in 0..50 {
             t += 0.004;
             let rx = all_fresh(t);
-            assert_eq!(
-                s.update(t, 0.004, &rx, &NONE, false).failsafe,
-                FailsafeCause::None
-            );
+            assert_eq!(s.update(t, &rx, &NONE, false).failsafe, FailsafeCause::None);
         }
         // IMU_RATES stops at t_stop
         let t_stop = t;
@@ -399,7 +406,7 @@ mod tests {
             t += 0.004;
             let mut rx = all_fresh(t);
             rx.t[Channel::GyroP as usize] = t_stop;
-            if s.update(t, 0.004, &rx, &NONE, false).failsafe == FailsafeCause::SensorTimeout
+            if s.update(t, &rx, &NONE, false).failsafe == FailsafeCause::SensorTimeout
                 && entered.is_none()
             {
                 entered = Some(t - t_stop);
@@ -418,8 +425,7 @@ mod tests {
         for _ in 0..100 {
             t += 0.004;
             let rx = all_fresh(t);
-            if s.update(t, 0.004, &rx, &NONE, false).failsafe == FailsafeCause::None
-                && recovered.is_none()
+            if s.update(t, &rx, &NONE, false).failsafe == FailsafeCause::None && recovered.is_none()
             {
                 recovered = Some(t - back);
             }
@@ -434,27 +440,38 @@ mod tests {
         let mut s = bench_supervisor(false);
         let mut t = 0.0;
         let mut flagged_at = None;
+        let mut measured = [0.0; 4];
         for k in 0..500 {
             t += 0.004;
-            let rx = all_fresh(t);
+            let mut rx = all_fresh(t);
             let c = 0.1 * ((k as f64) * 0.05).sin();
-            // tracking within 0.6°
-            let mut view = SurfaceView {
-                commanded: [c; 4],
-                measured: [c - 0.01; 4],
-                node_faults: 0,
-            };
+            // feedback at 50 Hz, tracking within 0.6°
+            if k % 5 == 0 {
+                measured = [c - 0.01; 4];
+            }
             // left aileron stuck at +10° from t = 0.4 s
             if t >= 0.4 {
-                view.commanded[0] = -0.15;
-                view.measured[0] = 10f64.to_radians();
+                measured[0] = 10f64.to_radians();
             }
-            if s.update(t, 0.004, &rx, &view, false).faulty & 1 != 0 && flagged_at.is_none() {
+            for surface in Surface::ALL {
+                rx.t[surface.position() as usize] = t - 0.004 * (k % 5) as f64;
+            }
+            let view = SurfaceView {
+                measured,
+                node_faults: 0,
+            };
+            if s.update(t, &rx, &view, false).faulty & 1 != 0 && flagged_at.is_none() {
                 flagged_at = Some(t - 0.4);
             }
+            let mut cmd = [c; 4];
+            if t >= 0.4 {
+                cmd[0] = -0.15;
+            }
+            s.commanded(t, &cmd);
         }
         let f = flagged_at.expect("stuck aileron flagged");
         assert!(f < 1.0, "flagged after {f} s");
         assert_eq!(s.state().faulty, 0b0001, "only the stuck surface");
+        assert!(s.monitor_counts().judged > 300, "{:?}", s.monitor_counts());
     }
 }

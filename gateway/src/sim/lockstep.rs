@@ -20,6 +20,7 @@ use crate::profile::Profile;
 use crate::record::{FlightRecord, StateView};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
 use crate::sim::scenario::RunSpec;
+use crate::sim::starvation::{Deaf, Stalls, Starvation};
 
 /// Most samples a flight keeps in memory for its plots (at 50 Hz, 2.8 h).
 pub const MAX_KEPT: usize = 500_000;
@@ -51,6 +52,11 @@ pub struct FlightResult {
     pub frames: Vec<crate::bus::port::RxFrame>,
     /// The mission flown (local frame about home).
     pub mission: controller::Mission,
+    /// What simulated starvation did (zero without it).
+    pub starvation: StarvationReport,
+    /// The gateway supervisor's final state (failsafe entries and
+    /// recoveries, flagged surfaces; default with direct calls).
+    pub supervisor: crate::node::supervisor::SupervisorState,
 }
 
 /// Maps the autopilot's outputs to the plant's inputs (same units).
@@ -131,6 +137,10 @@ pub struct RunnerOptions<'a> {
     /// arming, the runner requests arming once every servo answers (a
     /// pilot who presses arm as soon as the checks pass).
     pub profile: Option<&'a Profile>,
+    /// CPU starvation simulated on the sim clock (through frames only):
+    /// the gateway's cycles and the plant's bus exchange stall as on a busy
+    /// host ([`Starvation`]).
+    pub starvation: Option<Starvation>,
 }
 
 impl Default for RunnerOptions<'_> {
@@ -143,6 +153,7 @@ impl Default for RunnerOptions<'_> {
             stream_frames: false,
             stop: None,
             profile: None,
+            starvation: None,
         }
     }
 }
@@ -242,6 +253,22 @@ struct Lockstep<'a> {
     /// Sensor-freshness bits gathered since the last direct exchange.
     fresh: u8,
     wall0: std::time::Instant,
+    /// The gateway's and the plant's stall schedules, if starved.
+    stalls: Option<(Stalls, Stalls)>,
+    /// Control periods skipped since the gateway last ran, and in all.
+    skipped: u64,
+    skipped_total: u64,
+}
+
+/// What starvation did to a flight (all zero without it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct StarvationReport {
+    /// Gateway stalls.
+    pub gateway_stalls: u64,
+    /// Control cycles skipped.
+    pub skipped_cycles: u64,
+    /// Plant stalls (no frames in or out).
+    pub plant_stalls: u64,
 }
 
 impl<'a> Lockstep<'a> {
@@ -285,6 +312,14 @@ impl<'a> Lockstep<'a> {
             }),
             fresh: node.plant().sensors().fresh,
             wall0: std::time::Instant::now(),
+            stalls: opts.starvation.map(|s| {
+                (
+                    Stalls::new(s.seed, s.gateway_every, s.gateway_max),
+                    Stalls::new(s.seed ^ 0x5157_4C4C, s.plant_every, s.plant_max),
+                )
+            }),
+            skipped: 0,
+            skipped_total: 0,
             spec,
             opts,
             ctl,
@@ -308,17 +343,31 @@ impl<'a> Lockstep<'a> {
         self.samples.push(sample);
     }
 
-    /// One step of the control path, through the bus or by direct calls.
+    /// One step of the control path, through the bus or by direct calls;
+    /// a starved gateway skips it (and steps the elapsed time, clamped as
+    /// `hil gateway` clamps it, when it runs again).
     fn control_step(&mut self) {
         let now = self.node.plant().time();
         match self.opts.exchange {
             Exchange::Frames => {
+                if let Some((gateway, _)) = &mut self.stalls
+                    && gateway.stalled(now)
+                {
+                    self.skipped += 1;
+                    self.skipped_total += 1;
+                    return;
+                }
+                let dt = if self.skipped == 0 {
+                    self.dt_control
+                } else {
+                    ((self.skipped + 1) as f64 * self.dt_control).clamp(0.002, 0.04)
+                };
+                self.skipped = 0;
                 let sup = self.ctl.supervisor();
                 if sup.ready_to_arm && !sup.armed {
                     self.ctl.request_arm();
                 }
-                self.ctl
-                    .step_bus(&mut self.bus.port(End::A), now, self.dt_control);
+                self.ctl.step_bus(&mut self.bus.port(End::A), now, dt);
             }
             Exchange::Direct => {
                 let sensors = sensor_sample(self.node.plant().sensors(), self.fresh);
@@ -415,7 +464,16 @@ impl<'a> Lockstep<'a> {
     fn physics(&mut self) {
         for _ in 0..self.ticks_per_control {
             match self.opts.exchange {
-                Exchange::Frames => self.node.tick(&mut self.bus.port(End::B)),
+                Exchange::Frames => {
+                    let now = self.node.plant().time();
+                    if let Some((_, plant)) = &mut self.stalls
+                        && plant.stalled(now)
+                    {
+                        self.node.tick(&mut Deaf);
+                    } else {
+                        self.node.tick(&mut self.bus.port(End::B));
+                    }
+                }
                 Exchange::Direct => {
                     self.node.plant_mut().step();
                     self.fresh |= self.node.plant().sensors().fresh;
@@ -436,6 +494,14 @@ impl<'a> Lockstep<'a> {
         );
         metrics.why_ended = ended;
         metrics.output_saturation = *self.ctl.output_saturation();
+        let starvation = self
+            .stalls
+            .as_ref()
+            .map_or_else(StarvationReport::default, |(g, p)| StarvationReport {
+                gateway_stalls: g.count,
+                skipped_cycles: self.skipped_total,
+                plant_stalls: p.count,
+            });
         FlightResult {
             spec: self.spec.clone(),
             metrics,
@@ -449,6 +515,8 @@ impl<'a> Lockstep<'a> {
             },
             frames: self.bus.captured().to_vec(),
             mission: *self.ctl.autopilot().mission(),
+            starvation,
+            supervisor: *self.ctl.supervisor(),
         }
     }
 }

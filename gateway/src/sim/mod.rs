@@ -9,4 +9,5 @@ pub mod montecarlo;
 pub mod replay;
 pub mod scenario;
 pub mod smoothness;
+pub mod starvation;
 pub mod sweep;

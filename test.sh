@@ -16,6 +16,14 @@ if ! command -v cargo-nextest >/dev/null 2>&1; then
   echo "test.sh: installing cargo-nextest (cargo install --locked cargo-nextest)"
   cargo install --locked cargo-nextest
 fi
+# A real one-node Slurm for the campaign test (gateway/tests/montecarlo.rs,
+# tests/slurm/cluster.sh): installed as root, else that test is skipped
+# with the command printed.
+if ! command -v slurmctld >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "test.sh: installing slurmctld slurmd slurm-client munge for the Slurm test"
+  DEBIAN_FRONTEND=noninteractive apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends slurmctld slurmd slurm-client munge >/dev/null
+fi
 if [ ! -e /sys/class/net/vcan0 ]; then
   missing=()
   command -v qemu-system-x86_64 >/dev/null 2>&1 || missing+=(qemu-system-x86)

@@ -6,10 +6,27 @@ mod cli;
 
 use clap::{Parser, Subcommand};
 
+/// `hil --version`: the version and how the binary was optimised.
+const VERSION: &str = if cfg!(debug_assertions) {
+    concat!(
+        env!("CARGO_PKG_VERSION"),
+        " (opt-level ",
+        env!("HIL_OPT_LEVEL"),
+        ", debug assertions on)"
+    )
+} else {
+    concat!(
+        env!("CARGO_PKG_VERSION"),
+        " (opt-level ",
+        env!("HIL_OPT_LEVEL"),
+        ", debug assertions off)"
+    )
+};
+
 #[derive(Parser)]
 #[command(
     name = "hil",
-    version,
+    version = VERSION,
     about = "Hardware-in-the-loop gateway for an adaptive (RCAC) fixed-wing autopilot"
 )]
 struct Cli {
@@ -74,7 +91,15 @@ fn main() -> std::process::ExitCode {
         Ok(()) => interrupted.unwrap_or(std::process::ExitCode::SUCCESS),
         Err(e) => {
             eprintln!("error: {e:#}");
-            interrupted.unwrap_or(std::process::ExitCode::FAILURE)
+            let code = if e
+                .downcast_ref::<cli::montecarlo::IncompleteMerge>()
+                .is_some()
+            {
+                std::process::ExitCode::from(cli::montecarlo::IncompleteMerge::EXIT)
+            } else {
+                std::process::ExitCode::FAILURE
+            };
+            interrupted.unwrap_or(code)
         }
     }
 }

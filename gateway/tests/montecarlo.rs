@@ -48,6 +48,9 @@ fn run_clean<V: AsRef<std::ffi::OsStr>>(mut c: Command, env: &[(&str, V)]) -> Ou
         "SLURM_ARRAY_TASK_ID",
         "SLURM_ARRAY_TASK_COUNT",
         "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_MAX",
+        "SLURM_ARRAY_JOB_ID",
+        "SHARDS",
     ] {
         c.env_remove(k);
     }
@@ -174,8 +177,9 @@ fn shards_merged_equal_the_unsharded_campaign_and_a_cut_campaign_resumes() {
         &s1,
         &["--jobs", "1", "--shard", "auto"],
         &[
-            ("SLURM_ARRAY_TASK_ID", "4"),
-            ("SLURM_ARRAY_TASK_MIN", "3"),
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_MAX", "1"),
             ("SLURM_ARRAY_TASK_COUNT", "2"),
         ],
     );
@@ -298,7 +302,7 @@ fn bad_campaigns_and_shards_are_refused_with_the_field_named() {
                 ("SLURM_ARRAY_TASK_ID", "5"),
                 ("SLURM_ARRAY_TASK_COUNT", "2"),
             ],
-            "not one of 2",
+            "not a shard of 2",
         ),
     ] {
         let o = hil(
@@ -508,5 +512,381 @@ fn a_directory_is_resumed_only_by_the_same_flights() {
     assert!(
         !o.status.success()
             && String::from_utf8_lossy(&o.stderr).contains("merge into a new directory")
+    );
+}
+
+/// The shard count of a Slurm task comes from what a partial resubmission
+/// does not change: a partial array with no results refuses to guess; the
+/// same task beside the first submission's shards takes their count. A
+/// merge with shards missing fails with status 3 unless asked to accept it;
+/// outside Slurm the sbatch script flies the whole campaign.
+#[test]
+fn a_partial_slurm_array_takes_the_shard_count_from_the_results_and_an_incomplete_merge_fails() {
+    let root = tmp("partial");
+    let c = campaign_file(&root, CAMPAIGN);
+    let results = root.join("results");
+    let task = |id: &str, count: &str, min: &str, max: &str| {
+        let out = results.join(format!("shard-{id}"));
+        let o = out.to_string_lossy().into_owned();
+        hil(
+            &[
+                "montecarlo",
+                "--campaign",
+                &c,
+                "--shard",
+                "auto",
+                "--out",
+                &o,
+            ],
+            &[
+                ("SLURM_ARRAY_TASK_ID", id),
+                ("SLURM_ARRAY_TASK_COUNT", count),
+                ("SLURM_ARRAY_TASK_MIN", min),
+                ("SLURM_ARRAY_TASK_MAX", max),
+            ],
+        )
+    };
+    // `sbatch --array=1,3` into a new directory: refused, nothing guessed
+    let o = task("1", "2", "1", "3");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("not the whole array") && err.contains("--shards"),
+        "{err}"
+    );
+    assert!(!results.join("shard-1").join("runs.jsonl").exists());
+    // the first submission (0-3) flew shards 0 and 2 only
+    ok(&task("0", "4", "0", "3"));
+    ok(&task("2", "4", "0", "3"));
+    let r = results.to_string_lossy();
+    let (s0, s2) = (format!("{r}/shard-0"), format!("{r}/shard-2"));
+    let m = root.join("merged").to_string_lossy().into_owned();
+    let o = hil(&["montecarlo", "merge", &s0, &s2, "--out", &m], &[]);
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("incomplete"));
+    ok(&hil(
+        &[
+            "montecarlo",
+            "merge",
+            &s0,
+            &s2,
+            "--out",
+            &m,
+            "--allow-incomplete",
+        ],
+        &[],
+    ));
+    // `sbatch --array=1,3` into the same results: shards 1/4 and 3/4
+    ok(&task("1", "2", "1", "3"));
+    ok(&task("3", "2", "1", "3"));
+    let shard: serde_json::Value =
+        serde_json::from_str(&read(&results.join("shard-3").join("shard.json")))
+            .unwrap_or_default();
+    assert_eq!(
+        (shard["index"].as_u64(), shard["count"].as_u64()),
+        (Some(3), Some(4))
+    );
+    sh(
+        &format!(
+            "{} montecarlo merge {r}/shard-* --out {}",
+            env!("CARGO_BIN_EXE_hil"),
+            root.join("whole").display()
+        ),
+        &[],
+    );
+    // outside Slurm, the sbatch script flies the whole campaign as one shard
+    let local = root.join("local");
+    sh(
+        &format!(
+            "bash {}",
+            workspace().join("deploy/montecarlo.sbatch").display()
+        ),
+        &[
+            ("HIL", env!("CARGO_BIN_EXE_hil").to_string()),
+            ("CAMPAIGN", c.clone()),
+            ("RESULTS", local.to_string_lossy().into_owned()),
+            ("SLURM_CPUS_PER_TASK", "2".into()),
+        ],
+    );
+    same_as(
+        &local.join("shard-0"),
+        &root.join("whole"),
+        "the sbatch script outside Slurm",
+    );
+}
+
+/// A one-node Slurm cluster of this machine's own (tests/slurm/cluster.sh),
+/// stopped when dropped.
+struct Cluster {
+    dir: PathBuf,
+    conf: PathBuf,
+}
+
+impl Cluster {
+    /// `None` (with the exact command to install it printed) where Debian's
+    /// Slurm is not installed or the test is not root.
+    fn start(dir: &Path) -> Option<Self> {
+        let script = workspace().join("tests/slurm/cluster.sh");
+        let have = Command::new("sh")
+            .arg("-c")
+            .arg("command -v slurmctld && command -v slurmd && command -v sbatch && command -v munged")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        let root = Command::new("id")
+            .arg("-u")
+            .output()
+            .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+        if !have || !root {
+            eprintln!(
+                "SKIPPED: a real Slurm needs root and Debian's packages: sudo apt-get install -y slurmctld slurmd slurm-client munge (./test.sh installs them as root)"
+            );
+            return None;
+        }
+        let c = Cluster {
+            dir: dir.to_path_buf(),
+            conf: dir.join("slurm.conf"),
+        };
+        let mut cmd = Command::new("bash");
+        cmd.arg(&script).arg("start").arg(dir);
+        ok(&run_clean(cmd, &[] as &[(&str, &str)]));
+        Some(c)
+    }
+
+    /// A Slurm client command's standard output (it must succeed).
+    fn run(&self, program: &str, args: &[&str]) -> String {
+        let mut c = Command::new(program);
+        c.args(args).current_dir(&self.dir);
+        let o = run_clean(c, &[("SLURM_CONF", self.conf.as_os_str())]);
+        assert!(
+            o.status.success(),
+            "{program} {args:?}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    }
+
+    /// `scontrol show job`'s JobState of every task of `job`.
+    fn states(&self, job: &str) -> Vec<String> {
+        self.run("scontrol", &["-o", "show", "job", job])
+            .lines()
+            .filter_map(|l| {
+                l.split_whitespace()
+                    .find_map(|w| w.strip_prefix("JobState="))
+                    .map(str::to_string)
+            })
+            .collect()
+    }
+
+    /// Waits until no task of `job` is pending or running; returns their states.
+    fn wait(&self, job: &str, limit: std::time::Duration) -> Vec<String> {
+        let t0 = std::time::Instant::now();
+        loop {
+            let s = self.states(job);
+            if !s.is_empty()
+                && s.iter().all(|s| {
+                    !matches!(
+                        s.as_str(),
+                        "PENDING" | "RUNNING" | "CONFIGURING" | "COMPLETING" | "REQUEUED"
+                    )
+                })
+            {
+                return s;
+            }
+            assert!(
+                t0.elapsed() < limit,
+                "job {job} still {s:?} after {limit:?}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+    }
+}
+
+impl Cluster {
+    /// Requeues task 1 of `job` once it has written a run into `runs`, and
+    /// releases it at once (Slurm holds a requeued job for two minutes).
+    /// Returns the runs it had flown.
+    fn requeue_mid_run(&self, job: &str, runs: &Path) -> usize {
+        let count = || std::fs::read_to_string(runs).map_or(0, |t| t.lines().count());
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while count() == 0 {
+            assert!(std::time::Instant::now() < until, "task 1 never flew a run");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let before = count();
+        let task = format!("{job}_1");
+        self.run("scontrol", &["requeue", &task]);
+        // The hold is set once the task is back in the queue: release it
+        // then, until it runs again (its Restarts count says it did).
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        loop {
+            let reason = self.run("squeue", &["-h", "-j", &task, "-o", "%T %r"]);
+            let restarted = self
+                .run("scontrol", &["-o", "show", "job", &task])
+                .split_whitespace()
+                .any(|w| w.strip_prefix("Restarts=").is_some_and(|n| n != "0"));
+            if reason.starts_with("PENDING") && reason.contains("BeginTime") {
+                self.run(
+                    "scontrol",
+                    &["update", &format!("jobid={task}"), "StartTime=now"],
+                );
+            } else if restarted
+                && !reason.starts_with("PENDING")
+                && !reason.starts_with("COMPLETING")
+            {
+                break;
+            }
+            assert!(
+                std::time::Instant::now() < until,
+                "requeued task {task} not released: {reason}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        before
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(workspace().join("tests/slurm/cluster.sh"))
+            .arg("stop")
+            .arg(&self.dir)
+            .output();
+    }
+}
+
+/// A `hil` that fails task 2's first attempt before it flies (a node
+/// lost), so that the user resubmits it as a partial array.
+fn failing_once_wrapper(root: &Path, bin: &str) -> PathBuf {
+    let wrapper = root.join("hil-wrapper");
+    let marker = root.join("task2-failed");
+    if let Err(e) = std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\nif [ \"$SLURM_ARRAY_TASK_ID\" = 2 ] && [ ! -e {m} ]; then touch {m}; echo 'simulated node failure' >&2; exit 1; fi\nexec {bin} \"$@\"\n",
+            m = marker.display()
+        ),
+    ) {
+        panic!("{e}");
+    }
+    use std::os::unix::fs::PermissionsExt as _;
+    if let Err(e) = std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)) {
+        panic!("{e}");
+    }
+    wrapper
+}
+
+/// deploy/montecarlo.sbatch as Slurm runs it (issue N): a 3-task array on
+/// a real one-node cluster, one task requeued mid-run (its log keeps both
+/// attempts, the second resumes its shard), one task that fails
+/// resubmitted as a partial array into the same results, and the merge
+/// submitted with an `afterok` dependency equal to the unsharded campaign.
+#[test]
+fn the_sbatch_array_on_a_real_slurm_survives_a_requeue_and_a_partial_resubmission() {
+    let root = tmp("slurm-real");
+    let Some(cluster) = Cluster::start(&root.join("cluster")) else {
+        return;
+    };
+    let t0 = std::time::Instant::now();
+    let c = campaign_file(&root, &CAMPAIGN.replace("runs = 4", "runs = 9"));
+    let all = root.join("all");
+    fly(&c, &all, &["--jobs", "2"], &[]);
+    let bin = env!("CARGO_BIN_EXE_hil");
+    let wrapper = failing_once_wrapper(&root, bin);
+    let results = root.join("results");
+    let export = format!(
+        "--export=ALL,HIL={},CAMPAIGN={c},RESULTS={}",
+        wrapper.display(),
+        results.display()
+    );
+    let sbatch = workspace().join("deploy/montecarlo.sbatch");
+    let sbatch = sbatch.to_string_lossy();
+    let job = cluster.run(
+        "sbatch",
+        &[
+            "--parsable",
+            "--array=0-2",
+            "--cpus-per-task=1",
+            "--mem=256M",
+            &export,
+            &sbatch,
+        ],
+    );
+    // requeue task 1 once it has flown some of its runs
+    let before = cluster.requeue_mid_run(&job, &results.join("shard-1").join("runs.jsonl"));
+    let states = cluster.wait(&job, std::time::Duration::from_secs(90));
+    assert_eq!(
+        states.iter().filter(|s| *s == "COMPLETED").count(),
+        2,
+        "{states:?}"
+    );
+    assert_eq!(
+        states.iter().filter(|s| *s == "FAILED").count(),
+        1,
+        "{states:?}"
+    );
+    let log1 = read(&cluster.dir.join(format!("hil-montecarlo-{job}_1.log")));
+    assert!(
+        log1.contains("restart 0") && log1.contains("restart 1"),
+        "--open-mode=append keeps both attempts' log:\n{log1}"
+    );
+    assert!(
+        before < 15,
+        "task 1 was requeued mid-run ({before} of 15 runs)"
+    );
+    let second = log1.split("(restart 1)").nth(1).unwrap_or_default();
+    assert!(
+        second.contains("already in runs.jsonl") && !second.contains("15 to fly"),
+        "the requeued attempt resumes its shard:\n{log1}"
+    );
+    // the partial resubmission of task 2 into the same results, then the merge
+    let again = cluster.run(
+        "sbatch",
+        &[
+            "--parsable",
+            "--array=2",
+            "--cpus-per-task=1",
+            "--mem=256M",
+            &export,
+            &sbatch,
+        ],
+    );
+    let merge_cmd = "\"$HIL\" montecarlo merge \"$RESULTS\"/shard-* --out \"$RESULTS\"/merged";
+    let merge = cluster.run(
+        "sbatch",
+        &[
+            "--parsable",
+            &format!("--dependency=afterok:{again}"),
+            &format!("--export=ALL,HIL={bin},RESULTS={}", results.display()),
+            "--output=merge-%j.log",
+            "--wrap",
+            merge_cmd,
+        ],
+    );
+    let states = cluster.wait(&merge, std::time::Duration::from_secs(90));
+    assert_eq!(
+        states,
+        ["COMPLETED"],
+        "{}",
+        read(&cluster.dir.join(format!("merge-{merge}.log")))
+    );
+    assert_eq!(cluster.states(&again), ["COMPLETED"]);
+    let shard2: serde_json::Value =
+        serde_json::from_str(&read(&results.join("shard-2").join("shard.json")))
+            .unwrap_or_default();
+    assert_eq!(shard2["count"].as_u64(), Some(3), "{shard2}");
+    same_as(
+        &all,
+        &results.join("merged"),
+        "a real Slurm array, requeued and resubmitted",
+    );
+    println!(
+        "real Slurm: array of 3 (one requeued after {before} runs, one resubmitted as --array=2) and the afterok merge in {:.1} s",
+        t0.elapsed().as_secs_f64()
     );
 }

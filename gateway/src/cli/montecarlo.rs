@@ -30,10 +30,10 @@ pub struct MonteCarloArgs {
     /// Parallel jobs (default: available cores).
     #[arg(long)]
     jobs: Option<usize>,
-    /// The part flown here: I/N (0-based: run indices i with i mod N = I), or `auto` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX) or a Slurm job array (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT).
+    /// The part flown here: I/N (0-based: run indices i with i mod N = I), or `auto` from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX) or a Slurm job array (the shard index is SLURM_ARRAY_TASK_ID: submit --array=0-(N-1)).
     #[arg(long, default_value = "0/1")]
     shard: String,
-    /// Shard count for `--shard auto` under Kubernetes (the Job's completions) [default: the campaign's `shards`].
+    /// Shard count for `--shard auto` [default: the campaign's `shards`; under Slurm, else the count of the shards already in --out's parent directory, else SLURM_ARRAY_TASK_COUNT of a whole array 0-(N-1)].
     #[arg(long)]
     shards: Option<usize>,
     /// Exit with status 1 if a claim of the campaign does not hold.
@@ -62,15 +62,43 @@ struct MergeArgs {
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
-    /// Exit with status 1 if a claim does not hold or runs are missing.
+    /// Exit with status 1 if a claim does not hold.
     #[arg(long)]
     require_claims: bool,
+    /// Exit with status 0 although runs are missing (a partial result, said
+    /// so on stderr and in report.md); without it a merge with runs missing
+    /// exits with status 3.
+    #[arg(long)]
+    allow_incomplete: bool,
+}
+
+/// A merge with runs missing (without `--allow-incomplete`): `hil` exits
+/// with [`IncompleteMerge::EXIT`], not 1 (an error or a failed claim).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "the merge is incomplete: {missing} of {expected} runs missing; fly or resume the missing shards and merge again (or pass --allow-incomplete)"
+)]
+pub struct IncompleteMerge {
+    /// Runs missing.
+    pub missing: usize,
+    /// Runs the campaign has.
+    pub expected: usize,
+}
+
+impl IncompleteMerge {
+    /// The exit status.
+    pub const EXIT: u8 = 3;
 }
 
 /// `I/N`, or `auto` from the scheduler's environment.
-fn parse_shard(s: &str, campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
+fn parse_shard(
+    s: &str,
+    campaign: &Campaign,
+    shards: Option<usize>,
+    out: &std::path::Path,
+) -> Result<Shard> {
     if s == "auto" {
-        return auto_shard(campaign, shards);
+        return auto_shard(campaign, shards, out);
     }
     if shards.is_some() {
         bail!(
@@ -98,8 +126,45 @@ fn env_usize(name: &str) -> Result<Option<usize>> {
     }
 }
 
+/// The shard count of a Slurm array task, from what a partial
+/// resubmission (`sbatch --array=1,3`) does not change: `--shards`, the
+/// campaign's `shards`, or the shards already in the results directory;
+/// the array's own size only when it is the whole array 0-(N-1) and no
+/// results exist yet. Sources that exist must agree.
+fn slurm_shard_count(
+    campaign: &Campaign,
+    shards: Option<usize>,
+    out: &std::path::Path,
+) -> Result<usize> {
+    let existing = campaign_dir::existing_shard_count(out)?;
+    let explicit = shards
+        .map(|n| (n, "--shards"))
+        .or(campaign.shards.map(|n| (n, "the campaign's `shards`")));
+    match (explicit, &existing) {
+        (Some((n, what)), Some((m, file))) if n != *m => bail!(
+            "{what} says {n} shards, but {} holds a shard of {m}: resubmit with the first submission's count",
+            file.display()
+        ),
+        (Some((n, _)), _) => return Ok(n),
+        (None, Some((m, _))) => return Ok(*m),
+        (None, None) => {}
+    }
+    let count = env_usize("SLURM_ARRAY_TASK_COUNT")?
+        .context("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")?;
+    let min = env_usize("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+    let max = env_usize("SLURM_ARRAY_TASK_MAX")?.unwrap_or(count.saturating_sub(1));
+    if min != 0 || max + 1 != count {
+        bail!(
+            "this Slurm array (tasks {min}-{max}, {count} of them) is not the whole array 0-(N-1), so it cannot tell the shard count, and {} has no shards yet: pass --shards N (SHARDS=N for deploy/montecarlo.sbatch), set `shards` in the campaign, or resubmit into the first submission's results directory (RESULTS=…)",
+            out.parent()
+                .map_or_else(|| ".".into(), |p| p.display().to_string())
+        );
+    }
+    Ok(count)
+}
+
 /// The shard of a Kubernetes Indexed Job or a Slurm job array.
-fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
+fn auto_shard(campaign: &Campaign, shards: Option<usize>, out: &std::path::Path) -> Result<Shard> {
     if std::env::var_os("SLURM_ARRAY_TASK_ID").is_some()
         && std::env::var_os("JOB_COMPLETION_INDEX").is_some()
     {
@@ -107,27 +172,13 @@ fn auto_shard(campaign: &Campaign, shards: Option<usize>) -> Result<Shard> {
             "--shard auto: both SLURM_ARRAY_TASK_ID and JOB_COMPLETION_INDEX are set; pass --shard I/N"
         );
     }
-    if let Some(id) = env_usize("SLURM_ARRAY_TASK_ID")? {
-        if shards.is_some() {
+    if let Some(index) = env_usize("SLURM_ARRAY_TASK_ID")? {
+        let count = slurm_shard_count(campaign, shards, out)?;
+        if count == 0 || index >= count {
             bail!(
-                "--shards N is for Kubernetes; in a Slurm array the count is SLURM_ARRAY_TASK_COUNT"
-            );
-        }
-        let count = env_usize("SLURM_ARRAY_TASK_COUNT")?
-            .context("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")?;
-        let min = env_usize("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-        let step = env_usize("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1);
-        if step != 1 {
-            bail!(
-                "a Slurm array with a step ({step}) is not supported: use --array=0-{}",
+                "Slurm array task {index} is not a shard of {count}: the task IDs are the shard indices, submit --array=0-{}",
                 count.saturating_sub(1)
             );
-        }
-        let index = id.checked_sub(min).with_context(|| {
-            format!("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}")
-        })?;
-        if count == 0 || index >= count {
-            bail!("Slurm array task {id} (min {min}) is not one of {count} tasks");
         }
         return Ok(Shard { index, count });
     }
@@ -227,7 +278,7 @@ pub fn run(a: MonteCarloArgs) -> Result<()> {
         return merge(m);
     }
     let (campaign, base, profile) = load(&a)?;
-    let shard = parse_shard(&a.shard, &campaign, a.shards)?;
+    let shard = parse_shard(&a.shard, &campaign, a.shards, &a.out)?;
     let setup = campaign_dir::setup_of(&profile, &base);
     let (dir, done) = campaign_dir::CampaignDir::open(&a.out, &campaign, shard, &setup)?;
     let done_set = done.keys();
@@ -345,16 +396,23 @@ fn merge(m: MergeArgs) -> Result<()> {
         campaign.name,
         m.out.display()
     );
+    check_claims(&summary, m.require_claims)?;
     if summary.runs < summary.expected {
-        eprintln!(
-            "warning: {} runs missing; fly or resume the missing shards and merge again",
-            summary.expected - summary.runs
-        );
-        if m.require_claims {
-            bail!("runs missing");
+        let missing = summary.expected - summary.runs;
+        if m.allow_incomplete {
+            eprintln!(
+                "warning: {missing} runs missing (--allow-incomplete): the summary covers {} of {} runs",
+                summary.runs, summary.expected
+            );
+        } else {
+            return Err(IncompleteMerge {
+                missing,
+                expected: summary.expected,
+            }
+            .into());
         }
     }
-    check_claims(&summary, m.require_claims)
+    Ok(())
 }
 
 fn print_claims(s: &Summary) {

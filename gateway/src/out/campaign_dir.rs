@@ -107,6 +107,60 @@ fn read_shard(dir: &Path) -> Result<Option<ShardFile>, GatewayError> {
     }
 }
 
+/// The shard count that results already on disk fix for a shard directory
+/// `out`: its own `shard.json` (a requeued task), else that of its
+/// siblings named `shard-*`, as a job array writes them (a partial
+/// resubmission into the same results directory; merged directories are
+/// left out). Siblings that disagree are an error. Returns the count and
+/// the file it was read from.
+pub fn existing_shard_count(out: &Path) -> Result<Option<(usize, PathBuf)>, GatewayError> {
+    if let Some(s) = read_shard(out)? {
+        return Ok(Some((s.count, out.join("shard.json"))));
+    }
+    let Some(parent) = out.parent().filter(|p| p.is_dir()) else {
+        return Ok(None);
+    };
+    let entries =
+        std::fs::read_dir(parent).map_err(|e| GatewayError::io(parent, "cannot list it", e))?;
+    let mut found: Option<(usize, PathBuf)> = None;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            p.is_dir()
+                && p.as_path() != out
+                && p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("shard-"))
+        })
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let Ok(Some(s)) = read_shard(&d) else {
+            continue;
+        };
+        if !s.merged_from.is_empty() {
+            continue;
+        }
+        match &found {
+            Some((n, f)) if *n != s.count => {
+                return Err(bad(
+                    &d,
+                    "shard.json",
+                    format!(
+                        "holds a shard of {} while {} holds one of {n}: two campaigns share the results directory {}",
+                        s.count,
+                        f.display(),
+                        parent.display()
+                    ),
+                ));
+            }
+            Some(_) => {}
+            None => found = Some((s.count, d.join("shard.json"))),
+        }
+    }
+    Ok(found)
+}
+
 /// What [`scan`] found in a `runs.jsonl`.
 #[derive(Debug, Default)]
 pub struct Scan {

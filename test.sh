@@ -67,8 +67,18 @@ cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
 # The vcan suite's two binaries were built by the nextest run above (same
 # profile and features): `hil` for the gateway crate's integration tests,
 # and tests/tests/vcan.rs. Listing them costs no rebuild.
+# The real-time suite runs the test profile's optimised `hil` (opt-level 3,
+# debug assertions on; Cargo.toml): its deadlines hold under emulation and
+# host load only with an optimised control step. A plain `cargo build`
+# (opt-level 0) writes the same path, target/debug/hil, and a fresh nextest
+# build does not write it back: then it is rebuilt here.
 hil_bin=target/debug/hil
-[ -x "$hil_bin" ] || cargo build --profile test -p gateway --bin hil
+if ! "$hil_bin" --version 2>/dev/null | grep -q 'opt-level 3'; then
+  echo "test.sh: $hil_bin is not the optimised test-profile build ($("$hil_bin" --version 2>/dev/null || echo missing)): rebuilding it"
+  touch gateway/src/main.rs
+  cargo build --profile test -p gateway --bin hil
+fi
+echo "test.sh: the vcan suite flies $("$hil_bin" --version)"
 test_bin=$(cargo nextest list --workspace --message-format json 2>/dev/null |
   python3 -c 'import json, sys
 for name, suite in json.load(sys.stdin)["rust-suites"].items():

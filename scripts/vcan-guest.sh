@@ -75,9 +75,18 @@ chmod +x initramfs/init
 printf '%s' "${VCAN_FILTER:-}" > initramfs/filter
 (cd initramfs && find . | cpio -o -H newc --quiet | gzip -1) > initrd.gz
 
-# 3. Boot (TCG: KVM hangs in the firmware on these hosts).
-echo "vcan-guest: booting $pkg under QEMU (TCG) with $(du -h initrd.gz | cut -f1) of initramfs"
-timeout "${VCAN_GUEST_TIMEOUT:-1500}" qemu-system-x86_64 -accel tcg -m 2048 -smp 2 -nographic -no-reboot \
+# 3. Boot (TCG: KVM hangs in the firmware on these hosts). Inside the guest
+# the gateway and the plant run SCHED_FIFO, but the guest itself is one
+# host process: under host load it gets its fair share of the CPUs and
+# its clock runs on, so its deadlines slip. As root the guest runs at
+# nice VCAN_GUEST_NICE (-15: about 97 % of the CPU against one busy
+# process at nice 0), the host-side counterpart of the real-time priority
+# the processes have natively; 0 turns it off.
+nice_level=${VCAN_GUEST_NICE:--15}
+prio=()
+if [ "$nice_level" != 0 ] && [ "$(id -u)" = 0 ]; then prio=(nice -n "$nice_level"); fi
+echo "vcan-guest: booting $pkg under QEMU (TCG) with $(du -h initrd.gz | cut -f1) of initramfs${prio:+, at nice $nice_level}"
+"${prio[@]}" timeout "${VCAN_GUEST_TIMEOUT:-1500}" qemu-system-x86_64 -accel tcg -m 2048 -smp 2 -nographic -no-reboot \
   -kernel "$vmlinuz" -initrd initrd.gz -append "console=ttyS0 quiet panic=-1" < /dev/null | tee console.log | grep -v '^\s*$' || true
 status=$(grep -a 'VCAN-GUEST-EXIT:' console.log | tail -n1 | awk '{print $2}' | tr -d '\r')
 summary=$(grep -a '^test result:' console.log | tail -n1 | tr -d '\r')

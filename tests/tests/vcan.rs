@@ -189,6 +189,23 @@ fn send_raw(s: &CanSocket, id: u16, data: &[u8]) -> bool {
     false
 }
 
+/// The binary under test is optimised (issue N): an unoptimised control
+/// step needed most of the 4 ms period under QEMU's emulation, so any host
+/// load overran it.
+#[test]
+fn vcan_the_hil_under_test_is_an_optimised_build() {
+    let o = Command::new(hil())
+        .arg("--version")
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", hil().display()));
+    let v = String::from_utf8_lossy(&o.stdout);
+    println!("hil under test: {}", v.trim());
+    assert!(
+        v.contains("opt-level 3"),
+        "the real-time suite needs the optimised test-profile build (./test.sh picks it): {v}"
+    );
+}
+
 #[test]
 fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     let out = out_dir("mission");

@@ -49,10 +49,14 @@ fi
 # frame for frame (dronecan/tests/pydronecan.rs); pyulog, which loads a
 # flight's ULog as Flight Review does (tests/tests/flight_review.rs);
 # pymavlink, which parses the MAVLink telemetry (gateway/tests/mavlink.rs);
-# PyYAML, which reads the Kubernetes manifests (gateway/tests/montecarlo.rs).
+# PyYAML, which reads the Kubernetes manifests (gateway/tests/montecarlo.rs);
+# Flight Review's own plotting code, run on our ULog files.
+# PX4 Flight Review's plotting (tests/tests/flight_review.rs) needs its own
+# requirements (its app/requirements.txt without the development tools).
 pyenv=target/pyenv
-pydeps=('dronecan==1.0.27' 'pyulog==1.3.0' 'pymavlink==2.4.50' 'PyYAML==6.0.2')
-if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink, yaml' >/dev/null 2>&1; then
+pydeps=('dronecan==1.0.27' 'pyulog==1.3.0' 'pymavlink==2.4.50' 'PyYAML==6.0.2'
+  'bokeh==3.8.2' 'jinja2' 'scipy>=1.8.1' 'pyfftw' 'simplekml' 'smopy' 'requests' 'pycryptodome>=3.18')
+if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink, yaml, bokeh, scipy, pyfftw, simplekml, smopy, Crypto' >/dev/null 2>&1; then
   echo "test.sh: installing ${pydeps[*]} into $pyenv (python3 -m venv; pip install)"
   python3 -m venv "$pyenv" || {
     echo "test.sh: python3 -m venv failed; install python3-venv (Debian: sudo apt-get install -y python3-venv)" >&2
@@ -62,7 +66,10 @@ if ! "$pyenv/bin/python" -c 'import dronecan, pyulog, pymavlink, yaml' >/dev/nul
 fi
 export HIL_PYTHON="$PWD/$pyenv/bin/python"
 
-cargo nextest run --workspace --no-fail-fast -E 'not binary(vcan)' "$@"
+# (Flight Review on the gateway's ULog needs the vcan suite's flight: it
+# runs after the suite, below.)
+gateway_ulog_test='test(flight_review_draws_the_fixed_wing_plots_from_the_gateway_over_vcan)'
+cargo nextest run --workspace --no-fail-fast -E "not binary(vcan) and not $gateway_ulog_test" "$@"
 
 # The vcan suite's two binaries were built by the nextest run above (same
 # profile and features): `hil` for the gateway crate's integration tests,
@@ -85,12 +92,20 @@ for name, suite in json.load(sys.stdin)["rust-suites"].items():
     if name == "tests::vcan":
         print(suite["binary-path"])')
 [ -n "$test_bin" ] || { echo "could not build the vcan suite" >&2; exit 1; }
+gateway_ulog=$PWD/target/vcan-guest/gateway-flight.ulg
 if [ -e /sys/class/net/vcan0 ]; then
   echo "vcan0 exists: running the vcan suite natively"
-  HIL_BIN="$hil_bin" VCAN_IFACE=vcan0 "$test_bin" --test-threads=1 --show-output | tee target/vcan-native.log
+  mkdir -p target/vcan-guest && rm -f target/vcan-native.export "$gateway_ulog"
+  HIL_BIN="$hil_bin" VCAN_IFACE=vcan0 VCAN_EXPORT=$PWD/target/vcan-native.export "$test_bin" --test-threads=1 --show-output | tee target/vcan-native.log
   n=$(grep -c '^test vcan_.* \.\.\. ' target/vcan-native.log || true)
   echo "vcan suite: $n tests ran natively on vcan0"
+  python3 -c 'import struct, sys; d = open(sys.argv[1], "rb"); n = struct.unpack("<Q", d.read(8))[0]; open(sys.argv[2], "wb").write(d.read(n))' \
+    target/vcan-native.export "$gateway_ulog" 2>/dev/null || true
 else
   echo "no vcan0 on this host: running the vcan suite inside a QEMU guest"
   scripts/vcan-guest.sh "$hil_bin" "$test_bin"
 fi
+
+# PX4 Flight Review's plotting on the real-time gateway's ULog of the vcan
+# mission (exported by the suite; the test fails if there is none).
+HIL_GATEWAY_ULOG="$gateway_ulog" cargo nextest run -p tests --test flight_review -E "$gateway_ulog_test"

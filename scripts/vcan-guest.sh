@@ -48,7 +48,10 @@ cp -r "$root/profiles" "$root/missions" initramfs/repo/
 cp "$root/dbc/hil.dbc" "$root/dbc/busmap.toml" initramfs/repo/dbc/
 # debug info only bloats the initramfs
 if command -v strip >/dev/null; then strip --strip-debug initramfs/bin/hil initramfs/bin/vcan-tests; fi
-for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
+# the CAN modules, and virtio's block driver for the export disk
+for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko \
+  drivers/virtio/virtio.ko drivers/virtio/virtio_ring.ko drivers/virtio/virtio_pci_modern_dev.ko \
+  drivers/virtio/virtio_pci_legacy_dev.ko drivers/virtio/virtio_pci.ko drivers/block/virtio_blk.ko; do
   src="$moddir/kernel/$m"
   if [ -f "$src" ]; then cp "$src" initramfs/modules/
   elif [ -f "$src.xz" ]; then xz -dc "$src.xz" > "initramfs/modules/$(basename "$m")"
@@ -61,6 +64,10 @@ mount -t sysfs sys /sys
 mount -t devtmpfs dev /dev
 mount -t tmpfs tmp /tmp
 for m in can can-raw can-dev vcan; do insmod /modules/$m.ko || echo "VCAN-GUEST: insmod $m failed"; done
+for m in virtio virtio_ring virtio_pci_modern_dev virtio_pci_legacy_dev virtio_pci virtio_blk; do insmod /modules/$m.ko 2>/dev/null; done
+# the export disk: the suite writes files the host checks after the boot
+for _ in 1 2 3 4 5 6 7 8 9 10; do [ -b /dev/vda ] && break; sleep 0.2; done
+[ -b /dev/vda ] && export VCAN_EXPORT=/dev/vda || echo "VCAN-GUEST: no export disk"
 ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up
@@ -74,6 +81,9 @@ chmod +x initramfs/init
 # VCAN_FILTER: run only the vcan tests whose names contain it (libtest filter)
 printf '%s' "${VCAN_FILTER:-}" > initramfs/filter
 (cd initramfs && find . | cpio -o -H newc --quiet | gzip -1) > initrd.gz
+# The export disk: a test writes a file to it as an 8-byte little-endian
+# length and the bytes (the gateway's flight.ulg, for Flight Review).
+rm -f export.img gateway-flight.ulg && truncate -s 256M export.img
 
 # 3. Boot (TCG: KVM hangs in the firmware on these hosts). Inside the guest
 # the gateway and the plant run SCHED_FIFO, but the guest itself is one
@@ -87,9 +97,19 @@ prio=()
 if [ "$nice_level" != 0 ] && [ "$(id -u)" = 0 ]; then prio=(nice -n "$nice_level"); fi
 echo "vcan-guest: booting $pkg under QEMU (TCG) with $(du -h initrd.gz | cut -f1) of initramfs${prio:+, at nice $nice_level}"
 "${prio[@]}" timeout "${VCAN_GUEST_TIMEOUT:-1500}" qemu-system-x86_64 -accel tcg -m 2048 -smp 2 -nographic -no-reboot \
+  -drive file=export.img,format=raw,if=virtio \
   -kernel "$vmlinuz" -initrd initrd.gz -append "console=ttyS0 quiet panic=-1" < /dev/null | tee console.log | grep -v '^\s*$' || true
 status=$(grep -a 'VCAN-GUEST-EXIT:' console.log | tail -n1 | awk '{print $2}' | tr -d '\r')
 summary=$(grep -a '^test result:' console.log | tail -n1 | tr -d '\r')
+python3 - "$work/export.img" "$work/gateway-flight.ulg" <<'PY' || true
+import struct, sys
+with open(sys.argv[1], "rb") as d:
+    n = struct.unpack("<Q", d.read(8))[0]
+    if 0 < n < 255 << 20:
+        with open(sys.argv[2], "wb") as o:
+            o.write(d.read(n))
+        print("vcan-guest: the gateway's ULog (%d bytes) is in %s" % (n, sys.argv[2]))
+PY
 ran=$(grep -ac '^test vcan_.* \.\.\. ' console.log || true)
 echo "vcan suite: $ran tests ran inside a QEMU guest (kernel $pkg): ${summary:-no result}"
 [ "${status:-1}" = "0" ]

@@ -306,6 +306,7 @@ impl Autopilot {
                 let (pitch_sp, thr) = d.pitch_throttle_override.unwrap_or((t.pitch, thr));
                 self.telemetry.altitude_sp = d.altitude;
                 self.telemetry.airspeed_sp = d.airspeed;
+                self.telemetry.climb_rate_sp = t.climb_rate_sp;
                 (
                     AttitudeSetpoint {
                         roll: roll_sp,
@@ -322,6 +323,7 @@ impl Autopilot {
             Mode::Stabilized => {
                 self.l1.reset(self.stabilized.0);
                 self.tecs.reset();
+                self.telemetry.climb_rate_sp = f64::NAN;
                 let sp = AttitudeSetpoint {
                     roll: self.stabilized.0,
                     pitch: self.stabilized.1,
@@ -332,6 +334,7 @@ impl Autopilot {
             Mode::Failsafe => {
                 self.l1.reset(0.0);
                 self.tecs.reset();
+                self.telemetry.climb_rate_sp = f64::NAN;
                 let sp = AttitudeSetpoint {
                     roll: 0.0,
                     pitch: p.failsafe.pitch,

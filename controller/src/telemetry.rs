@@ -76,6 +76,8 @@ pub struct Telemetry {
     pub altitude_sp: f64,
     /// Airspeed setpoint (m/s).
     pub airspeed_sp: f64,
+    /// TECS height-rate setpoint (m/s, up; NaN when TECS is not flying).
+    pub climb_rate_sp: f64,
     /// Effective k_φ = α_d/FW_R_TC.
     pub k_roll: f64,
     /// Effective k_θ = α_d/FW_P_TC.

@@ -224,3 +224,147 @@ fn params_messages_and_modes(fr: &Value, ours: &ulog::ULogFile, base: &Autopilot
         "{v}"
     );
 }
+
+/// Flight Review's own plotting code (issue S), run headless by
+/// `tests/interop/flight_review_plots.py` on the ULog of a lockstep flight
+/// streamed as `hil fly` streams it (the control-rate topics at 250 Hz):
+/// no exception, at least 30 figures with data, among them the airspeed,
+/// TECS, actuator-controls and PID-analysis plots.
+#[test]
+fn flight_review_draws_the_fixed_wing_plots_from_a_lockstep_flight() {
+    let base = AutopilotParams::default();
+    let spec = RunSpec {
+        adaptive: true,
+        fault: Some("left_aileron:stuck:10@40".parse().expect("fault")),
+        ..RunSpec::nominal(1)
+    };
+    let profile = gateway::profile::Profile::bench().expect("bench profile");
+    let dir = std::env::temp_dir().join(format!("hil-flight-review-plots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let meta = UlogMeta {
+        has_truth: true,
+        mission: Some(profile.mission),
+        ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
+    };
+    let mut logs = gateway::out::flight_logs::FlightLogs::create(&dir, meta, None).expect("logs");
+    let mut k = 0u64;
+    let r = gateway::sim::lockstep::fly_with(
+        &spec,
+        &base,
+        RunnerOptions {
+            record_hz: 0.0,
+            ..RunnerOptions::default()
+        },
+        |s: &gateway::record::FlightRecord| {
+            logs.step(s, k.is_multiple_of(5)).expect("log");
+            k += 1;
+        },
+    )
+    .expect("flight");
+    logs.finish().expect("finish");
+    assert!(r.metrics.completed, "{:?}", r.metrics.why_ended);
+    let report = flight_review_plots(&dir.join("flight.ulg"));
+    assert_fixed_wing_plots(&report);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Flight Review on the real-time gateway's ULog of the vcan suite's
+/// mission (`./test.sh` runs this after the suite, which exports the log,
+/// with `HIL_GATEWAY_ULOG` naming it).
+#[test]
+fn flight_review_draws_the_fixed_wing_plots_from_the_gateway_over_vcan() {
+    let path = std::env::var_os("HIL_GATEWAY_ULOG").map(PathBuf::from).expect(
+        "HIL_GATEWAY_ULOG names the gateway's ULog that the vcan suite exported (./test.sh runs this test after the suite)",
+    );
+    assert!(
+        path.is_file(),
+        "{} does not exist: the vcan suite's mission test exports the gateway's flight.ulg there",
+        path.display()
+    );
+    let report = flight_review_plots(&path);
+    assert_fixed_wing_plots(&report);
+}
+
+/// Where Flight Review's source is expected: the steering repository's
+/// `shared/reference/flight_review/app`, beside this checkout (or
+/// `$HIL_FLIGHT_REVIEW`).
+pub fn flight_review_app() -> PathBuf {
+    let p = std::env::var_os("HIL_FLIGHT_REVIEW").map_or_else(
+        || {
+            workspace()
+                .parent()
+                .expect("parent")
+                .join("shared/reference/flight_review/app")
+        },
+        PathBuf::from,
+    );
+    assert!(
+        p.join("plot_app/configured_plots.py").is_file(),
+        "PX4 Flight Review's source is expected at {} (the shared reference copy beside this checkout: shared/reference/flight_review/app), or set HIL_FLIGHT_REVIEW to its app/ directory",
+        p.display()
+    );
+    p
+}
+
+/// Flight Review's report on `log`: its JSON (see flight_review_plots.py).
+fn flight_review_plots(log: &Path) -> Value {
+    let out = Command::new(python())
+        .arg(workspace().join("tests/interop/flight_review_plots.py"))
+        .arg(flight_review_app())
+        .arg(log)
+        .output()
+        .expect("run python");
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "Flight Review's harness printed no report ({e}): {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert!(
+        out.status.success() && report.get("exception").is_none(),
+        "Flight Review raised {}\n{}",
+        report["exception"],
+        report["traceback"].as_str().unwrap_or("")
+    );
+    report
+}
+
+/// What a fixed-wing log must draw in Flight Review.
+fn assert_fixed_wing_plots(report: &Value) {
+    let titles = |k: &str| -> Vec<String> {
+        report[k]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter(|f| f["data"].as_bool() == Some(true))
+                    .map(|f| f["title"].as_str().unwrap_or("").to_string())
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let plots = titles("plots");
+    let pid = titles("pid_analysis");
+    println!(
+        "Flight Review: {} figures with data ({}), PID analysis {} ({}); {}",
+        plots.len(),
+        plots.join(" | "),
+        pid.len(),
+        pid.join(" | "),
+        report["mav_type"]
+    );
+    assert!(
+        plots.len() >= 30,
+        "{} figures with data: {plots:?}",
+        plots.len()
+    );
+    for want in ["Airspeed", "TECS", "Actuator Controls"] {
+        assert!(
+            plots.iter().any(|t| t.contains(want)),
+            "no `{want}` plot with data: {plots:?}"
+        );
+    }
+    assert!(!pid.is_empty(), "the PID analysis page draws nothing");
+    assert_eq!(report["mav_type"], "Fixed Wing");
+}

@@ -60,12 +60,28 @@ fn ulog_of_a_flight_parses_back() {
     for (x, s) in gt.iter().zip(&r.samples).step_by(101) {
         assert!((x - s.state().pos[0]).abs() < 1e-3);
     }
+    // the position topics start with the first fix
+    let positioned = r
+        .samples
+        .iter()
+        .filter(|s| s.measured.pos[0].is_finite() && s.measured.pos[1].is_finite())
+        .count();
     for t in ulog::topic_names(true) {
         let n = f.data.get(t).map_or(0, Vec::len);
-        if t == "vehicle_status" {
-            assert!(n > 10 && n < r.samples.len(), "{t}: {n}");
-        } else {
-            assert_eq!(n, r.samples.len(), "{t}");
+        match t {
+            // at 1 Hz and on every change
+            "vehicle_status"
+            | "failsafe_flags"
+            | "position_setpoint_triplet"
+            | "cpuload"
+            | "vehicle_imu_status" => {
+                assert!(n > 10 && n < r.samples.len(), "{t}: {n}");
+            }
+            "vehicle_local_position" | "vehicle_global_position" | "vehicle_gps_position" => {
+                assert!(positioned > 1000, "{positioned} samples with a position");
+                assert_eq!(n, positioned, "{t}");
+            }
+            _ => assert_eq!(n, r.samples.len(), "{t}"),
         }
     }
     // corrupt the magic: rejected

@@ -265,6 +265,7 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     }
     let gw = json(&out.join("gateway.json"));
     assert!(gw["timing"]["wake"]["n"].as_u64().unwrap_or(0) > 1000);
+    print_loop(&gw);
     // MAVLink went out from the gateway's logger side, parsed here.
     assert!(
         gw["mavlink"]["sent"].as_u64().unwrap_or(0) > 1000,
@@ -305,6 +306,44 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     let frames = gateway::bus::candump::parse(&text, "flight.candump")
         .unwrap_or_else(|e| panic!("candump: {e}"));
     assert!(frames.len() > 10_000, "{} frames logged", frames.len());
+    export(&ulg);
+}
+
+/// The gateway's loop timing and failsafe counts, for the record of a run.
+fn print_loop(gw: &serde_json::Value) {
+    let (t, sup) = (&gw["timing"], &gw["supervisor"]);
+    println!(
+        "bench DBC over vcan: loop wake p50 {} p99 {} max {} µs, compute p50 {} p99 {} µs, overruns {}; failsafe entries {} recoveries {}, faulty {}",
+        t["wake"]["p50_us"],
+        t["wake"]["p99_us"],
+        t["wake"]["max_us"],
+        t["compute"]["p50_us"],
+        t["compute"]["p99_us"],
+        t["overruns"],
+        sup["failsafe_entries"],
+        sup["recoveries"],
+        sup["faulty"]
+    );
+}
+
+/// Hands `bytes` to the host through `VCAN_EXPORT` (the guest's export
+/// disk, or a file natively) as an 8-byte little-endian length and the
+/// bytes: test.sh runs Flight Review on the gateway's ULog afterwards.
+fn export(bytes: &[u8]) {
+    let Some(path) = std::env::var_os("VCAN_EXPORT") else {
+        return;
+    };
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.to_string_lossy()));
+    f.write_all(&(bytes.len() as u64).to_le_bytes())
+        .and_then(|()| f.write_all(bytes))
+        .and_then(|()| f.sync_all())
+        .unwrap_or_else(|e| panic!("export: {e}"));
+    println!("exported the gateway's ULog ({} bytes)", bytes.len());
 }
 
 /// A panic in the gateway's real-time thread used to leave the process

@@ -99,9 +99,8 @@ impl FlightSink for &mut FlySink {
         if let Some(m) = self.mavlink.as_mut() {
             m.push(s);
         }
-        if self.k.is_multiple_of(self.every)
-            && self.error.is_none()
-            && let Err(e) = self.logs.sample(s)
+        if self.error.is_none()
+            && let Err(e) = self.logs.step(s, self.k.is_multiple_of(self.every))
         {
             self.error = Some(e);
         }
@@ -210,6 +209,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
                 a.wind
             ),
         ],
+        mission: Some(profile.mission),
         ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
     };
     let logs = FlightLogs::create(&a.out, ulog_meta, frames.then_some("vcan0"))?;

@@ -342,6 +342,7 @@ impl ControlPath {
             yaw: m.yaw,
             vel: [m.velocity.n, m.velocity.e, -m.climb_rate],
             rates: [m.rates.p, m.rates.q, m.rates.r],
+            accel: [rx(AccelX), rx(AccelY), rx(AccelZ)],
             surfaces: Surface::ALL.map(|s| {
                 if self.rx.time(s.position()) == f64::NEG_INFINITY {
                     f64::NAN

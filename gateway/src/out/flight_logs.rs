@@ -169,15 +169,30 @@ impl FlightLogs {
         })
     }
 
-    /// Appends one sample to the CSV and the ULog.
+    /// Appends one sample to the CSV and the ULog (every topic).
     pub fn sample(&mut self, s: &FlightRecord) -> Result<(), GatewayError> {
+        self.step(s, true)
+    }
+
+    /// One control step of a flight streamed at the control rate: the
+    /// ULog's control-rate topics every step; with `sample` (the record
+    /// rate) the CSV row and the ULog's other topics too.
+    pub fn step(&mut self, s: &FlightRecord, sample: bool) -> Result<(), GatewayError> {
+        if !sample {
+            self.bytes.clear();
+            self.ulog_writer.step(&mut self.bytes, s, false);
+            return self
+                .ulog
+                .write_all(&self.bytes)
+                .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e));
+        }
         self.text.clear();
         fields::csv_row(&mut self.text, s);
         self.csv
             .write_all(self.text.as_bytes())
             .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
         self.bytes.clear();
-        self.ulog_writer.append(&mut self.bytes, s);
+        self.ulog_writer.step(&mut self.bytes, s, true);
         self.ulog
             .write_all(&self.bytes)
             .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;

@@ -5,22 +5,34 @@
 //!
 //! The file: the 16-byte header (magic `ULog` 0x01 0x12 0x35, version 1,
 //! start timestamp in µs), the flag-bits message `B`, `I` info messages
-//! (`sys_name`, `ver_sw`, `ver_hw`, `time_ref_utc`, `sys_uuid`), `P`
-//! parameters under their PX4 names ([`controller::param_table`]), one
-//! `F` format and one `A` subscription per topic, then `D` data and `L`
-//! logged messages (arming, mode and phase changes, failsafes, flagged
-//! surfaces, plant faults) in time order.
+//! (`sys_name`, `ver_data_format` 2, `ver_sw` the git commit, `ver_sw_release`,
+//! `ver_hw`, `time_ref_utc`), `P` parameters under their PX4 names
+//! ([`controller::param_table`], and `MAV_TYPE` 1, `SYS_AUTOSTART` 2100,
+//! `SYS_HITL` 1), one `F` format per nested type and per topic and one `A`
+//! subscription per topic, then `D` data and `L` logged messages
+//! (arming, mode and phase changes, failsafes, flagged surfaces, plant
+//! faults) in time order.
 //!
-//! Topics, each with `timestamp` in µs first:
-//! - PX4's: `vehicle_attitude` (`q[4]`, w first), `vehicle_attitude_setpoint`
-//!   (`q_d[4]`, `thrust_body[3]`), `vehicle_angular_velocity` (`xyz[3]`),
-//!   `vehicle_rates_setpoint`, `vehicle_local_position` (NED about home),
-//!   `vehicle_global_position`, `vehicle_gps_position`, `airspeed_validated`,
-//!   `actuator_servos` (normalised to each surface's limit: left, right
-//!   aileron, elevator, rudder), `actuator_motors`, `vehicle_status` (at
-//!   1 Hz and on every change), and, where a simulator runs in the same
-//!   process, `vehicle_attitude_groundtruth` and
+//! Topics, each as PX4 v1.16's message definition has it (field names,
+//! types, units; what this bench does not know is NaN), `timestamp` in µs
+//! first, at three rates ([`Rate`]):
+//! - every control step (250 Hz, where the caller streams every step):
+//!   `vehicle_angular_velocity`, `vehicle_rates_setpoint`,
+//!   `vehicle_torque_setpoint`, `vehicle_thrust_setpoint`, `actuator_servos`
+//!   (normalised to each surface's limit: left, right aileron, elevator,
+//!   rudder), `actuator_motors`, `sensor_combined` (the IMU samples);
+//! - every recorded sample (50 Hz): `vehicle_attitude` (`q[4]`, w first),
+//!   `vehicle_attitude_setpoint`, `vehicle_local_position` (NED about home,
+//!   `dist_bottom` the height above the flat field), `vehicle_global_position`,
+//!   `vehicle_gps_position` (these three from the first fix on),
+//!   `airspeed_validated`, `airspeed`, `tecs_status`, and where a simulator
+//!   runs in the same process `vehicle_attitude_groundtruth` and
 //!   `vehicle_local_position_groundtruth`;
+//! - at 1 Hz and on every change of status, mode, phase or leg:
+//!   `vehicle_status`, `failsafe_flags`, `position_setpoint_triplet` (the
+//!   legs as PX4 position setpoints), `vehicle_imu_status` (rates, means,
+//!   variances and PX4's vibration metrics of the IMU samples), `cpuload`
+//!   (this process's CPU load and RAM share);
 //! - this project's: `rcac_status` (the adaptive laws), `hil_status`
 //!   (phase, leg, path error) and `hil_servos` (commands and feedback in
 //!   rad), from the one field table [`fields`].
@@ -58,6 +70,8 @@ pub struct UlogMeta {
     /// Lines logged at the start as INFO messages (profile, mission,
     /// fault, wind...).
     pub notes: Vec<String>,
+    /// The mission flown (`position_setpoint_triplet`), if known.
+    pub mission: Option<controller::Mission>,
 }
 
 impl UlogMeta {
@@ -70,6 +84,7 @@ impl UlogMeta {
             has_truth: false,
             start_utc_us: 0,
             notes: Vec::new(),
+            mission: None,
         }
     }
 }
@@ -154,6 +169,16 @@ impl Row<'_> {
     fn u8(&mut self, n: &str, v: u8) {
         self.0.field("uint8_t", None, n, &[v]);
     }
+    fn i32(&mut self, n: &str, v: i32) {
+        self.0.field("int32_t", None, n, &v.to_le_bytes());
+    }
+    fn u32s<const N: usize>(&mut self, n: &str, v: [u32; N]) {
+        let mut b = [0u8; 64];
+        for (i, x) in v.iter().enumerate() {
+            b[4 * i..4 * i + 4].copy_from_slice(&x.to_le_bytes());
+        }
+        self.0.field("uint32_t", Some(N), n, &b[..4 * N]);
+    }
     fn i8(&mut self, n: &str, v: i8) {
         self.0.field("int8_t", None, n, &v.to_le_bytes());
     }
@@ -186,6 +211,155 @@ struct Ctx<'a> {
     nav_since: u64,
     /// UTC of this sample (µs since 1970; 0 if the start is unknown).
     utc_us: u64,
+    /// The IMU samples' statistics since the last `vehicle_imu_status`.
+    imu: ImuSummary,
+    /// The process's CPU load and RAM share (0..1).
+    cpu: (f64, f64),
+}
+
+/// What `vehicle_imu_status` reports of the IMU samples of one interval.
+#[derive(Debug, Clone, Copy, Default)]
+struct ImuSummary {
+    rate_hz: f64,
+    mean_accel: [f64; 3],
+    var_accel: [f64; 3],
+    mean_gyro: [f64; 3],
+    var_gyro: [f64; 3],
+    accel_vibration: f64,
+    gyro_vibration: f64,
+}
+
+/// Running sums of the IMU samples (the sensor_combined rows), and PX4's
+/// vibration metrics: low-passed (0.99/0.01 per sample) |Δaccel| and
+/// |Δgyro| between consecutive samples.
+#[derive(Debug, Clone, Copy, Default)]
+struct ImuAccumulator {
+    n: u64,
+    since_us: u64,
+    sum: [f64; 6],
+    sum_sq: [f64; 6],
+    last: Option<[f64; 6]>,
+    accel_vibration: f64,
+    gyro_vibration: f64,
+}
+
+impl ImuAccumulator {
+    fn add(&mut self, accel: [f64; 3], gyro: [f64; 3]) {
+        let v = [accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2]];
+        if v.iter().any(|x| !x.is_finite()) {
+            return;
+        }
+        if let Some(l) = self.last {
+            let da = ((v[0] - l[0]).powi(2) + (v[1] - l[1]).powi(2) + (v[2] - l[2]).powi(2)).sqrt();
+            let dg = ((v[3] - l[3]).powi(2) + (v[4] - l[4]).powi(2) + (v[5] - l[5]).powi(2)).sqrt();
+            self.accel_vibration = 0.99 * self.accel_vibration + 0.01 * da;
+            self.gyro_vibration = 0.99 * self.gyro_vibration + 0.01 * dg;
+        }
+        self.last = Some(v);
+        self.n += 1;
+        for ((sum, sq), x) in self.sum.iter_mut().zip(&mut self.sum_sq).zip(v) {
+            *sum += x;
+            *sq += x * x;
+        }
+    }
+
+    /// The interval's summary up to `now_us`; starts the next interval.
+    fn take(&mut self, now_us: u64) -> ImuSummary {
+        let n = self.n.max(1) as f64;
+        let mean = |i: usize| self.sum[i] / n;
+        let var = |i: usize| (self.sum_sq[i] / n - mean(i).powi(2)).max(0.0);
+        let dt = now_us.saturating_sub(self.since_us) as f64 * 1e-6;
+        let out = ImuSummary {
+            rate_hz: if dt > 0.0 { self.n as f64 / dt } else { 0.0 },
+            mean_accel: [mean(0), mean(1), mean(2)],
+            var_accel: [var(0), var(1), var(2)],
+            mean_gyro: [mean(3), mean(4), mean(5)],
+            var_gyro: [var(3), var(4), var(5)],
+            accel_vibration: self.accel_vibration,
+            gyro_vibration: self.gyro_vibration,
+        };
+        *self = Self {
+            since_us: now_us,
+            last: self.last,
+            accel_vibration: self.accel_vibration,
+            gyro_vibration: self.gyro_vibration,
+            ..Self::default()
+        };
+        out
+    }
+}
+
+/// This process's CPU load (CPU time over wall time since the previous
+/// reading) and resident memory as a share of the machine's, read at most
+/// twice a second of wall time.
+#[derive(Debug, Clone, Copy)]
+struct CpuMeter {
+    last: Option<(std::time::Instant, f64)>,
+    value: (f64, f64),
+}
+
+impl CpuMeter {
+    fn new() -> Self {
+        Self {
+            last: None,
+            value: (0.0, 0.0),
+        }
+    }
+
+    fn read(&mut self) -> (f64, f64) {
+        let now = std::time::Instant::now();
+        if self
+            .last
+            .is_some_and(|(t, _)| now.duration_since(t).as_secs_f64() < 0.5)
+        {
+            return self.value;
+        }
+        let cpu = process_cpu_seconds();
+        if let Some((t, c)) = self.last {
+            let wall = now.duration_since(t).as_secs_f64();
+            let cores = std::thread::available_parallelism().map_or(1.0, |n| n.get() as f64);
+            self.value.0 = ((cpu - c) / wall / cores).clamp(0.0, 1.0);
+        }
+        self.value.1 = ram_share();
+        self.last = Some((now, cpu));
+        self.value
+    }
+}
+
+/// User and system CPU time of this process (s).
+fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the zeroed struct it is given and reads nothing else.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to an owned rusage.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return 0.0;
+    }
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// This process's resident set as a share of the machine's memory.
+fn ram_share() -> f64 {
+    let rss_pages = std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<f64>().ok())
+        });
+    let total_kb = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
+        s.lines()
+            .find_map(|l| l.strip_prefix("MemTotal:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+    });
+    match (rss_pages, total_kb) {
+        (Some(p), Some(t)) if t > 0.0 => {
+            // SAFETY: sysconf reads a constant of the system.
+            let page_kb = unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(1) as f64 / 1024.0;
+            (p * page_kb / t).clamp(0.0, 1.0)
+        }
+        _ => 0.0,
+    }
 }
 
 /// Values derived once from [`UlogMeta`].
@@ -194,6 +368,10 @@ struct Derived {
     proj: MapProjection,
     home: GeoPoint,
     surface_max: [f64; 4],
+    mission: Option<controller::Mission>,
+    /// FW_T_ALT_TC (s) and FW_THR_CRUISE, for `tecs_status`.
+    tecs_alt_tc: f64,
+    throttle_trim: f64,
 }
 
 fn fin(v: f64) -> bool {
@@ -235,24 +413,123 @@ fn local_position(w: &mut Row, c: &Ctx, s: &StateView) {
     w.u8("vxy_reset_counter", 0);
     w.f32("delta_vz", 0.0);
     w.u8("vz_reset_counter", 0);
+    w.f32("ax", f64::NAN);
+    w.f32("ay", f64::NAN);
+    w.f32("az", f64::NAN);
     w.f32("heading", s.yaw);
+    w.f32("heading_var", f64::NAN);
+    w.f32("unaided_heading", f64::NAN);
+    w.f32("delta_heading", 0.0);
+    w.u8("heading_reset_counter", 0);
     w.bool("heading_good_for_control", fin(s.yaw));
+    w.f32("tilt_var", f64::NAN);
     w.bool("xy_global", true);
     w.bool("z_global", true);
-    w.u64("ref_timestamp", 0);
+    w.u64("ref_timestamp", c.ts.max(1));
     w.f64("ref_lat", h.lat);
     w.f64("ref_lon", h.lon);
     w.f32("ref_alt", h.alt_amsl);
+    // The field is flat at home's altitude: the height above it is the
+    // distance to the ground (no range sensor: the bitfield is 0).
+    w.bool("dist_bottom_valid", z);
+    w.f32("dist_bottom", s.pos[2]);
+    w.f32("dist_bottom_var", f64::NAN);
+    w.f32("delta_dist_bottom", 0.0);
+    w.u8("dist_bottom_reset_counter", 0);
+    w.u8("dist_bottom_sensor_bitfield", 0);
+    w.f32("eph", 1.0);
+    w.f32("epv", 1.5);
+    w.f32("evh", 0.3);
+    w.f32("evv", 0.3);
+    w.bool("dead_reckoning", false);
+    w.f32("vxy_max", f64::INFINITY);
+    w.f32("vz_max", f64::INFINITY);
+    w.f32("hagl_min", f64::INFINITY);
+    w.f32("hagl_max_z", f64::INFINITY);
+    w.f32("hagl_max_xy", f64::INFINITY);
+}
+
+/// The nested formats some topics use, written before the topics'.
+const NESTED_FORMATS: &[(&str, Writer)] =
+    &[("position_setpoint", |w, c| position_setpoint(w, c, None))];
+
+/// The format of a topic with nested fields, which its writer cannot
+/// describe by itself.
+fn nested_format(topic: &str) -> Option<&'static str> {
+    (topic == "position_setpoint_triplet").then_some(
+        "position_setpoint_triplet:uint64_t timestamp;position_setpoint previous;position_setpoint current;position_setpoint next;",
+    )
+}
+
+/// A `position_setpoint`: leg `i`'s target, if it exists (PX4's
+/// PositionSetpoint.msg; the altitude AMSL, the loiter radius and
+/// direction; what the mission does not say is NaN).
+fn position_setpoint(w: &mut Row, c: &Ctx, i: Option<usize>) {
+    let leg = i.and_then(|i| c.meta.mission.and_then(|m| m.leg(i)));
+    let home_alt = c.meta.home.alt_amsl;
+    // (type, point, altitude above the field, loiter radius, direction)
+    let (ty, p, alt, radius, ccw) = match leg {
+        Some(controller::Leg::Takeoff { target, altitude }) => (3, target, altitude, 0.0, false),
+        Some(controller::Leg::Waypoint { target, altitude }) => (0, target, altitude, 0.0, false),
+        Some(controller::Leg::Loiter {
+            center,
+            radius,
+            direction,
+            altitude,
+            ..
+        }) => (2, center, altitude, radius, direction < 0.0),
+        Some(controller::Leg::Land { touchdown, .. }) => (4, touchdown, 0.0, 0.0, false),
+        None => (0, Ne::new(f64::NAN, f64::NAN), f64::NAN, 0.0, false),
+    };
+    let (lat, lon) = c.meta.proj.reproject(p);
+    w.u64("timestamp", c.ts);
+    w.bool("valid", leg.is_some());
+    w.u8("type", ty);
+    w.f32("vx", f64::NAN);
+    w.f32("vy", f64::NAN);
+    w.f32("vz", f64::NAN);
+    w.f64("lat", lat);
+    w.f64("lon", lon);
+    w.f32("alt", home_alt + alt);
+    w.f32("yaw", f64::NAN);
+    w.f32("loiter_radius", radius);
+    w.f32("loiter_minor_radius", f64::NAN);
+    w.bool("loiter_direction_counter_clockwise", ccw);
+    w.f32("loiter_orientation", 0.0);
+    w.u8("loiter_pattern", 0);
+    w.f32("acceptance_radius", f64::NAN);
+    w.f32("alt_acceptance_radius", f64::NAN);
+    w.f32(
+        "cruising_speed",
+        c.meta.mission.map_or(f64::NAN, |m| m.cruise_airspeed),
+    );
+    w.bool("gliding_enabled", false);
+    w.f32("cruising_throttle", f64::NAN);
 }
 
 /// The PX4 topics, then this project's, in the order of their msg_id.
 type Writer = fn(&mut Row, &Ctx);
+
+/// How often a topic is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rate {
+    /// Every control step (250 Hz) where the caller streams every step
+    /// ([`UlogWriter::step`]): the rates, their setpoints and the
+    /// actuator outputs, whose FFT and PSD Flight Review draws only above
+    /// 100 Hz.
+    Control,
+    /// Every recorded sample (50 Hz by default).
+    Sample,
+    /// At 1 Hz and whenever the record's status, mode, phase or leg change.
+    Status,
+}
 
 struct Topic {
     name: &'static str,
     write: Writer,
     /// Only where records carry the truth.
     truth_only: bool,
+    rate: Rate,
 }
 
 const PX4_TOPICS: &[Topic] = &[
@@ -260,6 +537,7 @@ const PX4_TOPICS: &[Topic] = &[
         name: "vehicle_attitude",
         write: |w, c| attitude(w, c, &c.r.measured),
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "vehicle_attitude_setpoint",
@@ -274,6 +552,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.bool("fw_control_yaw_wheel", false);
         },
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "vehicle_angular_velocity",
@@ -285,6 +564,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.f32s("xyz_derivative", c.rate_derivative);
         },
         truth_only: false,
+        rate: Rate::Control,
     },
     Topic {
         name: "vehicle_rates_setpoint",
@@ -298,11 +578,13 @@ const PX4_TOPICS: &[Topic] = &[
             w.bool("reset_integral", false);
         },
         truth_only: false,
+        rate: Rate::Control,
     },
     Topic {
         name: "vehicle_local_position",
         write: |w, c| local_position(w, c, &c.r.measured),
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "vehicle_global_position",
@@ -330,6 +612,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.bool("dead_reckoning", false);
         },
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "vehicle_gps_position",
@@ -345,19 +628,39 @@ const PX4_TOPICS: &[Topic] = &[
             w.f64("longitude_deg", lon);
             w.f64("altitude_msl_m", alt);
             w.f64("altitude_ellipsoid_m", alt);
+            // The simulated receiver's accuracy is fixed (the plant's GNSS
+            // noise); it has no RF front end: no noise floor, AGC or jamming.
+            w.f32("s_variance_m_s", 0.3);
+            w.f32("c_variance_rad", 0.05);
+            w.u8("fix_type", if fix { 3 } else { 0 });
             w.f32("eph", 1.0);
             w.f32("epv", 1.5);
+            w.f32("hdop", 0.8);
+            w.f32("vdop", 1.2);
+            w.i32("noise_per_ms", 0);
+            w.u16("automatic_gain_control", 0);
+            w.u8("jamming_state", 0);
+            w.i32("jamming_indicator", 0);
+            w.u8("spoofing_state", 0);
             w.f32("vel_m_s", s.vel[0].hypot(s.vel[1]));
             w.f32("vel_n_m_s", s.vel[0]);
             w.f32("vel_e_m_s", s.vel[1]);
             w.f32("vel_d_m_s", s.vel[2]);
             w.f32("cog_rad", s.vel[1].atan2(s.vel[0]));
             w.bool("vel_ned_valid", fin(s.vel[0]) && fin(s.vel[1]));
-            w.u8("fix_type", if fix { 3 } else { 0 });
-            w.u8("satellites_used", if fix { 12 } else { 0 });
+            w.i32("timestamp_time_relative", 0);
             w.u64("time_utc_usec", if fix { c.utc_us } else { 0 });
+            w.u8("satellites_used", if fix { 12 } else { 0 });
+            w.f32("heading", f64::NAN);
+            w.f32("heading_offset", 0.0);
+            w.f32("heading_accuracy", f64::NAN);
+            w.f32("rtcm_injection_rate", 0.0);
+            w.u8("selected_rtcm_instance", 0);
+            w.bool("rtcm_crc_failed", false);
+            w.u8("rtcm_msg_used", 0);
         },
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "airspeed_validated",
@@ -372,16 +675,20 @@ const PX4_TOPICS: &[Topic] = &[
             w.f32("calibrated_ground_minus_wind_m_s", f64::NAN);
             w.f32("true_ground_minus_wind_m_s", f64::NAN);
             w.bool("airspeed_sensor_measurement_valid", fin(v));
-            w.i8("airspeed_source", if fin(v) { 1 } else { -1 });
+            w.i8("selected_airspeed_index", if fin(v) { 1 } else { -1 });
+            w.f32("airspeed_derivative_filtered", f64::NAN);
+            w.f32("throttle_filtered", c.r.telemetry.axis.throttle);
+            w.f32("pitch_filtered", c.r.measured.pitch);
         },
         truth_only: false,
+        rate: Rate::Sample,
     },
     Topic {
         name: "actuator_servos",
         write: |w, c| {
             let a = &c.r.telemetry.actuators;
             let m = &c.meta.surface_max;
-            let mut v = [f64::NAN; 15];
+            let mut v = [f64::NAN; 8];
             for (i, x) in [a.left_aileron, a.right_aileron, a.elevator, a.rudder]
                 .into_iter()
                 .enumerate()
@@ -397,6 +704,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.f32s("control", v);
         },
         truth_only: false,
+        rate: Rate::Control,
     },
     Topic {
         name: "actuator_motors",
@@ -411,6 +719,7 @@ const PX4_TOPICS: &[Topic] = &[
             w.f32s("control", v);
         },
         truth_only: false,
+        rate: Rate::Control,
     },
     Topic {
         name: "vehicle_status",
@@ -426,13 +735,23 @@ const PX4_TOPICS: &[Topic] = &[
             w.u64("nav_state_timestamp", c.nav_since);
             w.u8("nav_state_user_intention", nav_state::AUTO_MISSION);
             w.u8("nav_state", nav);
-            w.u16("failure_detector_status", 0);
+            w.u8("executor_in_charge", 0);
+            w.u32("valid_nav_states_mask", 0);
+            w.u32("can_set_nav_states_mask", 0);
+            // a flagged surface is a failure the detector reports
+            w.u16("failure_detector_status", u16::from(st.faulty != 0));
             w.u8("hil_state", 1);
             w.u8("vehicle_type", 2);
             w.bool(
                 "failsafe",
                 st.failsafe || c.r.telemetry.mode == Mode::Failsafe,
             );
+            // nobody takes over from the bench's autopilot
+            w.bool("failsafe_and_user_took_over", false);
+            w.u8("failsafe_defer_state", 0);
+            w.bool("gcs_connection_lost", false);
+            w.u8("gcs_connection_lost_counter", 0);
+            w.bool("high_latency_data_link_lost", false);
             w.bool("is_vtol", false);
             w.bool("is_vtol_tailsitter", false);
             w.bool("in_transition_mode", false);
@@ -440,26 +759,241 @@ const PX4_TOPICS: &[Topic] = &[
             w.u8("system_type", 1);
             w.u8("system_id", 1);
             w.u8("component_id", 1);
+            w.bool("safety_button_available", false);
+            w.bool("safety_off", st.armed);
+            w.bool("power_input_valid", true);
+            w.bool("usb_connected", false);
+            w.bool("open_drone_id_system_present", false);
+            w.bool("open_drone_id_system_healthy", false);
+            w.bool("parachute_system_present", false);
+            w.bool("parachute_system_healthy", false);
+            w.bool("rc_calibration_in_progress", false);
+            w.bool("calibration_enabled", false);
             w.bool("pre_flight_checks_pass", true);
         },
         truth_only: false,
+        rate: Rate::Status,
+    },
+    Topic {
+        name: "airspeed",
+        write: |w, c| {
+            let s = &c.r.measured;
+            w.u64("timestamp", c.ts);
+            w.u64("timestamp_sample", c.ts);
+            w.f32("indicated_airspeed_m_s", s.ias);
+            w.f32("true_airspeed_m_s", s.airspeed);
+            w.f32("confidence", if fin(s.airspeed) { 1.0 } else { 0.0 });
+        },
+        truth_only: false,
+        rate: Rate::Sample,
+    },
+    Topic {
+        name: "tecs_status",
+        write: |w, c| {
+            let t = &c.r.telemetry;
+            let s = &c.r.measured;
+            let alt_sp = c.meta.home.alt_amsl + t.altitude_sp;
+            w.u64("timestamp", c.ts);
+            w.f32("altitude_sp", alt_sp);
+            w.f32("altitude_reference", alt_sp);
+            w.f32("altitude_time_constant", c.meta.tecs_alt_tc);
+            w.f32("height_rate_reference", t.climb_rate_sp);
+            w.f32("height_rate_direct", f64::NAN);
+            w.f32("height_rate_setpoint", t.climb_rate_sp);
+            w.f32("height_rate", -s.vel[2]);
+            w.f32("equivalent_airspeed_sp", t.airspeed_sp);
+            w.f32("true_airspeed_sp", t.airspeed_sp);
+            w.f32("true_airspeed_filtered", s.airspeed);
+            for f in [
+                "true_airspeed_derivative_sp",
+                "true_airspeed_derivative",
+                "true_airspeed_derivative_raw",
+                "total_energy_rate_sp",
+                "total_energy_rate",
+                "total_energy_balance_rate_sp",
+                "total_energy_balance_rate",
+                "throttle_integ",
+                "pitch_integ",
+            ] {
+                w.f32(f, f64::NAN);
+            }
+            w.f32("throttle_sp", t.axis.throttle);
+            w.f32("pitch_sp_rad", t.pitch_sp);
+            w.f32("throttle_trim", c.meta.throttle_trim);
+            w.f32("underspeed_ratio", 0.0);
+            w.f32("fast_descend_ratio", 0.0);
+        },
+        truth_only: false,
+        rate: Rate::Sample,
+    },
+    Topic {
+        name: "vehicle_torque_setpoint",
+        write: |w, c| {
+            let a = &c.r.telemetry.axis;
+            w.u64("timestamp", c.ts);
+            w.u64("timestamp_sample", c.ts);
+            w.f32s("xyz", [a.roll, a.pitch, a.yaw]);
+        },
+        truth_only: false,
+        rate: Rate::Control,
+    },
+    Topic {
+        name: "vehicle_thrust_setpoint",
+        write: |w, c| {
+            w.u64("timestamp", c.ts);
+            w.u64("timestamp_sample", c.ts);
+            w.f32s("xyz", [c.r.telemetry.axis.throttle, 0.0, 0.0]);
+        },
+        truth_only: false,
+        rate: Rate::Control,
+    },
+    Topic {
+        name: "sensor_combined",
+        write: |w, c| {
+            let s = &c.r.measured;
+            w.u64("timestamp", c.ts);
+            w.f32s("gyro_rad", s.rates);
+            w.u32("gyro_integral_dt", 4000);
+            w.i32("accelerometer_timestamp_relative", 0);
+            w.f32s("accelerometer_m_s2", s.accel);
+            w.u32("accelerometer_integral_dt", 4000);
+            w.u8("accelerometer_clipping", 0);
+            w.u8("gyro_clipping", 0);
+            w.u8("accel_calibration_count", 0);
+            w.u8("gyro_calibration_count", 0);
+        },
+        truth_only: false,
+        rate: Rate::Control,
+    },
+    Topic {
+        name: "vehicle_imu_status",
+        write: |w, c| {
+            let m = &c.imu;
+            w.u64("timestamp", c.ts);
+            w.u32("accel_device_id", 0);
+            w.u32("gyro_device_id", 0);
+            w.u32s("accel_clipping", [0; 3]);
+            w.u32s("gyro_clipping", [0; 3]);
+            w.u32("accel_error_count", 0);
+            w.u32("gyro_error_count", 0);
+            w.f32("accel_rate_hz", m.rate_hz);
+            w.f32("gyro_rate_hz", m.rate_hz);
+            w.f32("accel_raw_rate_hz", m.rate_hz);
+            w.f32("gyro_raw_rate_hz", m.rate_hz);
+            w.f32("accel_vibration_metric", m.accel_vibration);
+            w.f32("gyro_vibration_metric", m.gyro_vibration);
+            w.f32("delta_angle_coning_metric", 0.0);
+            w.f32s("mean_accel", m.mean_accel);
+            w.f32s("mean_gyro", m.mean_gyro);
+            w.f32s("var_accel", m.var_accel);
+            w.f32s("var_gyro", m.var_gyro);
+            w.f32("temperature_accel", f64::NAN);
+            w.f32("temperature_gyro", f64::NAN);
+        },
+        truth_only: false,
+        rate: Rate::Status,
+    },
+    Topic {
+        name: "failsafe_flags",
+        write: |w, c| {
+            let s = &c.r.measured;
+            let st = &c.r.status;
+            w.u64("timestamp", c.ts);
+            for f in [
+                "mode_req_angular_velocity",
+                "mode_req_attitude",
+                "mode_req_local_alt",
+                "mode_req_local_position",
+                "mode_req_local_position_relaxed",
+                "mode_req_global_position",
+                "mode_req_mission",
+                "mode_req_offboard_signal",
+                "mode_req_home_position",
+                "mode_req_wind_and_flight_time_compliance",
+                "mode_req_prevent_arming",
+                "mode_req_manual_control",
+                "mode_req_other",
+            ] {
+                w.u32(f, 0);
+            }
+            let xy = fin(s.pos[0]) && fin(s.pos[1]);
+            w.bool("angular_velocity_invalid", !s.rates.iter().all(|v| fin(*v)));
+            w.bool(
+                "attitude_invalid",
+                !(fin(s.roll) && fin(s.pitch) && fin(s.yaw)),
+            );
+            w.bool("local_altitude_invalid", !fin(s.pos[2]));
+            w.bool("local_position_invalid", !xy);
+            w.bool("local_position_invalid_relaxed", !xy);
+            w.bool("local_velocity_invalid", !(fin(s.vel[0]) && fin(s.vel[1])));
+            w.bool("global_position_invalid", !xy);
+            w.bool("auto_mission_missing", c.meta.mission.is_none());
+            w.bool("offboard_control_signal_lost", false);
+            w.bool("home_position_invalid", false);
+            // no RC on the bench: the mission flies without one
+            w.bool("manual_control_signal_lost", false);
+            w.bool("gcs_connection_lost", false);
+            w.u8("battery_warning", 0);
+            w.bool("battery_low_remaining_time", false);
+            w.bool("battery_unhealthy", false);
+            w.bool("geofence_breached", false);
+            w.bool("mission_failure", false);
+            w.bool("vtol_fixed_wing_system_failure", false);
+            w.bool("wind_limit_exceeded", false);
+            w.bool("flight_time_limit_exceeded", false);
+            w.bool("local_position_accuracy_low", false);
+            w.bool("navigator_failure", false);
+            // a surface flagged by the actuator monitor
+            w.bool("fd_critical_failure", st.faulty != 0);
+            w.bool("fd_esc_arming_failure", false);
+            w.bool("fd_imbalanced_prop", false);
+            w.bool("fd_motor_failure", false);
+        },
+        truth_only: false,
+        rate: Rate::Status,
+    },
+    Topic {
+        name: "position_setpoint_triplet",
+        write: |w, c| {
+            let leg = c.r.telemetry.leg as usize;
+            w.u64("timestamp", c.ts);
+            position_setpoint(w, c, leg.checked_sub(1));
+            position_setpoint(w, c, Some(leg));
+            position_setpoint(w, c, Some(leg + 1));
+        },
+        truth_only: false,
+        rate: Rate::Status,
+    },
+    Topic {
+        name: "cpuload",
+        write: |w, c| {
+            w.u64("timestamp", c.ts);
+            w.f32("load", c.cpu.0);
+            w.f32("ram_usage", c.cpu.1);
+        },
+        truth_only: false,
+        rate: Rate::Status,
     },
     Topic {
         name: "vehicle_attitude_groundtruth",
         write: |w, c| attitude(w, c, c.r.truth.as_ref().unwrap_or(&StateView::UNKNOWN)),
         truth_only: true,
+        rate: Rate::Sample,
     },
     Topic {
         name: "vehicle_local_position_groundtruth",
         write: |w, c| local_position(w, c, c.r.truth.as_ref().unwrap_or(&StateView::UNKNOWN)),
         truth_only: true,
+        rate: Rate::Sample,
     },
 ];
 
-/// Index of `vehicle_status` in [`PX4_TOPICS`] (written at 1 Hz and on
-/// change, not every sample).
-fn is_status(name: &str) -> bool {
-    name == "vehicle_status"
+/// The measured-position topics (written once the position is known).
+fn is_position(name: &str) -> bool {
+    matches!(
+        name,
+        "vehicle_local_position" | "vehicle_global_position" | "vehicle_gps_position"
+    )
 }
 
 /// The topics of a log, PX4's first, then this project's ([`fields::ULOG_TOPICS`]).
@@ -533,12 +1067,22 @@ pub struct UlogWriter {
     derived: Derived,
     /// msg_id of each topic written, in [`topic_names`] order.
     names: Vec<&'static str>,
-    prev: Option<(f64, [f64; 3], RecordStatus, Mode, controller::FlightPhase)>,
+    prev: Option<(
+        f64,
+        [f64; 3],
+        RecordStatus,
+        Mode,
+        controller::FlightPhase,
+        u8,
+    )>,
     tracker: EventTracker,
     last_status_us: Option<u64>,
     notes_done: bool,
     /// The current navigation state and when it began (µs).
     nav: Option<(u8, u64)>,
+    imu: ImuAccumulator,
+    imu_summary: ImuSummary,
+    cpu: CpuMeter,
 }
 
 impl UlogWriter {
@@ -548,6 +1092,9 @@ impl UlogWriter {
             proj: MapProjection::new(meta.home.lat, meta.home.lon),
             home: meta.home,
             surface_max: crate::sim::metrics::MetricAccumulator::limits_of(&meta.params),
+            mission: meta.mission,
+            tecs_alt_tc: meta.params.tecs.alt_tc,
+            throttle_trim: meta.params.tecs.thr_cruise,
         };
         let names = topic_names(meta.has_truth);
         Self {
@@ -559,6 +1106,9 @@ impl UlogWriter {
             last_status_us: None,
             notes_done: false,
             nav: None,
+            imu: ImuAccumulator::default(),
+            imu_summary: ImuSummary::default(),
+            cpu: CpuMeter::new(),
         }
     }
 
@@ -571,7 +1121,13 @@ impl UlogWriter {
         out.extend_from_slice(&0u64.to_le_bytes());
         msg(&mut out, b'B', &[0u8; 40]);
         info_str(&mut out, "sys_name", &self.meta.sys_name);
-        info_str(&mut out, "ver_sw", env!("CARGO_PKG_VERSION"));
+        // PX4's data format 2: vehicle_gps_position's fields in degrees and
+        // metres (latitude_deg, altitude_msl_m); Flight Review reads the
+        // pre-2023 names without it.
+        info(&mut out, "ver_data_format", "uint32_t", &2u32.to_le_bytes());
+        // ver_sw is the firmware's git commit (40 hex digits), as PX4 writes it
+        info_str(&mut out, "ver_sw", env!("HIL_GIT_COMMIT"));
+        info_str(&mut out, "ver_sw_branch", "main");
         info(
             &mut out,
             "ver_sw_release",
@@ -591,6 +1147,17 @@ impl UlogWriter {
         for p in controller::param_table::parameters(&self.meta.params) {
             param(&mut out, &p);
         }
+        // What PX4 says of the vehicle: a fixed wing (MAV_TYPE 1), the
+        // generic standard plane airframe (SYS_AUTOSTART 2100), on HIL.
+        for (name, v) in [("MAV_TYPE", 1), ("SYS_AUTOSTART", 2100), ("SYS_HITL", 1)] {
+            param(
+                &mut out,
+                &Param {
+                    name,
+                    value: ParamValue::Int(v),
+                },
+            );
+        }
         let dummy = FlightRecord {
             t: 0.0,
             telemetry: Telemetry::default(),
@@ -606,10 +1173,19 @@ impl UlogWriter {
             rate_derivative: [0.0; 3],
             nav_since: 0,
             utc_us: 0,
+            imu: ImuSummary::default(),
+            cpu: (0.0, 0.0),
         };
+        for (name, write) in NESTED_FORMATS {
+            let mut f = FormatSink(format!("{name}:"));
+            write(&mut Row(&mut f), &ctx);
+            msg(&mut out, b'F', f.0.as_bytes());
+        }
         for name in &self.names {
             let mut f = FormatSink(format!("{name}:"));
-            if let Some(t) = PX4_TOPICS.iter().find(|t| t.name == *name) {
+            if let Some(n) = nested_format(name) {
+                f.0 = n.to_string();
+            } else if let Some(t) = PX4_TOPICS.iter().find(|t| t.name == *name) {
                 (t.write)(&mut Row(&mut f), &ctx);
             } else {
                 f.0.push_str("uint64_t timestamp;");
@@ -628,11 +1204,66 @@ impl UlogWriter {
         out
     }
 
-    /// Appends one record's data messages, and the logged messages of
-    /// what changed since the previous record.
+    /// Appends one record's data messages, every topic at this record's
+    /// time (a recorded flight, one call per sample), and the logged
+    /// messages of what changed since the previous record.
     pub fn append(&mut self, out: &mut Vec<u8>, s: &FlightRecord) {
+        self.step(out, s, true);
+    }
+
+    /// One control step of a flight streamed at the control rate: the
+    /// control-rate topics ([`Rate::Control`]) every step, the others only
+    /// when `sample` is set (the record rate), the status topics at 1 Hz
+    /// and on change.
+    pub fn step(&mut self, out: &mut Vec<u8>, s: &FlightRecord, sample: bool) {
         let ts = (s.t * 1e6).round().max(0.0) as u64;
+        self.imu.add(s.measured.accel, s.measured.rates);
+        if !sample {
+            let ctx = self.context(s, ts, self.cpu.value);
+            self.write_topics(out, &ctx, |r| r == Rate::Control);
+            return;
+        }
         self.events(out, ts, s);
+        let status_changed = self.prev.is_none_or(|p| {
+            p.2 != s.status
+                || p.3 != s.telemetry.mode
+                || p.4 != s.telemetry.phase
+                || p.5 != s.telemetry.leg
+        });
+        let status_due = status_changed
+            || self
+                .last_status_us
+                .is_none_or(|t| ts.saturating_sub(t) >= 1_000_000);
+        let nav = nav_state_of(&s.telemetry);
+        if self.nav.is_none_or(|(n, _)| n != nav) {
+            self.nav = Some((nav, ts));
+        }
+        if status_due {
+            self.imu_summary = self.imu.take(ts);
+        }
+        let cpu = if status_due {
+            self.cpu.read()
+        } else {
+            self.cpu.value
+        };
+        let ctx = self.context(s, ts, cpu);
+        self.write_topics(out, &ctx, |r| r != Rate::Status || status_due);
+        if status_due {
+            self.last_status_us = Some(ts);
+        }
+        let r = &s.telemetry.rates;
+        self.prev = Some((
+            s.t,
+            [r.p, r.q, r.r],
+            s.status,
+            s.telemetry.mode,
+            s.telemetry.phase,
+            s.telemetry.leg,
+        ));
+    }
+
+    /// What the topic writers see of record `s` at `ts` (µs).
+    fn context<'a>(&'a self, s: &'a FlightRecord, ts: u64, cpu: (f64, f64)) -> Ctx<'a> {
         let r = &s.telemetry.rates;
         let rates = [r.p, r.q, r.r];
         let rate_derivative = match self.prev {
@@ -642,18 +1273,7 @@ impl UlogWriter {
             }
             _ => [0.0; 3],
         };
-        let status_changed = self
-            .prev
-            .is_none_or(|p| p.2 != s.status || p.3 != s.telemetry.mode || p.4 != s.telemetry.phase);
-        let status_due = status_changed
-            || self
-                .last_status_us
-                .is_none_or(|t| ts.saturating_sub(t) >= 1_000_000);
-        let nav = nav_state_of(&s.telemetry);
-        if self.nav.is_none_or(|(n, _)| n != nav) {
-            self.nav = Some((nav, ts));
-        }
-        let ctx = Ctx {
+        Ctx {
             r: s,
             ts,
             meta: &self.derived,
@@ -664,27 +1284,36 @@ impl UlogWriter {
             } else {
                 0
             },
-        };
+            imu: self.imu_summary,
+            cpu,
+        }
+    }
+
+    /// The data messages of the topics whose rate `due` accepts; the
+    /// position topics only once the position is known (no NaN rows
+    /// before the first fix).
+    fn write_topics(&self, out: &mut Vec<u8>, ctx: &Ctx, due: impl Fn(Rate) -> bool) {
+        let s = ctx.r;
+        let positioned = fin(s.measured.pos[0]) && fin(s.measured.pos[1]);
         for (id, name) in self.names.iter().enumerate() {
             let mut p = Vec::with_capacity(256);
             p.extend_from_slice(&(id as u16).to_le_bytes());
             if let Some(t) = PX4_TOPICS.iter().find(|t| t.name == *name) {
-                if is_status(name) && !status_due {
+                if !due(t.rate) || (!positioned && is_position(name)) {
                     continue;
                 }
-                (t.write)(&mut Row(&mut DataSink(&mut p)), &ctx);
+                (t.write)(&mut Row(&mut DataSink(&mut p)), ctx);
             } else {
-                p.extend_from_slice(&ts.to_le_bytes());
+                if !due(Rate::Sample) {
+                    continue;
+                }
+                p.extend_from_slice(&ctx.ts.to_le_bytes());
                 for (_, f) in fields::ulog_fields(name) {
                     p.extend_from_slice(&((f.get)(s) as f32).to_le_bytes());
                 }
             }
             msg(out, b'D', &p);
         }
-        if status_due {
-            self.last_status_us = Some(ts);
-        }
-        self.prev = Some((s.t, rates, s.status, s.telemetry.mode, s.telemetry.phase));
     }
 
     /// `L` messages: the notes once, then what changed
@@ -832,7 +1461,14 @@ fn key_value(p: &[u8], what: &str) -> Result<(String, String, f64), String> {
 }
 
 /// An `F` message: the topic's name and its fields, arrays expanded.
-fn parse_format(p: &[u8]) -> Result<(String, Vec<(String, String)>), String> {
+/// A format message: its name and flat fields (type, name); a field whose
+/// type is a format defined before (a nested message, as PX4's
+/// `position_setpoint` in `position_setpoint_triplet`) is expanded into
+/// that format's fields under `name.` (or `name[k].`).
+fn parse_format(
+    p: &[u8],
+    known: &BTreeMap<String, Vec<(String, String)>>,
+) -> Result<(String, Vec<(String, String)>), String> {
     let s = std::str::from_utf8(p).map_err(|e| e.to_string())?;
     let (name, rest) = s.split_once(':').ok_or("format without ':'")?;
     let mut fields = Vec::new();
@@ -841,6 +1477,19 @@ fn parse_format(p: &[u8]) -> Result<(String, Vec<(String, String)>), String> {
             .split_once(' ')
             .ok_or_else(|| format!("bad field `{fd}`"))?;
         let (base, count) = split_array(t)?;
+        if let Some(nested) = known.get(base) {
+            for k in 0..count {
+                let prefix = if t.contains('[') {
+                    format!("{n}[{k}].")
+                } else {
+                    format!("{n}.")
+                };
+                for (ft, fname) in nested {
+                    fields.push((ft.clone(), format!("{prefix}{fname}")));
+                }
+            }
+            continue;
+        }
         if type_size(base).is_none() {
             return Err(format!("unsupported type `{t}`"));
         }
@@ -907,7 +1556,7 @@ fn parse_messages(bytes: &[u8]) -> Result<ULogFile, String> {
                     .push((p[0], ts, String::from_utf8_lossy(&p[9..]).into_owned()));
             }
             b'F' => {
-                let (name, fields) = parse_format(p)?;
+                let (name, fields) = parse_format(p, &f.formats)?;
                 f.formats.insert(name, fields);
             }
             b'A' => {

@@ -194,6 +194,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
                 o.params.alpha_d
             ),
         ],
+        mission: Some(profile.mission),
         ..UlogMeta::new("hil-gateway", profile.home, o.params)
     };
     let logs = FlightLogs::create(&o.out, ulog_meta, Some(&o.can))?;

@@ -191,9 +191,8 @@ impl Logger<'_> {
             m.push(&sample);
         }
         self.last_t = r.t;
-        if self.k.is_multiple_of(LOG_EVERY)
-            && self.error.is_none()
-            && let Err(e) = self.logs.sample(&sample)
+        if self.error.is_none()
+            && let Err(e) = self.logs.step(&sample, self.k.is_multiple_of(LOG_EVERY))
         {
             self.error = Some(e);
         }

@@ -28,9 +28,17 @@ pub struct StateView {
     pub vel: [f64; 3],
     /// Body rates p, q, r (rad/s).
     pub rates: [f64; 3],
+    /// Specific force (accelerometer, m/s², body; NaN where not measured,
+    /// as in the truth).
+    #[serde(default = "nan3")]
+    pub accel: [f64; 3],
     /// Surface deflections (rad, bus order: left, right aileron, elevator,
     /// rudder).
     pub surfaces: [f64; 4],
+}
+
+fn nan3() -> [f64; 3] {
+    [f64::NAN; 3]
 }
 
 impl StateView {
@@ -44,6 +52,7 @@ impl StateView {
         yaw: f64::NAN,
         vel: [f64::NAN; 3],
         rates: [f64::NAN; 3],
+        accel: [f64::NAN; 3],
         surfaces: [f64::NAN; 4],
     };
 
@@ -58,6 +67,7 @@ impl StateView {
             yaw: t.euler[2],
             vel: t.vel,
             rates: t.rates,
+            accel: [f64::NAN; 3],
             surfaces: [
                 t.surfaces.left_aileron,
                 t.surfaces.right_aileron,

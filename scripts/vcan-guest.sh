@@ -31,7 +31,7 @@ moddir=$(ls -d "kernel-$pkg"/lib/modules/* | head -n1)
 # 2. The initramfs: busybox, the CAN modules, iproute2's ip, the binaries and their libraries.
 rm -rf initramfs && mkdir -p initramfs/{bin,sbin,proc,sys,dev,tmp,modules,etc}
 cp "$(command -v busybox)" initramfs/bin/busybox
-for a in sh mount mkdir cat echo sleep insmod ls dmesg; do ln -sf busybox "initramfs/bin/$a"; done
+for a in sh mount mkdir cat echo sleep insmod ls dmesg grep seq tr; do ln -sf busybox "initramfs/bin/$a"; done
 copy_with_libs() { # SRC DEST
   cp "$1" "initramfs$2"
   ldd "$1" 2>/dev/null | awk '{for (i = 1; i <= NF; i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
@@ -64,10 +64,16 @@ mount -t sysfs sys /sys
 mount -t devtmpfs dev /dev
 mount -t tmpfs tmp /tmp
 for m in can can-raw can-dev vcan; do insmod /modules/$m.ko || echo "VCAN-GUEST: insmod $m failed"; done
-for m in virtio virtio_ring virtio_pci_modern_dev virtio_pci_legacy_dev virtio_pci virtio_blk; do insmod /modules/$m.ko 2>/dev/null; done
+# virtio's modules in two passes (a module whose dependency is not yet in
+# fails the first time)
+for pass in 1 2; do
+  for m in virtio_ring virtio virtio_pci_modern_dev virtio_pci_legacy_dev virtio_pci virtio_blk; do
+    grep -q "^$m " /proc/modules || insmod /modules/$m.ko 2>/tmp/insmod.err || [ $pass = 1 ] || echo "VCAN-GUEST: insmod $m: $(cat /tmp/insmod.err)"
+  done
+done
 # the export disk: the suite writes files the host checks after the boot
-for _ in 1 2 3 4 5 6 7 8 9 10; do [ -b /dev/vda ] && break; sleep 0.2; done
-[ -b /dev/vda ] && export VCAN_EXPORT=/dev/vda || echo "VCAN-GUEST: no export disk"
+for _ in $(seq 1 50); do [ -b /dev/vda ] && break; sleep 0.1; done
+if [ -b /dev/vda ]; then export VCAN_EXPORT=/dev/vda; else echo "VCAN-GUEST: no export disk ($(ls /sys/block | tr '\n' ' '))"; fi
 ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up

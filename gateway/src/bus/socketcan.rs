@@ -219,11 +219,13 @@ impl SocketCanPort {
 
 /// A frame's arrival on the port's clock (`now`, s) from its kernel
 /// receive stamp (wall clock, s) and the wall clock now (µs): `now` less
-/// the frame's age. An age outside 0..1 s (a wall-clock step) is not
-/// trusted: the frame is dated `now`.
+/// the frame's age, however old (a reader starved for seconds sees old
+/// feedback as old). A stamp from the future (the wall clock stepped back)
+/// or beyond an hour old (stepped forward) is not trusted: the frame is
+/// dated `now`.
 fn arrival(now: f64, stamp: f64, wall_now_us: u64) -> f64 {
     let age = wall_now_us as f64 * 1e-6 - stamp;
-    if (0.0..1.0).contains(&age) {
+    if (0.0..3600.0).contains(&age) {
         now - age
     } else {
         now
@@ -376,13 +378,16 @@ mod tests {
         // arrived 30 ms before the read
         let t = arrival(100.0, 1_700_000_000.0, 1_700_000_000_030_000);
         assert!((t - 99.97).abs() < 1e-6, "{t}");
-        // a stamp from the future, or seconds old: the read's time
+        // starved for 5 s: 5 s old
+        let t = arrival(100.0, 1_699_999_995.0, 1_700_000_000_000_000);
+        assert!((t - 95.0).abs() < 1e-6, "{t}");
+        // a stamp from the future, or a day old (the wall clock stepped): the read's time
         assert_eq!(
             arrival(100.0, 1_700_000_000.5, 1_700_000_000_000_000),
             100.0
         );
         assert_eq!(
-            arrival(100.0, 1_699_999_990.0, 1_700_000_000_000_000),
+            arrival(100.0, 1_699_913_600.0, 1_700_000_000_000_000),
             100.0
         );
     }

@@ -97,12 +97,15 @@ fn parse_shard(
     shards: Option<usize>,
     out: &std::path::Path,
 ) -> Result<Shard> {
+    if shards == Some(0) {
+        bail!("--shards 0: a campaign has at least one shard");
+    }
     if s == "auto" {
         return auto_shard(campaign, shards, out);
     }
     if shards.is_some() {
         bail!(
-            "--shards N goes with --shard auto (a Kubernetes Indexed Job); --shard {s} says the count itself"
+            "--shards N goes with --shard auto (a Kubernetes Indexed Job or a Slurm array); --shard {s} says the count itself"
         );
     }
     let bad = || anyhow::anyhow!("--shard `{s}`: expected I/N with 0 ≤ I < N (e.g. 0/4), or auto");
@@ -396,7 +399,6 @@ fn merge(m: MergeArgs) -> Result<()> {
         campaign.name,
         m.out.display()
     );
-    check_claims(&summary, m.require_claims)?;
     if summary.runs < summary.expected {
         let missing = summary.expected - summary.runs;
         if m.allow_incomplete {
@@ -412,7 +414,7 @@ fn merge(m: MergeArgs) -> Result<()> {
             .into());
         }
     }
-    Ok(())
+    check_claims(&summary, m.require_claims)
 }
 
 fn print_claims(s: &Summary) {

@@ -215,6 +215,20 @@ struct Ctx<'a> {
     imu: ImuSummary,
     /// The process's CPU load and RAM share (0..1).
     cpu: (f64, f64),
+    /// The time of the first position fix (µs): the local frame's
+    /// reference time.
+    ref_ts: u64,
+    /// Time since the previous IMU row (µs): `sensor_combined`'s
+    /// integration intervals.
+    imu_dt_us: u32,
+}
+
+impl Ctx<'_> {
+    /// The record's body rates (rad/s).
+    fn rates(&self) -> [f64; 3] {
+        let r = &self.r.telemetry.rates;
+        [r.p, r.q, r.r]
+    }
 }
 
 /// What `vehicle_imu_status` reports of the IMU samples of one interval.
@@ -425,7 +439,7 @@ fn local_position(w: &mut Row, c: &Ctx, s: &StateView) {
     w.f32("tilt_var", f64::NAN);
     w.bool("xy_global", true);
     w.bool("z_global", true);
-    w.u64("ref_timestamp", c.ts.max(1));
+    w.u64("ref_timestamp", c.ref_ts);
     w.f64("ref_lat", h.lat);
     w.f64("ref_lon", h.lon);
     w.f32("ref_alt", h.alt_amsl);
@@ -628,8 +642,9 @@ const PX4_TOPICS: &[Topic] = &[
             w.f64("longitude_deg", lon);
             w.f64("altitude_msl_m", alt);
             w.f64("altitude_ellipsoid_m", alt);
-            // The simulated receiver's accuracy is fixed (the plant's GNSS
-            // noise); it has no RF front end: no noise floor, AGC or jamming.
+            // Nominal accuracy figures, fixed (not measured): the bus
+            // carries no accuracy from the receiver, and the simulated one
+            // has no RF front end (no noise floor, AGC or jamming).
             w.f32("s_variance_m_s", 0.3);
             w.f32("c_variance_rad", 0.05);
             w.u8("fix_type", if fix { 3 } else { 0 });
@@ -738,8 +753,9 @@ const PX4_TOPICS: &[Topic] = &[
             w.u8("executor_in_charge", 0);
             w.u32("valid_nav_states_mask", 0);
             w.u32("can_set_nav_states_mask", 0);
-            // a flagged surface is a failure the detector reports
-            w.u16("failure_detector_status", u16::from(st.faulty != 0));
+            // PX4's failure detector has no bit for a servo that does not
+            // follow (the flagged surface is a logged message instead)
+            w.u16("failure_detector_status", 0);
             w.u8("hil_state", 1);
             w.u8("vehicle_type", 2);
             w.bool(
@@ -853,10 +869,10 @@ const PX4_TOPICS: &[Topic] = &[
             let s = &c.r.measured;
             w.u64("timestamp", c.ts);
             w.f32s("gyro_rad", s.rates);
-            w.u32("gyro_integral_dt", 4000);
+            w.u32("gyro_integral_dt", c.imu_dt_us);
             w.i32("accelerometer_timestamp_relative", 0);
             w.f32s("accelerometer_m_s2", s.accel);
-            w.u32("accelerometer_integral_dt", 4000);
+            w.u32("accelerometer_integral_dt", c.imu_dt_us);
             w.u8("accelerometer_clipping", 0);
             w.u8("gyro_clipping", 0);
             w.u8("accel_calibration_count", 0);
@@ -897,7 +913,6 @@ const PX4_TOPICS: &[Topic] = &[
         name: "failsafe_flags",
         write: |w, c| {
             let s = &c.r.measured;
-            let st = &c.r.status;
             w.u64("timestamp", c.ts);
             for f in [
                 "mode_req_angular_velocity",
@@ -943,8 +958,8 @@ const PX4_TOPICS: &[Topic] = &[
             w.bool("flight_time_limit_exceeded", false);
             w.bool("local_position_accuracy_low", false);
             w.bool("navigator_failure", false);
-            // a surface flagged by the actuator monitor
-            w.bool("fd_critical_failure", st.faulty != 0);
+            // attitude limits exceeded: not monitored by this autopilot
+            w.bool("fd_critical_failure", false);
             w.bool("fd_esc_arming_failure", false);
             w.bool("fd_imbalanced_prop", false);
             w.bool("fd_motor_failure", false);
@@ -1083,6 +1098,11 @@ pub struct UlogWriter {
     imu: ImuAccumulator,
     imu_summary: ImuSummary,
     cpu: CpuMeter,
+    /// The previous step's time (s) and rates, for the angular
+    /// acceleration at the rate it is written.
+    prev_rates: Option<(f64, [f64; 3])>,
+    /// The first position fix (µs).
+    first_fix_us: Option<u64>,
 }
 
 impl UlogWriter {
@@ -1109,6 +1129,8 @@ impl UlogWriter {
             imu: ImuAccumulator::default(),
             imu_summary: ImuSummary::default(),
             cpu: CpuMeter::new(),
+            prev_rates: None,
+            first_fix_us: None,
         }
     }
 
@@ -1127,7 +1149,6 @@ impl UlogWriter {
         info(&mut out, "ver_data_format", "uint32_t", &2u32.to_le_bytes());
         // ver_sw is the firmware's git commit (40 hex digits), as PX4 writes it
         info_str(&mut out, "ver_sw", env!("HIL_GIT_COMMIT"));
-        info_str(&mut out, "ver_sw_branch", "main");
         info(
             &mut out,
             "ver_sw_release",
@@ -1175,6 +1196,8 @@ impl UlogWriter {
             utc_us: 0,
             imu: ImuSummary::default(),
             cpu: (0.0, 0.0),
+            ref_ts: 0,
+            imu_dt_us: 0,
         };
         for (name, write) in NESTED_FORMATS {
             let mut f = FormatSink(format!("{name}:"));
@@ -1218,9 +1241,13 @@ impl UlogWriter {
     pub fn step(&mut self, out: &mut Vec<u8>, s: &FlightRecord, sample: bool) {
         let ts = (s.t * 1e6).round().max(0.0) as u64;
         self.imu.add(s.measured.accel, s.measured.rates);
+        if self.first_fix_us.is_none() && fin(s.measured.pos[0]) && fin(s.measured.pos[1]) {
+            self.first_fix_us = Some(ts);
+        }
         if !sample {
             let ctx = self.context(s, ts, self.cpu.value);
             self.write_topics(out, &ctx, |r| r == Rate::Control);
+            self.prev_rates = Some((s.t, ctx.rates()));
             return;
         }
         self.events(out, ts, s);
@@ -1252,6 +1279,7 @@ impl UlogWriter {
             self.last_status_us = Some(ts);
         }
         let r = &s.telemetry.rates;
+        self.prev_rates = Some((s.t, [r.p, r.q, r.r]));
         self.prev = Some((
             s.t,
             [r.p, r.q, r.r],
@@ -1266,12 +1294,15 @@ impl UlogWriter {
     fn context<'a>(&'a self, s: &'a FlightRecord, ts: u64, cpu: (f64, f64)) -> Ctx<'a> {
         let r = &s.telemetry.rates;
         let rates = [r.p, r.q, r.r];
-        let rate_derivative = match self.prev {
-            Some((t0, r0, ..)) if s.t > t0 => {
+        let (rate_derivative, imu_dt_us) = match self.prev_rates {
+            Some((t0, r0)) if s.t > t0 => {
                 let dt = s.t - t0;
-                [0, 1, 2].map(|i| (rates[i] - r0[i]) / dt)
+                (
+                    [0, 1, 2].map(|i| (rates[i] - r0[i]) / dt),
+                    (dt * 1e6).round() as u32,
+                )
             }
-            _ => [0.0; 3],
+            _ => ([0.0; 3], 0),
         };
         Ctx {
             r: s,
@@ -1286,6 +1317,8 @@ impl UlogWriter {
             },
             imu: self.imu_summary,
             cpu,
+            ref_ts: self.first_fix_us.unwrap_or(ts),
+            imu_dt_us,
         }
     }
 

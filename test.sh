@@ -108,4 +108,4 @@ fi
 
 # PX4 Flight Review's plotting on the real-time gateway's ULog of the vcan
 # mission (exported by the suite; the test fails if there is none).
-HIL_GATEWAY_ULOG="$gateway_ulog" cargo nextest run -p tests --test flight_review -E "$gateway_ulog_test"
+HIL_GATEWAY_ULOG="$gateway_ulog" cargo nextest run --workspace -E "$gateway_ulog_test"

@@ -178,24 +178,21 @@ impl FlightLogs {
     /// ULog's control-rate topics every step; with `sample` (the record
     /// rate) the CSV row and the ULog's other topics too.
     pub fn step(&mut self, s: &FlightRecord, sample: bool) -> Result<(), GatewayError> {
-        if !sample {
-            self.bytes.clear();
-            self.ulog_writer.step(&mut self.bytes, s, false);
-            return self
-                .ulog
-                .write_all(&self.bytes)
-                .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e));
+        if sample {
+            self.text.clear();
+            fields::csv_row(&mut self.text, s);
+            self.csv
+                .write_all(self.text.as_bytes())
+                .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
         }
-        self.text.clear();
-        fields::csv_row(&mut self.text, s);
-        self.csv
-            .write_all(self.text.as_bytes())
-            .map_err(|e| err(&self.dir.join("timeseries.csv"), "write", e))?;
         self.bytes.clear();
-        self.ulog_writer.step(&mut self.bytes, s, true);
+        self.ulog_writer.step(&mut self.bytes, s, sample);
         self.ulog
             .write_all(&self.bytes)
             .map_err(|e| err(&self.dir.join("flight.ulg"), "write", e))?;
+        if !sample {
+            return Ok(());
+        }
         self.samples += 1;
         self.flush_if_due()
     }

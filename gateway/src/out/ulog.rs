@@ -1082,6 +1082,9 @@ pub struct UlogWriter {
     derived: Derived,
     /// msg_id of each topic written, in [`topic_names`] order.
     names: Vec<&'static str>,
+    /// Each of `names`' index in [`PX4_TOPICS`] (`None` for this project's), looked up
+    /// once rather than per topic and step.
+    px4: Vec<Option<usize>>,
     prev: Option<(
         f64,
         [f64; 3],
@@ -1117,10 +1120,15 @@ impl UlogWriter {
             throttle_trim: meta.params.tecs.thr_cruise,
         };
         let names = topic_names(meta.has_truth);
+        let px4 = names
+            .iter()
+            .map(|n| PX4_TOPICS.iter().position(|t| t.name == *n))
+            .collect();
         Self {
             meta,
             derived,
             names,
+            px4,
             prev: None,
             tracker: EventTracker::default(),
             last_status_us: None,
@@ -1331,7 +1339,7 @@ impl UlogWriter {
         for (id, name) in self.names.iter().enumerate() {
             let mut p = Vec::with_capacity(256);
             p.extend_from_slice(&(id as u16).to_le_bytes());
-            if let Some(t) = PX4_TOPICS.iter().find(|t| t.name == *name) {
+            if let Some(t) = self.px4[id].map(|i| &PX4_TOPICS[i]) {
                 if !due(t.rate) || (!positioned && is_position(name)) {
                     continue;
                 }

@@ -465,13 +465,16 @@ fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
     for _ in 0..20 {
         send_raw(&s, f.id as u16, f.payload());
     }
-    // unknown IDs and a flood of 10 000 junk frames/s for 2 s
-    // paced by elapsed time, so a coarse sleep (in the guest) still gives 10 000/s
+    // unknown IDs: a flood of 20 000 junk frames at up to 10 000 frames/s,
+    // paced by elapsed time so a coarse sleep (in the guest) still gives
+    // 10 000/s. The count is fixed, not the duration: on a loaded CI host the
+    // emulated sender may not keep the pace, and the flood must still be whole.
+    const FLOOD: u64 = 20_000;
     let flood = CanSocket::open(&iface()).expect("socket");
     let t0 = Instant::now();
     let mut n = 0u64;
-    while t0.elapsed() < Duration::from_secs(2) {
-        let due = (t0.elapsed().as_secs_f64() * 10_000.0) as u64;
+    while n < FLOOD && t0.elapsed() < Duration::from_secs(20) {
+        let due = ((t0.elapsed().as_secs_f64() * 10_000.0) as u64).min(FLOOD);
         while n < due {
             if !send_raw(&flood, 0x600 + (n % 16) as u16, &[0xAA; 8]) {
                 break;
@@ -480,6 +483,11 @@ fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
         }
         std::thread::sleep(Duration::from_micros(500));
     }
+    let flood_s = t0.elapsed().as_secs_f64();
+    println!(
+        "junk flood: {n} frames in {flood_s:.2} s ({:.0}/s)",
+        n as f64 / flood_s
+    );
     std::thread::sleep(Duration::from_secs(2));
     assert!(
         g.child.try_wait().map(|s| s.is_none()).unwrap_or(false),
@@ -505,7 +513,10 @@ fn vcan_bad_input_is_counted_and_the_gateway_keeps_flying() {
         "{}",
         gw["timing"]
     );
-    assert!(n >= 19_000, "flood sent {n} frames in 2 s");
+    assert_eq!(
+        n, FLOOD,
+        "the flood stopped after {n} frames in {flood_s:.1} s"
+    );
 }
 
 #[test]

@@ -112,9 +112,14 @@ fn attitude_and_rates(p: &AutopilotParams, v: &mut Vec<Param>) {
 fn guidance_and_energy(p: &AutopilotParams, v: &mut Vec<Param>) {
     let t = &p.tecs;
     v.extend([
-        f("FW_L1_PERIOD", p.l1.period),
-        f("FW_L1_DAMPING", p.l1.damping),
-        deg("FW_L1_R_SLEW_MAX", p.l1.roll_slew_max),
+        // The guidance is PX4 v1.13's L1 (the paper's). PX4 1.14 replaced
+        // it by NPFG and renamed its parameters in its own translation
+        // table: FW_L1_PERIOD → NPFG_PERIOD, FW_L1_R_SLEW_MAX →
+        // FW_PN_R_SLEW_MAX; FW_L1_DAMPING has no translation there and
+        // takes NPFG's damping ratio, NPFG_DAMPING, the same quantity.
+        f("NPFG_PERIOD", p.l1.period),
+        f("NPFG_DAMPING", p.l1.damping),
+        deg("FW_PN_R_SLEW_MAX", p.l1.roll_slew_max),
         f("NAV_ACC_RAD", p.l1.acceptance_radius),
         f("FW_T_CLMB_MAX", t.climb_max),
         f("FW_T_SINK_MIN", t.sink_min),

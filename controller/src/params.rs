@@ -183,11 +183,11 @@ impl Default for RateParams {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct L1Params {
-    /// FW_L1_PERIOD (s). PX4 20 s, SITL 12 s.
+    /// FW_L1_PERIOD (s; logged as PX4 1.14's NPFG_PERIOD). PX4 20 s, SITL 12 s.
     pub period: f64,
-    /// FW_L1_DAMPING. PX4 0.75.
+    /// FW_L1_DAMPING (logged as NPFG_DAMPING). PX4 0.75.
     pub damping: f64,
-    /// FW_L1_R_SLEW_MAX (rad/s): roll-setpoint slew limit. PX4 90 °/s.
+    /// FW_L1_R_SLEW_MAX (rad/s; logged as FW_PN_R_SLEW_MAX): roll-setpoint slew limit. PX4 90 °/s.
     pub roll_slew_max: f64,
     /// NAV_ACC_RAD (m): waypoint acceptance radius. PX4 10 m, SITL 15 m.
     pub acceptance_radius: f64,

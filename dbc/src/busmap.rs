@@ -29,6 +29,8 @@ pub enum Quantity {
     Fraction,
     /// A.
     Current,
+    /// V.
+    Voltage,
     /// °C.
     Temperature,
     /// rpm.
@@ -50,6 +52,7 @@ impl Quantity {
             Quantity::Length => "a length (m, ft)",
             Quantity::Fraction => "a fraction (%, 1)",
             Quantity::Current => "a current (A, mA)",
+            Quantity::Voltage => "a voltage (V, mV)",
             Quantity::Temperature => "a temperature (degC, K)",
             Quantity::Rotation => "a rotation speed (rpm)",
             Quantity::Count => "a count (no unit)",
@@ -79,6 +82,8 @@ pub fn unit_info(unit: &str) -> Option<(Quantity, f64, f64)> {
         "1" => (Fraction, 1.0, 0.0),
         "A" => (Current, 1.0, 0.0),
         "mA" => (Current, 0.001, 0.0),
+        "V" => (Voltage, 1.0, 0.0),
+        "mV" => (Voltage, 0.001, 0.0),
         "degC" | "°C" => (Temperature, 1.0, 0.0),
         "K" => (Temperature, 1.0, -273.15),
         "rpm" => (Rotation, 1.0, 0.0),
@@ -137,6 +142,8 @@ channels! {
     EscRpm = "esc.rpm", Rotation, false;
     EscCurrent = "esc.current", Current, false;
     EscStatus = "esc.status", Count, false;
+    BatteryVoltage = "battery.voltage", Voltage, false;
+    BatteryCurrent = "battery.current", Current, false;
     SafetySwitch = "safety.switch", Count, false;
     GyroP = "imu.p", AngularRate, true;
     GyroQ = "imu.q", AngularRate, true;

@@ -343,6 +343,13 @@ fn mavlink_pymavlink_parses_the_stream() {
     assert!(n("SYS_STATUS") >= 4 && n("VFR_HUD") >= 20, "{v}");
     assert!(v["mission_count"].as_u64().unwrap_or(0) >= 4, "{v}");
     assert!(v["params"]["FW_RR_P"].is_number(), "{v}");
+    assert!(v["params"]["NPFG_PERIOD"].is_number(), "{v}");
+    // the bench's 12-cell pack, as the power module's frames carry it
+    let b = &v["battery"];
+    let mv = b["voltage_mv"].as_u64().unwrap_or(0);
+    assert!((43_200..=50_400).contains(&mv), "battery voltage: {v}");
+    let pct = b["remaining_pct"].as_i64().unwrap_or(-1);
+    assert!((90..=100).contains(&pct), "battery remaining: {v}");
     let seqs: Vec<u64> = v["seqs"]
         .as_array()
         .expect("seqs")

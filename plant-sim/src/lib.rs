@@ -8,6 +8,7 @@
 //! | [`airframe`] | parameters as data (TOML), validated |
 //! | [`aerodynamics`] | forces and moments |
 //! | [`propulsion`] | propeller and motor |
+//! | [`battery`] | the flight battery the airframe drains |
 //! | [`rigid_body`] | equations of motion, RK4 |
 //! | [`servo`] | servo model and feedback |
 //! | [`faults`] | fault kinds and the fault-spec grammar |
@@ -22,6 +23,7 @@
 
 pub mod aerodynamics;
 pub mod airframe;
+pub mod battery;
 pub mod error;
 pub mod faults;
 pub mod plant;

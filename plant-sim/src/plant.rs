@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::aerodynamics::{AeroConstants, Surfaces};
 use crate::airframe::Airframe;
+use crate::battery::{Battery, BatteryParams};
 use crate::error::{PlantError, check};
 use crate::faults::{ActiveFaults, Channel, Fault, FaultKind};
 use crate::rigid_body::{
@@ -113,6 +114,10 @@ pub struct PlantConfig {
     pub ground: GroundParams,
     /// Servo command timeout (s of sim time): STANDBY when exceeded.
     pub command_timeout: f64,
+    /// The flight battery (a configuration without one has the default
+    /// pack).
+    #[serde(default)]
+    pub battery: BatteryParams,
 }
 
 impl PlantConfig {
@@ -130,12 +135,14 @@ impl PlantConfig {
             launch: LaunchParams::default(),
             ground: GroundParams::default(),
             command_timeout: 0.5,
+            battery: BatteryParams::default(),
         }
     }
 
     /// Checks every field.
     pub fn validate(&self) -> Result<(), PlantError> {
         self.airframe.validate()?;
+        self.battery.validate()?;
         check(
             "physics_hz",
             self.physics_hz,
@@ -248,6 +255,12 @@ pub struct Truth {
     pub motor_omega: f64,
     /// Motor current (A).
     pub motor_current: f64,
+    /// Battery terminal voltage (V).
+    pub battery_voltage: f64,
+    /// Battery current: motor, servos and avionics (A).
+    pub battery_current: f64,
+    /// Battery state of charge (0..1).
+    pub battery_soc: f64,
 }
 
 /// The plant's status.
@@ -288,6 +301,7 @@ pub struct Plant {
     status: PlantStatus,
     truth: Truth,
     specific_force: [f64; 3],
+    battery: Battery,
 }
 
 impl Plant {
@@ -329,6 +343,7 @@ impl Plant {
             },
             truth: Truth::default(),
             specific_force: [0.0; 3],
+            battery: Battery::new(cfg.battery),
             cfg,
         };
         p.activate_faults();
@@ -541,6 +556,11 @@ impl Plant {
         self.x = x1;
         // Truth and sensors at the new state, with this step's propeller.
         let l = loads_with_prop(&self.cfg.airframe, &self.aero, &self.x, &wind, &surf, prop);
+        let servos: f64 = self.servos.iter().map(Servo::current).sum();
+        self.battery.step(
+            prop.current + servos + self.cfg.battery.avionics_current,
+            dt,
+        );
         self.update_truth(&l);
         self.sample_sensors();
     }
@@ -656,6 +676,9 @@ impl Plant {
             throttle: self.throttle,
             motor_omega: l.prop.omega,
             motor_current: l.prop.current,
+            battery_voltage: self.battery.voltage(),
+            battery_current: self.battery.current(),
+            battery_soc: self.battery.soc(),
         };
     }
 

@@ -284,6 +284,11 @@ impl Servo {
         self.temperature += (t_eq - self.temperature) * dt / p.thermal_tau;
     }
 
+    /// The current the servo draws (A), without measurement noise.
+    pub fn current(&self) -> f64 {
+        self.current
+    }
+
     /// The true surface position (rad).
     pub fn position(&self) -> f64 {
         self.pos

@@ -5,8 +5,9 @@ reports what it draws (issue S).
 
 FLIGHT_REVIEW_APP_DIR is Flight Review's `app/` (a copy lives in the
 steering repository's shared/reference/flight_review/app). Prints one JSON
-object: the plot page's figures (title, whether any renderer has data),
-the PID-analysis page's, and any exception with its traceback; exits 1 on
+object: the plot page's figures (title, whether any renderer has a finite
+value beside its time axis), the PID-analysis page's, and any exception
+with its traceback; exits 1 on
 an exception, 0 otherwise. Flight Review runs inside a Bokeh server
 document; here a plain Document stands in, with the request headers the
 code reads.
@@ -46,16 +47,30 @@ def figures_of(obj, out):
 
 
 def has_data(fig):
-    """Whether any glyph renderer of fig has a non-empty data column."""
+    """Whether any glyph renderer of fig has a data column (other than the
+    time axis) with at least one finite number: a figure whose only series
+    are NaN (fields the log marks unknown) draws nothing."""
+    import numpy as np
+
+    def finite(v):
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            # ragged columns (images, patches): look inside each element
+            try:
+                return any(finite(e) for e in v)
+            except TypeError:
+                return False
+        return bool(np.isfinite(a).any())
+
     for r in fig.renderers:
         src = getattr(r, "data_source", None)
         data = getattr(src, "data", None) or {}
-        for v in data.values():
-            try:
-                if len(v) > 0:
-                    return True
-            except TypeError:
+        for k, v in data.items():
+            if k == "timestamp":
                 continue
+            if finite(v):
+                return True
     return False
 
 

@@ -32,6 +32,7 @@ def main():
     params = {}
     mission_count = None
     heartbeat_type = hb.type
+    battery = None
     bad = 0
     end = time.time() + seconds
     while time.time() < end:
@@ -48,8 +49,12 @@ def main():
             params[msg.param_id] = msg.param_value
         elif t == 'MISSION_COUNT':
             mission_count = msg.count
+        elif t == 'SYS_STATUS':
+            battery = {'voltage_mv': msg.voltage_battery, 'current_ca': msg.current_battery,
+                       'remaining_pct': msg.battery_remaining}
     print(json.dumps({'counts': counts, 'seqs': seqs, 'params': params, 'bad': bad,
-                      'mission_count': mission_count, 'heartbeat_type': heartbeat_type}))
+                      'mission_count': mission_count, 'heartbeat_type': heartbeat_type,
+                      'battery': battery}))
 
 
 if __name__ == '__main__':

@@ -229,7 +229,7 @@ fn params_messages_and_modes(fr: &Value, ours: &ulog::ULogFile, base: &Autopilot
 /// `tests/interop/flight_review_plots.py` on the ULog of a lockstep flight
 /// streamed as `hil fly` streams it (the control-rate topics at 250 Hz):
 /// no exception, at least 30 figures with data, among them the airspeed,
-/// TECS, actuator-controls and PID-analysis plots.
+/// TECS, actuator-controls, power (the battery) and PID-analysis plots.
 #[test]
 fn flight_review_draws_the_fixed_wing_plots_from_a_lockstep_flight() {
     let base = AutopilotParams::default();
@@ -245,6 +245,9 @@ fn flight_review_draws_the_fixed_wing_plots_from_a_lockstep_flight() {
     let meta = UlogMeta {
         has_truth: true,
         mission: Some(profile.mission),
+        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_pack(
+            &profile.spec.battery,
+        )),
         ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
     };
     let mut logs = gateway::out::flight_logs::FlightLogs::create(&dir, meta, None).expect("logs");
@@ -359,7 +362,7 @@ fn assert_fixed_wing_plots(report: &Value) {
         "{} figures with data: {plots:?}",
         plots.len()
     );
-    for want in ["Airspeed", "TECS", "Actuator Controls"] {
+    for want in ["Airspeed", "TECS", "Actuator Controls", "Power"] {
         assert!(
             plots.iter().any(|t| t.contains(want)),
             "no `{want}` plot with data: {plots:?}"

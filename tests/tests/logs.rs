@@ -81,6 +81,16 @@ fn ulog_of_a_flight_parses_back() {
                 assert!(positioned > 1000, "{positioned} samples with a position");
                 assert_eq!(n, positioned, "{t}");
             }
+            // from the first battery sample on (the power module's frames
+            // at 10 Hz)
+            "battery_status" => {
+                let heard = r.samples.iter().filter(|s| s.power.connected).count();
+                assert!(
+                    heard + 5 >= r.samples.len(),
+                    "{heard} samples with a battery"
+                );
+                assert_eq!(n, heard, "{t}");
+            }
             _ => assert_eq!(n, r.samples.len(), "{t}"),
         }
     }

@@ -431,7 +431,7 @@ mod tests {
         for m in &db.messages {
             assert!(s.contains(&m.name));
         }
-        assert!(busload(&db, 500_000).contains("54.8 %"));
-        assert!(busload(&db, 1_000_000).contains("27.4 %"));
+        assert!(busload(&db, 500_000).contains("55.1 %"));
+        assert!(busload(&db, 1_000_000).contains("27.5 %"));
     }
 }

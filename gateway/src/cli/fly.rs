@@ -210,6 +210,9 @@ pub fn run(a: FlyArgs) -> Result<()> {
             ),
         ],
         mission: Some(profile.mission),
+        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_pack(
+            &profile.spec.battery,
+        )),
         ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
     };
     let logs = FlightLogs::create(&a.out, ulog_meta, frames.then_some("vcan0"))?;

@@ -10,6 +10,7 @@ use crate::bus::codec::{ChannelValues, RxOutcome, RxStats, is_command};
 use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
 use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
+use crate::node::battery_monitor::{BatteryConfig, BatteryMonitor, PowerView};
 use crate::node::dronecan_link::Role;
 use crate::node::estimator::{Estimator, SensorSample};
 use crate::node::link::Link;
@@ -59,6 +60,7 @@ pub struct ControlPath {
     /// The latest geodetic fix projected about home, and the arrival
     /// times of its latitude, longitude and altitude.
     gnss_local: ([f64; 3], [f64; 3]),
+    battery: BatteryMonitor,
 }
 
 impl ControlPath {
@@ -152,6 +154,7 @@ impl ControlPath {
             disarmed: false,
             dt: 0.004,
             gnss_local: ([f64::NEG_INFINITY; 3], [0.0; 3]),
+            battery: BatteryMonitor::new(BatteryConfig::of_pack(&profile.spec.battery)),
         })
     }
 
@@ -312,6 +315,11 @@ impl ControlPath {
         &self.measured
     }
 
+    /// The flight battery as the gateway estimates it.
+    pub fn power(&self) -> &PowerView {
+        self.battery.view()
+    }
+
     /// What the gateway measured, as received: GNSS position, barometric
     /// altitude, air-data airspeed and servo feedback from the bus (NaN for
     /// a channel never received, as with direct calls), attitude and rates
@@ -392,6 +400,7 @@ impl ControlPath {
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();
+        self.battery.update(&self.rx);
         let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
         let view = SurfaceView {
             measured: self.surface_feedback(),

@@ -612,6 +612,10 @@ impl DroneCanLink {
                     if s.current.is_finite() {
                         out.set(EscCurrent, f64::from(s.current), now);
                     }
+                    // an ESC reports its supply: the battery's voltage
+                    if s.voltage.is_finite() && s.voltage > 0.0 {
+                        out.set(BatteryVoltage, f64::from(s.voltage), now);
+                    }
                 }
                 true
             }
@@ -993,7 +997,7 @@ impl DroneCanLink {
         if self.due[1].take(self.clock) {
             let st = esc::Status {
                 error_count: 0,
-                voltage: f32::NAN,
+                voltage: v.get(BatteryVoltage) as f32,
                 current: v.get(EscCurrent) as f32,
                 temperature: f32::NAN,
                 rpm: v.get(EscRpm).round() as i32,

@@ -399,6 +399,8 @@ impl PlantNode {
             (GnssVelD, s.gnss.vel[2]),
             (EscRpm, t.motor_omega * 60.0 / std::f64::consts::TAU),
             (EscCurrent, t.motor_current),
+            (BatteryVoltage, t.battery_voltage),
+            (BatteryCurrent, t.battery_current),
         ] {
             o.set(c, v, now);
         }

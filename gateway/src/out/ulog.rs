@@ -8,7 +8,7 @@
 //! (`sys_name`, `ver_data_format` 2, `ver_sw` the git commit, `ver_sw_release`,
 //! `ver_hw`, `time_ref_utc`), `P` parameters under their PX4 names
 //! ([`controller::param_table`], and `MAV_TYPE` 1, `SYS_AUTOSTART` 2100,
-//! `SYS_HITL` 1), one `F` format per nested type and per topic and one `A`
+//! `SYS_HITL` 1, the battery's `BAT1_*`), one `F` format per nested type and per topic and one `A`
 //! subscription per topic, then `D` data and `L` logged messages
 //! (arming, mode and phase changes, failsafes, flagged surfaces, plant
 //! faults) in time order.
@@ -25,7 +25,9 @@
 //!   `vehicle_attitude_setpoint`, `vehicle_local_position` (NED about home,
 //!   `dist_bottom` the height above the flat field), `vehicle_global_position`,
 //!   `vehicle_gps_position` (these three from the first fix on),
-//!   `airspeed_validated`, `airspeed`, `tecs_status`, and where a simulator
+//!   `airspeed_validated`, `airspeed`, `tecs_status`, `battery_status`
+//!   (from the first battery sample on, where the bus carries one: the
+//!   gateway's [`crate::node::battery_monitor`]), and where a simulator
 //!   runs in the same process `vehicle_attitude_groundtruth` and
 //!   `vehicle_local_position_groundtruth`;
 //! - at 1 Hz and on every change of status, mode, phase or leg:
@@ -72,6 +74,9 @@ pub struct UlogMeta {
     pub notes: Vec<String>,
     /// The mission flown (`position_setpoint_triplet`), if known.
     pub mission: Option<controller::Mission>,
+    /// The battery the gateway estimates (its `BAT1_*` parameters), if the
+    /// profile is known.
+    pub battery: Option<crate::node::battery_monitor::BatteryConfig>,
 }
 
 impl UlogMeta {
@@ -85,6 +90,7 @@ impl UlogMeta {
             start_utc_us: 0,
             notes: Vec::new(),
             mission: None,
+            battery: None,
         }
     }
 }
@@ -386,6 +392,8 @@ struct Derived {
     /// FW_T_ALT_TC (s) and FW_THR_CRUISE, for `tecs_status`.
     tecs_alt_tc: f64,
     throttle_trim: f64,
+    /// The battery's cells and capacity, for `battery_status`.
+    battery: Option<crate::node::battery_monitor::BatteryConfig>,
 }
 
 fn fin(v: f64) -> bool {
@@ -398,6 +406,79 @@ fn attitude(w: &mut Row, c: &Ctx, s: &StateView) {
     w.f32s("q", quaternion(s.roll, s.pitch, s.yaw));
     w.f32s("delta_q_reset", [0.0; 4]);
     w.u8("quat_reset_counter", 0);
+}
+
+/// PX4's `battery_status` of the power module (SOURCE_POWER_MODULE, id 1):
+/// what the gateway measures and estimates; PX4's invalid markers (−1)
+/// where the bus carries no current; the smart-battery fields unknown.
+fn battery_status(w: &mut Row, c: &Ctx) {
+    let p = &c.r.power;
+    let or_invalid = |v: f64| if fin(v) { v } else { -1.0 };
+    let (cells, capacity) = c
+        .meta
+        .battery
+        .map_or((0, 0.0), |b| (b.cells, b.capacity_mah));
+    w.u64("timestamp", c.ts);
+    w.bool("connected", p.connected);
+    w.f32(
+        "voltage_v",
+        if fin(p.voltage_v) { p.voltage_v } else { 0.0 },
+    );
+    w.f32("current_a", or_invalid(p.current_a));
+    w.f32("current_average_a", or_invalid(p.current_average_a));
+    w.f32("discharged_mah", or_invalid(p.discharged_mah));
+    w.f32("remaining", or_invalid(p.remaining));
+    w.f32("scale", -1.0);
+    w.f32("time_remaining_s", p.time_remaining_s);
+    w.f32("temperature", f64::NAN);
+    w.u8("cell_count", cells);
+    w.u8("source", 0);
+    w.u8("priority", 0);
+    w.u16("capacity", capacity.round().clamp(0.0, 65_535.0) as u16);
+    for f in [
+        "cycle_count",
+        "average_time_to_empty",
+        "serial_number",
+        "manufacture_date",
+        "state_of_health",
+        "max_error",
+    ] {
+        w.u16(f, 0);
+    }
+    w.u8("id", 1);
+    w.u16("interface_error", 0);
+    // a power module measures the pack, not its cells: PX4 then reports
+    // the pack voltage shared evenly over the cells
+    let n = usize::from(cells).min(14);
+    let per_cell = if n > 0 && fin(p.voltage_v) {
+        p.voltage_v / n as f64
+    } else {
+        0.0
+    };
+    w.f32s::<14>(
+        "voltage_cell_v",
+        std::array::from_fn(|i| if i < n { per_cell } else { 0.0 }),
+    );
+    w.f32("max_cell_voltage_delta", 0.0);
+    w.bool("is_powering_off", false);
+    w.bool("is_required", false);
+    w.u8("warning", p.warning);
+    w.u16("faults", 0);
+    w.f32("full_charge_capacity_wh", f64::NAN);
+    w.f32("remaining_capacity_wh", f64::NAN);
+    w.u16("over_discharge_count", 0);
+    w.f32("nominal_voltage", f64::from(cells) * 3.7);
+    for f in [
+        "internal_resistance_estimate",
+        "ocv_estimate",
+        "ocv_estimate_filtered",
+        "volt_based_soc_estimate",
+        "voltage_prediction",
+        "prediction_error",
+        "estimation_covariance_norm",
+    ] {
+        w.f32(f, f64::NAN);
+    }
 }
 
 fn local_position(w: &mut Row, c: &Ctx, s: &StateView) {
@@ -791,6 +872,12 @@ const PX4_TOPICS: &[Topic] = &[
         rate: Rate::Status,
     },
     Topic {
+        name: "battery_status",
+        write: battery_status,
+        truth_only: false,
+        rate: Rate::Sample,
+    },
+    Topic {
         name: "airspeed",
         write: |w, c| {
             let s = &c.r.measured;
@@ -1004,6 +1091,27 @@ const PX4_TOPICS: &[Topic] = &[
 ];
 
 /// The measured-position topics (written once the position is known).
+/// PX4's `BAT1_*` and `BAT_*_THR` parameters of the battery estimate.
+fn battery_params(b: &crate::node::battery_monitor::BatteryConfig) -> [Param; 8] {
+    let f = |name, v: f64| Param {
+        name,
+        value: ParamValue::Float(v as f32),
+    };
+    [
+        Param {
+            name: "BAT1_N_CELLS",
+            value: ParamValue::Int(i32::from(b.cells)),
+        },
+        f("BAT1_CAPACITY", b.capacity_mah),
+        f("BAT1_R_INTERNAL", b.r_internal),
+        f("BAT1_V_EMPTY", b.v_empty),
+        f("BAT1_V_CHARGED", b.v_charged),
+        f("BAT_LOW_THR", b.thresholds[0]),
+        f("BAT_CRIT_THR", b.thresholds[1]),
+        f("BAT_EMERGEN_THR", b.thresholds[2]),
+    ]
+}
+
 fn is_position(name: &str) -> bool {
     matches!(
         name,
@@ -1118,6 +1226,7 @@ impl UlogWriter {
             mission: meta.mission,
             tecs_alt_tc: meta.params.tecs.alt_tc,
             throttle_trim: meta.params.tecs.thr_cruise,
+            battery: meta.battery,
         };
         let names = topic_names(meta.has_truth);
         let px4 = names
@@ -1187,6 +1296,11 @@ impl UlogWriter {
                 },
             );
         }
+        if let Some(b) = &self.meta.battery {
+            for p in battery_params(b) {
+                param(&mut out, &p);
+            }
+        }
         let dummy = FlightRecord {
             t: 0.0,
             telemetry: Telemetry::default(),
@@ -1194,6 +1308,7 @@ impl UlogWriter {
             truth: None,
             path_error: f64::NAN,
             status: RecordStatus::default(),
+            power: Default::default(),
         };
         let ctx = Ctx {
             r: &dummy,
@@ -1340,7 +1455,10 @@ impl UlogWriter {
             let mut p = Vec::with_capacity(256);
             p.extend_from_slice(&(id as u16).to_le_bytes());
             if let Some(t) = self.px4[id].map(|i| &PX4_TOPICS[i]) {
-                if !due(t.rate) || (!positioned && is_position(name)) {
+                if !due(t.rate)
+                    || (!positioned && is_position(name))
+                    || (!s.power.connected && *name == "battery_status")
+                {
                     continue;
                 }
                 (t.write)(&mut Row(&mut DataSink(&mut p)), ctx);
@@ -1683,6 +1801,11 @@ mod tests {
             status: RecordStatus {
                 armed: true,
                 ..RecordStatus::default()
+            },
+            power: crate::node::battery_monitor::PowerView {
+                connected: true,
+                voltage_v: 48.0,
+                ..Default::default()
             },
         };
         r.measured.pos = [10.0, 20.0, 30.0];

@@ -93,6 +93,8 @@ pub struct CycleRecord {
     pub saturation: OutputSaturation,
     /// DroneCAN: the nodes heard (empty on a DBC bus).
     pub nodes: crate::node::dronecan_link::NodeSummary,
+    /// The flight battery.
+    pub power: crate::node::battery_monitor::PowerView,
 }
 
 /// The end of a gateway run.
@@ -195,6 +197,9 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             ),
         ],
         mission: Some(profile.mission),
+        battery: Some(crate::node::battery_monitor::BatteryConfig::of_pack(
+            &profile.spec.battery,
+        )),
         ..UlogMeta::new("hil-gateway", profile.home, o.params)
     };
     let logs = FlightLogs::create(&o.out, ulog_meta, Some(&o.can))?;
@@ -374,6 +379,7 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
         bus: port.inner().bus_state(),
         saturation: *ctl.output_saturation(),
         nodes: ctl.dronecan().map(|l| l.summary()).unwrap_or_default(),
+        power: *ctl.power(),
     }
 }
 

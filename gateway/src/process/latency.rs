@@ -91,6 +91,7 @@ pub fn run_latency(o: &LatencyOptions) -> Result<(RtSetup, LoopReport), GatewayE
                         truth: Some(StateView::of_truth(truth)),
                         path_error: 0.0,
                         status: ctl.record_status(),
+                        power: *ctl.power(),
                     });
                 }
                 tick.end_compute();

@@ -183,6 +183,7 @@ impl Logger<'_> {
                 faulty: r.sup.faulty,
                 plant_faults: r.plant.active_faults,
             },
+            power: r.power,
         };
         if let Some(tp) = self.telemetry.as_mut() {
             tp.publish(&sample, &stats_view(r));

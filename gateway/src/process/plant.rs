@@ -73,6 +73,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     cfg.wind = o.wind;
     cfg.faults = o.faults.clone();
     cfg.sensors.gnss_delay = o.profile.gnss_delay();
+    cfg.battery = o.profile.spec.battery;
     let plant = Plant::new(cfg)?;
     let mut port = open_can(&o.can, &plant_rx_ids(&o.profile))?;
     let mut node = PlantNode::new(plant, &o.profile);

@@ -175,6 +175,11 @@ pub struct ProfileFile {
     /// `[sensors]`.
     #[serde(default)]
     pub sensors: SensorsSpec,
+    /// `[battery]`: the flight battery. The plant emulates this pack and
+    /// the gateway estimates its charge from it (PX4's `BAT1_*`); the
+    /// default is the bench's 12-cell 16 Ah pack.
+    #[serde(default)]
+    pub battery: plant_sim::battery::BatteryParams,
     /// `[surfaces.NAME]`, one per surface.
     pub surfaces: BTreeMap<String, SurfaceSpec>,
 }
@@ -340,6 +345,14 @@ impl Profile {
                 "esc.max_throttle",
                 format!("must be within (0, 1], got {}", spec.esc.max_throttle),
             ));
+        }
+        if let Err(e) = spec.battery.validate() {
+            // the plant's message names the field (`battery.cells`, ...)
+            let field = match &e {
+                plant_sim::PlantError::InvalidParam { field, .. } => field.clone(),
+                _ => "battery".into(),
+            };
+            return Err(err(&field, e.to_string()));
         }
         if !(0.0..=1.0).contains(&spec.sensors.gnss_delay_s) {
             return Err(err(
@@ -550,6 +563,25 @@ impl Profile {
         o
     }
 
+    /// The `[battery]` line of [`Profile::describe`].
+    fn describe_battery(&self) -> String {
+        let b = &self.spec.battery;
+        format!(
+            "battery   {}S {:.0} mAh, {:.1} mΩ per cell, {:.0} % charged at power-up, avionics {:.1} A{}",
+            b.cells,
+            b.capacity_mah,
+            b.r_internal * 1000.0,
+            b.initial_soc * 100.0,
+            b.avionics_current,
+            match &self.bus {
+                Bus::Dbc(d) if d.map.route(Channel::BatteryVoltage).is_none() =>
+                    " (the bus map routes no battery.voltage: no battery_status)",
+                Bus::Dbc(_) => "",
+                Bus::DroneCan(_) => " (voltage from the ESC's status; no current on DroneCAN)",
+            }
+        )
+    }
+
     /// What `hil profile check` prints: the resolved profile.
     pub fn describe(&self) -> String {
         use std::fmt::Write;
@@ -590,6 +622,7 @@ impl Profile {
             s.esc.max_throttle * 100.0
         );
         let _ = writeln!(o, "sensors   GNSS delay {:.3} s", s.sensors.gnss_delay_s);
+        let _ = writeln!(o, "{}", self.describe_battery());
         let _ = writeln!(o, "mission   {}", self.mission_file);
         let resolved = mission_file::ResolvedMission {
             mission: self.mission,

@@ -98,6 +98,10 @@ pub struct FlightRecord {
     pub path_error: f64,
     /// Arming, failsafe and faults as the gateway saw them.
     pub status: RecordStatus,
+    /// The flight battery as the gateway estimates it (unknown without a
+    /// power module on the bus).
+    #[serde(default)]
+    pub power: crate::node::battery_monitor::PowerView,
 }
 
 /// The vehicle's status in one record: what the ULog's `vehicle_status`,

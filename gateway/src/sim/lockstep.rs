@@ -57,6 +57,22 @@ pub struct FlightResult {
     /// The gateway supervisor's final state (failsafe entries and
     /// recoveries, flagged surfaces; default with direct calls).
     pub supervisor: crate::node::supervisor::SupervisorState,
+    /// The battery at the end: the plant's truth and the gateway's
+    /// estimate.
+    pub battery: BatteryReport,
+}
+
+/// The flight battery at the end of a flight.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct BatteryReport {
+    /// The plant's state of charge (truth, 0..1).
+    pub true_soc: f64,
+    /// The plant's terminal voltage (truth, V).
+    pub true_voltage: f64,
+    /// Charge the plant's pack gave (truth, mAh).
+    pub true_drawn_mah: f64,
+    /// The gateway's estimate (unknown with direct calls).
+    pub estimate: crate::node::battery_monitor::PowerView,
 }
 
 /// Maps the autopilot's outputs to the plant's inputs (same units).
@@ -287,7 +303,9 @@ impl<'a> Lockstep<'a> {
             }
         };
         let ap = Autopilot::new(params, profile.mission)?;
-        let plant = Plant::new(spec.plant_config())?;
+        let mut cfg = spec.plant_config();
+        cfg.battery = profile.spec.battery;
+        let plant = Plant::new(cfg)?;
         let ctl = ControlPath::new(ap, profile)?;
         let node = PlantNode::new(plant, profile);
         let mut bus = MemBus::new(256);
@@ -393,6 +411,7 @@ impl<'a> Lockstep<'a> {
             truth: Some(StateView::of_truth(truth)),
             path_error: ap.mission().path_error(tel.leg as usize, pos),
             status: self.status(),
+            power: *self.ctl.power(),
         }
     }
 
@@ -517,6 +536,16 @@ impl<'a> Lockstep<'a> {
             mission: *self.ctl.autopilot().mission(),
             starvation,
             supervisor: *self.ctl.supervisor(),
+            battery: {
+                let t = self.node.plant().truth();
+                let pack = self.node.plant().config().battery;
+                BatteryReport {
+                    true_soc: t.battery_soc,
+                    true_voltage: t.battery_voltage,
+                    true_drawn_mah: (pack.initial_soc - t.battery_soc) * pack.capacity_mah,
+                    estimate: *self.ctl.power(),
+                }
+            },
         }
     }
 }

@@ -5,7 +5,8 @@
 //!
 //! Sent, from the newest flight record: HEARTBEAT (1 Hz; fixed wing,
 //! armed and mode in `base_mode`, PX4's navigation state in
-//! `custom_mode`), SYS_STATUS (2 Hz), ATTITUDE and GLOBAL_POSITION_INT
+//! `custom_mode`), SYS_STATUS (2 Hz, with the battery's voltage, current and
+//! charge left when the bus carries one), ATTITUDE and GLOBAL_POSITION_INT
 //! (20 Hz), VFR_HUD and SERVO_OUTPUT_RAW (10 Hz), NAMED_VALUE_FLOAT with
 //! the RCAC gains (2 Hz), MISSION_CURRENT (1 Hz), HOME_POSITION (every
 //! 5 s and on request), and STATUSTEXT for every event of
@@ -367,13 +368,24 @@ fn sys_status(r: &FlightRecord) -> MavMessage {
     } else {
         sensors
     };
+    // the battery as MAVLink encodes it: mV, cA, percent; "unknown" as
+    // UINT16_MAX and -1
+    let p = &r.power;
+    let (sensors, health) = if p.connected {
+        let b = S::MAV_SYS_STATUS_SENSOR_BATTERY;
+        let ok = p.warning == crate::node::battery_monitor::warning::NONE;
+        (sensors | b, if ok { health | b } else { health })
+    } else {
+        (sensors, health)
+    };
+    let scaled = |v: f64, k: f64, max: f64| (v.is_finite() && v >= 0.0).then(|| (v * k).min(max));
     MavMessage::SYS_STATUS(mc::SYS_STATUS_DATA {
         onboard_control_sensors_present: sensors,
         onboard_control_sensors_enabled: sensors,
         onboard_control_sensors_health: health,
-        voltage_battery: u16::MAX,
-        current_battery: -1,
-        battery_remaining: -1,
+        voltage_battery: scaled(p.voltage_v, 1000.0, 65_534.0).map_or(u16::MAX, |v| v as u16),
+        current_battery: scaled(p.current_a, 100.0, 32_767.0).map_or(-1, |v| v as i16),
+        battery_remaining: scaled(p.remaining, 100.0, 100.0).map_or(-1, |v| v.round() as i8),
         ..mc::SYS_STATUS_DATA::DEFAULT
     })
 }

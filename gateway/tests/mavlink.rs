@@ -350,6 +350,16 @@ fn mavlink_pymavlink_parses_the_stream() {
     assert!((43_200..=50_400).contains(&mv), "battery voltage: {v}");
     let pct = b["remaining_pct"].as_i64().unwrap_or(-1);
     assert!((90..=100).contains(&pct), "battery remaining: {v}");
+    // centiamperes: the Aerosonde draws a few to a few tens of amperes
+    let ca = b["current_ca"].as_i64().unwrap_or(-1);
+    assert!((100..=6_000).contains(&ca), "battery current: {v}");
+    // BATTERY_STATUS, what QGroundControl shows: the pack in cell 0, the
+    // charge drawn so far (a few seconds of flight: under 100 mAh)
+    let cell0 = b["status_cell0_mv"].as_u64().unwrap_or(0);
+    assert!((43_200..=50_400).contains(&cell0), "BATTERY_STATUS: {v}");
+    let used = b["status_consumed_mah"].as_i64().unwrap_or(-1);
+    assert!((0..100).contains(&used), "BATTERY_STATUS consumed: {v}");
+    assert!(n("BATTERY_STATUS") >= 2, "{v}");
     let seqs: Vec<u64> = v["seqs"]
         .as_array()
         .expect("seqs")

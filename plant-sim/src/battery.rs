@@ -7,6 +7,10 @@
 //! The motor's supply stays the airframe's `propulsion.v_max` (the
 //! Aerosonde model's, a regulated supply): the pack's sag does not feed
 //! back into the thrust, so the flight dynamics are the published model's.
+//! The ESC draws from the pack the power it gives the motor (its input
+//! current is the winding current times the duty cycle over its
+//! efficiency); the plant checks that the pack's nominal voltage suits the
+//! motor's supply.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,6 +23,9 @@ const LIPO_OCV: [f64; 21] = [
     3.27, 3.61, 3.69, 3.71, 3.73, 3.75, 3.77, 3.78, 3.79, 3.80, 3.82, 3.84, 3.85, 3.87, 3.91, 3.95,
     3.98, 4.02, 4.08, 4.11, 4.20,
 ];
+
+/// Nominal voltage of a LiPo cell (V).
+pub const NOMINAL_CELL_VOLTAGE: f64 = 3.7;
 
 /// The open-circuit voltage of one cell at state of charge `soc` (0..1,
 /// clamped), interpolated in [`LIPO_OCV`].
@@ -44,11 +51,14 @@ pub struct BatteryParams {
     /// Current of everything but the motor and the servos: flight
     /// computer, radios, sensors (A).
     pub avionics_current: f64,
+    /// The ESC's efficiency (0.5..1]: its input power over the motor's.
+    pub esc_efficiency: f64,
 }
 
 impl Default for BatteryParams {
     /// A 12-cell 16 Ah pack (44.4 V nominal, the Aerosonde model's motor
-    /// supply), 4 mΩ per cell, fully charged, 1 A of avionics.
+    /// supply), 4 mΩ per cell, fully charged, 1 A of avionics, a 95 %
+    /// efficient ESC.
     fn default() -> Self {
         Self {
             cells: 12,
@@ -56,6 +66,7 @@ impl Default for BatteryParams {
             r_internal: 0.004,
             initial_soc: 1.0,
             avionics_current: 1.0,
+            esc_efficiency: 0.95,
         }
     }
 }
@@ -78,8 +89,8 @@ impl BatteryParams {
         check(
             "battery.r_internal",
             self.r_internal,
-            (0.0..=1.0).contains(&self.r_internal),
-            "must be within 0..1 Ω per cell",
+            (0.0..=0.05).contains(&self.r_internal),
+            "must be within 0..0.05 Ω per cell (a LiPo cell has a few mΩ)",
         )?;
         check(
             "battery.initial_soc",
@@ -92,6 +103,12 @@ impl BatteryParams {
             self.avionics_current,
             (0.0..=100.0).contains(&self.avionics_current),
             "must be within 0..100 A",
+        )?;
+        check(
+            "battery.esc_efficiency",
+            self.esc_efficiency,
+            self.esc_efficiency > 0.5 && self.esc_efficiency <= 1.0,
+            "must be within (0.5, 1]",
         )
     }
 }

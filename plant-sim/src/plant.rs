@@ -143,6 +143,17 @@ impl PlantConfig {
     pub fn validate(&self) -> Result<(), PlantError> {
         self.airframe.validate()?;
         self.battery.validate()?;
+        // the motor's supply is the model's v_max: the pack must be able to
+        // give it (the sag does not feed back, so a wrong pack would fly as
+        // if it were right)
+        let nominal = f64::from(self.battery.cells) * crate::battery::NOMINAL_CELL_VOLTAGE;
+        let v_max = self.airframe.propulsion.v_max;
+        check(
+            "battery.cells",
+            f64::from(self.battery.cells),
+            (0.75..=1.25).contains(&(nominal / v_max)),
+            "the pack's nominal voltage (3.7 V per cell) must be within ±25 % of the motor's supply, propulsion.v_max (44.4 V for the Aerosonde: 10 to 15 cells)",
+        )?;
         check(
             "physics_hz",
             self.physics_hz,
@@ -253,8 +264,10 @@ pub struct Truth {
     pub throttle: f64,
     /// Motor speed (rad/s).
     pub motor_omega: f64,
-    /// Motor current (A).
+    /// Motor (winding) current (A).
     pub motor_current: f64,
+    /// The ESC's input current, drawn from the battery (A).
+    pub esc_current: f64,
     /// Battery terminal voltage (V).
     pub battery_voltage: f64,
     /// Battery current: motor, servos and avionics (A).
@@ -302,6 +315,8 @@ pub struct Plant {
     truth: Truth,
     specific_force: [f64; 3],
     battery: Battery,
+    /// The ESC's current from the pack (A).
+    esc_input_current: f64,
 }
 
 impl Plant {
@@ -344,6 +359,7 @@ impl Plant {
             truth: Truth::default(),
             specific_force: [0.0; 3],
             battery: Battery::new(cfg.battery),
+            esc_input_current: 0.0,
             cfg,
         };
         p.activate_faults();
@@ -557,10 +573,15 @@ impl Plant {
         // Truth and sensors at the new state, with this step's propeller.
         let l = loads_with_prop(&self.cfg.airframe, &self.aero, &self.x, &wind, &surf, prop);
         let servos: f64 = self.servos.iter().map(Servo::current).sum();
-        self.battery.step(
-            prop.current + servos + self.cfg.battery.avionics_current,
-            dt,
-        );
+        // the ESC draws from the pack the power it gives the motor: its
+        // input current is the winding current scaled by the duty cycle
+        // (v_in / V_pack) and its efficiency
+        let v_in = self.cfg.airframe.propulsion.v_max * thr_eff.clamp(0.0, 1.0);
+        let v_pack = self.battery.voltage().max(1.0);
+        let esc = prop.current * v_in / (v_pack * self.cfg.battery.esc_efficiency);
+        self.esc_input_current = esc;
+        self.battery
+            .step(esc + servos + self.cfg.battery.avionics_current, dt);
         self.update_truth(&l);
         self.sample_sensors();
     }
@@ -676,6 +697,7 @@ impl Plant {
             throttle: self.throttle,
             motor_omega: l.prop.omega,
             motor_current: l.prop.current,
+            esc_current: self.esc_input_current,
             battery_voltage: self.battery.voltage(),
             battery_current: self.battery.current(),
             battery_soc: self.battery.soc(),
@@ -834,6 +856,47 @@ mod tests {
         p.set_commands(&SurfaceCommands::default());
         p.step();
         assert_eq!(p.status().standby, 0);
+    }
+
+    #[test]
+    fn the_esc_draws_from_the_pack_the_power_it_gives_the_motor() {
+        let mut p = Plant::new(PlantConfig::aerosonde(1)).expect("valid");
+        for _ in 0..400 {
+            p.set_commands(&SurfaceCommands {
+                throttle: 0.5,
+                ..Default::default()
+            });
+            p.step();
+        }
+        let t = *p.truth();
+        assert!((t.throttle - 0.5).abs() < 1e-3, "{t:?}");
+        let v_in = 44.4 * 0.5;
+        let expected = t.motor_current * v_in / (t.battery_voltage * 0.95);
+        // the pack's voltage of the step before: within a millivolt's worth
+        assert!((t.esc_current - expected).abs() < 0.01 * expected, "{t:?}");
+        assert!(
+            t.esc_current < t.motor_current,
+            "half duty: less from the pack"
+        );
+        assert!(t.battery_current > t.esc_current, "servos and avionics too");
+    }
+
+    #[test]
+    fn a_pack_that_cannot_supply_the_motor_is_refused() {
+        for cells in [1, 8, 16] {
+            let mut c = PlantConfig::aerosonde(1);
+            c.battery.cells = cells.min(14);
+            if cells == 16 {
+                c.airframe.propulsion.v_max = 30.0; // 14S is too much for it
+            }
+            let e = Plant::new(c).expect_err("refused").to_string();
+            assert!(e.contains("battery.cells") && e.contains("v_max"), "{e}");
+        }
+        for cells in [10, 12, 14] {
+            let mut c = PlantConfig::aerosonde(1);
+            c.battery.cells = cells;
+            assert!(Plant::new(c).is_ok(), "{cells} cells");
+        }
     }
 
     #[test]

@@ -53,6 +53,8 @@ def has_data(fig):
     import numpy as np
 
     def finite(v):
+        if isinstance(v, (str, bytes)):
+            return False  # labels and colours are not data
         try:
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):

@@ -50,8 +50,13 @@ def main():
         elif t == 'MISSION_COUNT':
             mission_count = msg.count
         elif t == 'SYS_STATUS':
-            battery = {'voltage_mv': msg.voltage_battery, 'current_ca': msg.current_battery,
-                       'remaining_pct': msg.battery_remaining}
+            battery = dict(battery or {}, voltage_mv=msg.voltage_battery,
+                           current_ca=msg.current_battery, remaining_pct=msg.battery_remaining)
+        elif t == 'BATTERY_STATUS':
+            battery = dict(battery or {}, status_cell0_mv=msg.voltages[0],
+                           status_consumed_mah=msg.current_consumed,
+                           status_remaining_pct=msg.battery_remaining,
+                           status_current_ca=msg.current_battery)
     print(json.dumps({'counts': counts, 'seqs': seqs, 'params': params, 'bad': bad,
                       'mission_count': mission_count, 'heartbeat_type': heartbeat_type,
                       'battery': battery}))

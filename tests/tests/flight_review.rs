@@ -245,8 +245,8 @@ fn flight_review_draws_the_fixed_wing_plots_from_a_lockstep_flight() {
     let meta = UlogMeta {
         has_truth: true,
         mission: Some(profile.mission),
-        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_pack(
-            &profile.spec.battery,
+        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_profile(
+            &profile,
         )),
         ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
     };

@@ -81,19 +81,49 @@ fn ulog_of_a_flight_parses_back() {
                 assert!(positioned > 1000, "{positioned} samples with a position");
                 assert_eq!(n, positioned, "{t}");
             }
-            // from the first battery sample on (the power module's frames
-            // at 10 Hz)
+            // one row per power-module sample (10 Hz), from the first on
             "battery_status" => {
-                let heard = r.samples.iter().filter(|s| s.power.connected).count();
+                let mut heard: Vec<f64> = r
+                    .samples
+                    .iter()
+                    .filter(|s| s.power.connected)
+                    .map(|s| s.power.sample_t)
+                    .collect();
+                heard.dedup();
+                let expect = r.sim_time * 10.0;
                 assert!(
-                    heard + 5 >= r.samples.len(),
-                    "{heard} samples with a battery"
+                    (heard.len() as f64 - expect).abs() < 0.05 * expect,
+                    "{} battery samples in {} s",
+                    heard.len(),
+                    r.sim_time
                 );
-                assert_eq!(n, heard, "{t}");
+                assert_eq!(n, heard.len(), "{t}");
             }
             _ => assert_eq!(n, r.samples.len(), "{t}"),
         }
     }
+    // the battery: the charge drawn only grows, the charge left stays in
+    // 0..1 and falls, the pack's voltage is a 12-cell LiPo's
+    let drawn = f.column("battery_status", "discharged_mah").expect("drawn");
+    assert!(
+        drawn.windows(2).all(|w| w[1] >= w[0]),
+        "discharged_mah falls"
+    );
+    assert!(
+        drawn.last().copied().unwrap_or(0.0) > 100.0,
+        "{:?}",
+        drawn.last()
+    );
+    let left = f.column("battery_status", "remaining").expect("remaining");
+    assert!(left.iter().all(|v| (0.0..=1.0).contains(v)));
+    assert!(
+        left.last() < left.first(),
+        "{:?} .. {:?}",
+        left.first(),
+        left.last()
+    );
+    let volts = f.column("battery_status", "voltage_v").expect("voltage");
+    assert!(volts.iter().all(|v| (12.0 * 3.6..=12.0 * 4.2).contains(v)));
     // corrupt the magic: rejected
     let mut bad = bytes.clone();
     bad[0] = b'X';

@@ -210,8 +210,8 @@ pub fn run(a: FlyArgs) -> Result<()> {
             ),
         ],
         mission: Some(profile.mission),
-        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_pack(
-            &profile.spec.battery,
+        battery: Some(gateway::node::battery_monitor::BatteryConfig::of_profile(
+            &profile,
         )),
         ..UlogMeta::new("hil-lockstep", profile.home, spec.autopilot_params(&base))
     };

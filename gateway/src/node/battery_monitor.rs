@@ -1,15 +1,20 @@
 //! The flight battery as the gateway sees it, what PX4's `battery_status`
-//! reports: the power module's voltage and current (bus channels
-//! `battery.voltage`, `battery.current`), the charge drawn (the current
-//! counted over time), the charge left and the warning level.
+//! reports: voltage and current (the bus channels `battery.voltage` and
+//! `battery.current` of a power module; on DroneCAN the ESC's status, its
+//! supply voltage and input current), the charge drawn (the current counted
+//! over time), the charge left and the warning level.
 //!
-//! The charge left follows PX4's battery estimate (its documentation of
-//! `BAT1_*`): the state of charge of the load-compensated cell voltage,
-//! linear between `BAT1_V_EMPTY` and `BAT1_V_CHARGED`, taken once at the
-//! first sample; from then on that start less the charge drawn over the
-//! capacity, because under load the voltage of a LiPo says little. Without
-//! a current the voltage estimate alone is reported. Pure arithmetic on
-//! fixed state: it runs in the control loop.
+//! The charge left follows the outline of PX4's battery estimate, simpler:
+//! the state of charge of the load-compensated cell voltage (filtered over
+//! 1 s), linear between `BAT1_V_EMPTY` and `BAT1_V_CHARGED`, taken once
+//! when the battery is first heard; from then on that start less the
+//! charge drawn over the capacity, because under load the voltage of a
+//! LiPo says little. (PX4 also keeps blending the voltage estimate in;
+//! this does not, so a wrong start stays wrong by as much.) Without a
+//! current the filtered voltage estimate alone is reported. The warning
+//! only rises, as PX4's does. A battery not heard for [`STALE_AFTER`] is
+//! disconnected. Pure arithmetic on fixed state: it runs in the control
+//! loop.
 
 use dbc::Channel;
 use serde::{Deserialize, Serialize};
@@ -26,18 +31,53 @@ pub struct BatteryConfig {
     pub capacity_mah: f64,
     /// Internal resistance per cell (Ω, `BAT1_R_INTERNAL`).
     pub r_internal: f64,
-    /// Empty cell voltage (V, `BAT1_V_EMPTY`, PX4 default 3.6 V).
+    /// Empty cell voltage (V, `BAT1_V_EMPTY`, PX4's LiPo default 3.6 V).
     pub v_empty: f64,
-    /// Full cell voltage (V, `BAT1_V_CHARGED`, PX4 default 4.05 V).
+    /// Full cell voltage (V, `BAT1_V_CHARGED`, PX4's LiPo default 4.05 V).
     pub v_charged: f64,
     /// Low, critical and emergency levels of the charge left
     /// (`BAT_LOW_THR` 0.15, `BAT_CRIT_THR` 0.07, `BAT_EMERGEN_THR` 0.05).
     pub thresholds: [f64; 3],
+    /// Where the current comes from.
+    pub source: Source,
+}
+
+/// Where the battery's figures come from (PX4's `battery_status.source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Source {
+    /// A power module: `battery.voltage` and `battery.current`
+    /// (SOURCE_POWER_MODULE, 0).
+    #[default]
+    PowerModule,
+    /// The ESC's telemetry: its supply voltage and input current, which
+    /// leave out the servos and the avionics (SOURCE_ESCS, 2).
+    Escs,
+}
+
+impl Source {
+    /// PX4's value.
+    pub fn px4(self) -> u8 {
+        match self {
+            Source::PowerModule => 0,
+            Source::Escs => 2,
+        }
+    }
 }
 
 impl BatteryConfig {
-    /// PX4's defaults for a pack of `p`'s cells, capacity and resistance.
-    pub fn of_pack(p: &plant_sim::battery::BatteryParams) -> Self {
+    /// The battery of `profile`'s airframe: its `[battery]`, measured by a
+    /// power module on a DBC bus, by the ESC's telemetry on DroneCAN.
+    pub fn of_profile(profile: &crate::profile::Profile) -> Self {
+        let source = match profile.bus {
+            crate::profile::Bus::Dbc(_) => Source::PowerModule,
+            crate::profile::Bus::DroneCan(_) => Source::Escs,
+        };
+        Self::of_pack(&profile.spec.battery, source)
+    }
+
+    /// PX4's LiPo defaults for a pack of `p`'s cells, capacity and
+    /// resistance, measured by `source`.
+    pub fn of_pack(p: &plant_sim::battery::BatteryParams, source: Source) -> Self {
         Self {
             cells: p.cells,
             capacity_mah: p.capacity_mah,
@@ -45,6 +85,7 @@ impl BatteryConfig {
             v_empty: 3.6,
             v_charged: 4.05,
             thresholds: [0.15, 0.07, 0.05],
+            source,
         }
     }
 }
@@ -64,8 +105,8 @@ pub mod warning {
 /// The battery in one control cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PowerView {
-    /// A battery voltage has been received (the airframe has a power
-    /// module on the bus).
+    /// A battery voltage above 2.1 V per cell arrived within
+    /// [`STALE_AFTER`].
     pub connected: bool,
     /// Terminal voltage (V; NaN before the first sample).
     pub voltage_v: f64,
@@ -81,6 +122,14 @@ pub struct PowerView {
     pub time_remaining_s: f64,
     /// [`warning`] level.
     pub warning: u8,
+    /// When the voltage in use arrived (s; −∞ before the first): a new
+    /// value is a new sample.
+    #[serde(default = "neg_inf")]
+    pub sample_t: f64,
+}
+
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
 }
 
 impl PowerView {
@@ -94,6 +143,7 @@ impl PowerView {
         remaining: f64::NAN,
         time_remaining_s: f64::NAN,
         warning: warning::NONE,
+        sample_t: f64::NEG_INFINITY,
     };
 }
 
@@ -105,16 +155,25 @@ impl Default for PowerView {
 
 /// Time constant of `current_average_a` (s).
 const AVERAGE_TAU: f64 = 10.0;
+/// Time constant of the voltage behind the voltage estimate (s).
+const VOLTAGE_TAU: f64 = 1.0;
 /// Longest gap between two current samples that is counted (s): a longer
 /// one (a stalled bus) is counted as this long rather than guessed.
 const MAX_GAP: f64 = 1.0;
+/// A battery not heard for this long is disconnected (s).
+pub const STALE_AFTER: f64 = 1.0;
+/// Below this voltage per cell nothing is connected (V, as PX4's power
+/// modules judge it).
+const CONNECTED_CELL_V: f64 = 2.1;
 
 /// The estimator.
 #[derive(Debug, Clone, Copy)]
 pub struct BatteryMonitor {
     cfg: BatteryConfig,
+    current: Channel,
     v_time: f64,
     i_time: f64,
+    v_filtered: f64,
     start_soc: Option<f64>,
     view: PowerView,
 }
@@ -124,18 +183,23 @@ impl BatteryMonitor {
     pub fn new(cfg: BatteryConfig) -> Self {
         Self {
             cfg,
+            current: match cfg.source {
+                Source::PowerModule => Channel::BatteryCurrent,
+                Source::Escs => Channel::EscCurrent,
+            },
             v_time: f64::NEG_INFINITY,
             i_time: f64::NEG_INFINITY,
+            v_filtered: f64::NAN,
             start_soc: None,
             view: PowerView::UNKNOWN,
         }
     }
 
     /// Takes the fresh battery samples of `rx` (channels whose arrival time
-    /// moved on since the last call).
-    pub fn update(&mut self, rx: &ChannelValues) {
-        let ti = rx.time(Channel::BatteryCurrent);
-        let i = rx.get(Channel::BatteryCurrent);
+    /// moved on since the last call) at `now` (s, the clock of `rx`).
+    pub fn update(&mut self, rx: &ChannelValues, now: f64) {
+        let ti = rx.time(self.current);
+        let i = rx.get(self.current);
         if ti > self.i_time && i.is_finite() {
             let v = &mut self.view;
             if self.i_time.is_finite() && v.current_a.is_finite() {
@@ -154,10 +218,23 @@ impl BatteryMonitor {
         let tv = rx.time(Channel::BatteryVoltage);
         let u = rx.get(Channel::BatteryVoltage);
         if tv > self.v_time && u.is_finite() {
+            let dt = tv - self.v_time;
             self.v_time = tv;
+            let n = f64::from(self.cfg.cells.max(1));
             self.view.voltage_v = u;
-            self.view.connected = true;
-            self.estimate();
+            self.view.sample_t = tv;
+            self.view.connected = u > CONNECTED_CELL_V * n;
+            if self.view.connected {
+                self.v_filtered = if self.v_filtered.is_finite() && dt.is_finite() {
+                    self.v_filtered + (dt / VOLTAGE_TAU).min(1.0) * (u - self.v_filtered)
+                } else {
+                    u
+                };
+                self.estimate();
+            }
+        }
+        if now - self.v_time > STALE_AFTER {
+            self.view.connected = false;
         }
     }
 
@@ -170,7 +247,7 @@ impl BatteryMonitor {
         } else {
             0.0
         };
-        let cell = v.voltage_v / n + load * c.r_internal;
+        let cell = self.v_filtered / n + load * c.r_internal;
         let by_voltage = ((cell - c.v_empty) / (c.v_charged - c.v_empty)).clamp(0.0, 1.0);
         v.remaining = if v.discharged_mah.is_finite() && c.capacity_mah > 0.0 {
             let start = *self.start_soc.get_or_insert(by_voltage);
@@ -184,7 +261,7 @@ impl BatteryMonitor {
             f64::NAN
         };
         let [low, crit, emerg] = c.thresholds;
-        v.warning = if v.remaining < emerg {
+        let level = if v.remaining < emerg {
             warning::EMERGENCY
         } else if v.remaining < crit {
             warning::CRITICAL
@@ -193,6 +270,9 @@ impl BatteryMonitor {
         } else {
             warning::NONE
         };
+        // a warning only rises (PX4's): a voltage that recovers at low load
+        // does not clear it
+        v.warning = v.warning.max(level);
     }
 
     /// The latest estimate.
@@ -211,19 +291,22 @@ mod tests {
     use super::*;
 
     fn cfg() -> BatteryConfig {
-        BatteryConfig::of_pack(&plant_sim::battery::BatteryParams::default())
+        BatteryConfig::of_pack(
+            &plant_sim::battery::BatteryParams::default(),
+            Source::PowerModule,
+        )
     }
 
     fn feed(m: &mut BatteryMonitor, rx: &mut ChannelValues, t: f64, v: f64, i: f64) {
         rx.set(Channel::BatteryVoltage, v, t);
         rx.set(Channel::BatteryCurrent, i, t);
-        m.update(rx);
+        m.update(rx, t);
     }
 
     #[test]
     fn nothing_heard_is_unknown_and_not_connected() {
         let mut m = BatteryMonitor::new(cfg());
-        m.update(&ChannelValues::default());
+        m.update(&ChannelValues::default(), 10.0);
         assert!(!m.view().connected);
         assert!(m.view().voltage_v.is_nan() && m.view().remaining.is_nan());
     }
@@ -258,7 +341,7 @@ mod tests {
         feed(&mut m, &mut rx, 1.0, 48.0, 10.0);
         let d = m.view().discharged_mah;
         for _ in 0..100 {
-            m.update(&rx); // the same arrival time: nothing new
+            m.update(&rx, 1.0); // the same arrival time: nothing new
         }
         assert_eq!(m.view().discharged_mah, d);
         assert!((d - 10.0 / 3.6).abs() < 1e-9);
@@ -279,14 +362,65 @@ mod tests {
         let mut rx = ChannelValues::default();
         // 12 cells at the middle of 3.6..4.05 V
         rx.set(Channel::BatteryVoltage, 12.0 * 3.825, 1.0);
-        m.update(&rx);
+        m.update(&rx, 1.0);
         let v = *m.view();
         assert!(v.connected);
         assert!((v.remaining - 0.5).abs() < 1e-9, "{v:?}");
         assert!(v.current_a.is_nan() && v.discharged_mah.is_nan());
-        rx.set(Channel::BatteryVoltage, 12.0 * 3.62, 2.0);
-        m.update(&rx);
+        // a dip filtered over 1 s: 0.1 s of it moves the estimate a tenth
+        rx.set(Channel::BatteryVoltage, 12.0 * 3.6, 1.1);
+        m.update(&rx, 1.1);
+        let r = m.view().remaining;
+        assert!((r - 0.45).abs() < 1e-9, "{:?}", m.view());
+        for k in 2..40 {
+            rx.set(Channel::BatteryVoltage, 12.0 * 3.6, 1.0 + k as f64 * 0.1);
+            m.update(&rx, 1.0 + k as f64 * 0.1);
+        }
         assert_eq!(m.view().warning, warning::EMERGENCY, "{:?}", m.view());
+        // the voltage recovers at rest: the warning stays
+        for k in 40..80 {
+            rx.set(Channel::BatteryVoltage, 12.0 * 3.9, 1.0 + k as f64 * 0.1);
+            m.update(&rx, 1.0 + k as f64 * 0.1);
+        }
+        assert!(m.view().remaining > 0.6);
+        assert_eq!(m.view().warning, warning::EMERGENCY, "only rises");
+    }
+
+    #[test]
+    fn a_silent_or_dead_battery_is_not_connected() {
+        let mut m = BatteryMonitor::new(cfg());
+        let mut rx = ChannelValues::default();
+        feed(&mut m, &mut rx, 0.0, 48.0, 10.0);
+        assert!(m.view().connected);
+        m.update(&rx, 0.9);
+        assert!(m.view().connected, "within the timeout");
+        m.update(&rx, 1.1);
+        assert!(!m.view().connected, "not heard for over a second");
+        feed(&mut m, &mut rx, 2.0, 0.0, 0.0);
+        assert!(!m.view().connected, "0 V is no battery");
+        assert_eq!(m.view().sample_t, 2.0);
+    }
+
+    #[test]
+    fn from_the_escs_the_current_is_the_esc_input_current() {
+        let mut m = BatteryMonitor::new(BatteryConfig {
+            source: Source::Escs,
+            ..cfg()
+        });
+        let mut rx = ChannelValues::default();
+        for k in 0..=100 {
+            let t = k as f64 * 0.1;
+            rx.set(Channel::BatteryVoltage, 48.0, t);
+            rx.set(Channel::EscCurrent, 36.0, t);
+            rx.set(Channel::BatteryCurrent, 99.0, t); // not this source's
+            m.update(&rx, t);
+        }
+        assert!(
+            (m.view().discharged_mah - 100.0).abs() < 1e-6,
+            "{:?}",
+            m.view()
+        );
+        assert_eq!(Source::Escs.px4(), 2);
     }
 
     #[test]

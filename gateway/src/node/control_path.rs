@@ -154,7 +154,7 @@ impl ControlPath {
             disarmed: false,
             dt: 0.004,
             gnss_local: ([f64::NEG_INFINITY; 3], [0.0; 3]),
-            battery: BatteryMonitor::new(BatteryConfig::of_pack(&profile.spec.battery)),
+            battery: BatteryMonitor::new(BatteryConfig::of_profile(profile)),
         })
     }
 
@@ -400,7 +400,7 @@ impl ControlPath {
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();
-        self.battery.update(&self.rx);
+        self.battery.update(&self.rx, now);
         let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
         let view = SurfaceView {
             measured: self.surface_feedback(),

@@ -398,7 +398,7 @@ impl PlantNode {
             (GnssVelE, s.gnss.vel[1]),
             (GnssVelD, s.gnss.vel[2]),
             (EscRpm, t.motor_omega * 60.0 / std::f64::consts::TAU),
-            (EscCurrent, t.motor_current),
+            (EscCurrent, t.esc_current),
             (BatteryVoltage, t.battery_voltage),
             (BatteryCurrent, t.battery_current),
         ] {

@@ -432,7 +432,7 @@ fn battery_status(w: &mut Row, c: &Ctx) {
     w.f32("time_remaining_s", p.time_remaining_s);
     w.f32("temperature", f64::NAN);
     w.u8("cell_count", cells);
-    w.u8("source", 0);
+    w.u8("source", c.meta.battery.map_or(0, |b| b.source.px4()));
     w.u8("priority", 0);
     w.u16("capacity", capacity.round().clamp(0.0, 65_535.0) as u16);
     for f in [
@@ -467,7 +467,14 @@ fn battery_status(w: &mut Row, c: &Ctx) {
     w.f32("full_charge_capacity_wh", f64::NAN);
     w.f32("remaining_capacity_wh", f64::NAN);
     w.u16("over_discharge_count", 0);
-    w.f32("nominal_voltage", f64::from(cells) * 3.7);
+    w.f32(
+        "nominal_voltage",
+        if cells > 0 {
+            f64::from(cells) * plant_sim::battery::NOMINAL_CELL_VOLTAGE
+        } else {
+            f64::NAN
+        },
+    );
     for f in [
         "internal_resistance_estimate",
         "ocv_estimate",
@@ -1090,7 +1097,6 @@ const PX4_TOPICS: &[Topic] = &[
     },
 ];
 
-/// The measured-position topics (written once the position is known).
 /// PX4's `BAT1_*` and `BAT_*_THR` parameters of the battery estimate.
 fn battery_params(b: &crate::node::battery_monitor::BatteryConfig) -> [Param; 8] {
     let f = |name, v: f64| Param {
@@ -1112,6 +1118,7 @@ fn battery_params(b: &crate::node::battery_monitor::BatteryConfig) -> [Param; 8]
     ]
 }
 
+/// The measured-position topics (written once the position is known).
 fn is_position(name: &str) -> bool {
     matches!(
         name,
@@ -1193,6 +1200,10 @@ pub struct UlogWriter {
     /// Each of `names`' index in [`PX4_TOPICS`] (`None` for this project's), looked up
     /// once rather than per topic and step.
     px4: Vec<Option<usize>>,
+    /// `battery_status`' msg_id, and the battery sample last written (its
+    /// arrival time): one row per sample of the power module.
+    battery_id: Option<usize>,
+    battery_written: f64,
     prev: Option<(
         f64,
         [f64; 3],
@@ -1229,6 +1240,7 @@ impl UlogWriter {
             battery: meta.battery,
         };
         let names = topic_names(meta.has_truth);
+        let battery_id = names.iter().position(|n| *n == "battery_status");
         let px4 = names
             .iter()
             .map(|n| PX4_TOPICS.iter().position(|t| t.name == *n))
@@ -1237,6 +1249,8 @@ impl UlogWriter {
             meta,
             derived,
             names,
+            battery_id,
+            battery_written: f64::NEG_INFINITY,
             px4,
             prev: None,
             tracker: EventTracker::default(),
@@ -1369,7 +1383,7 @@ impl UlogWriter {
         }
         if !sample {
             let ctx = self.context(s, ts, self.cpu.value);
-            self.write_topics(out, &ctx, |r| r == Rate::Control);
+            self.write_topics(out, &ctx, |r| r == Rate::Control, false);
             self.prev_rates = Some((s.t, ctx.rates()));
             return;
         }
@@ -1396,8 +1410,12 @@ impl UlogWriter {
         } else {
             self.cpu.value
         };
+        let battery_due = s.power.connected && s.power.sample_t > self.battery_written;
+        if battery_due {
+            self.battery_written = s.power.sample_t;
+        }
         let ctx = self.context(s, ts, cpu);
-        self.write_topics(out, &ctx, |r| r != Rate::Status || status_due);
+        self.write_topics(out, &ctx, |r| r != Rate::Status || status_due, battery_due);
         if status_due {
             self.last_status_us = Some(ts);
         }
@@ -1448,7 +1466,13 @@ impl UlogWriter {
     /// The data messages of the topics whose rate `due` accepts; the
     /// position topics only once the position is known (no NaN rows
     /// before the first fix).
-    fn write_topics(&self, out: &mut Vec<u8>, ctx: &Ctx, due: impl Fn(Rate) -> bool) {
+    fn write_topics(
+        &self,
+        out: &mut Vec<u8>,
+        ctx: &Ctx,
+        due: impl Fn(Rate) -> bool,
+        battery_due: bool,
+    ) {
         let s = ctx.r;
         let positioned = fin(s.measured.pos[0]) && fin(s.measured.pos[1]);
         for (id, name) in self.names.iter().enumerate() {
@@ -1457,7 +1481,7 @@ impl UlogWriter {
             if let Some(t) = self.px4[id].map(|i| &PX4_TOPICS[i]) {
                 if !due(t.rate)
                     || (!positioned && is_position(name))
-                    || (!s.power.connected && *name == "battery_status")
+                    || (Some(id) == self.battery_id && !battery_due)
                 {
                     continue;
                 }
@@ -1805,6 +1829,7 @@ mod tests {
             power: crate::node::battery_monitor::PowerView {
                 connected: true,
                 voltage_v: 48.0,
+                sample_t: 1.0,
                 ..Default::default()
             },
         };

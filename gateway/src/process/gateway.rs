@@ -197,8 +197,8 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             ),
         ],
         mission: Some(profile.mission),
-        battery: Some(crate::node::battery_monitor::BatteryConfig::of_pack(
-            &profile.spec.battery,
+        battery: Some(crate::node::battery_monitor::BatteryConfig::of_profile(
+            profile,
         )),
         ..UlogMeta::new("hil-gateway", profile.home, o.params)
     };

@@ -348,11 +348,14 @@ impl Profile {
         }
         if let Err(e) = spec.battery.validate() {
             // the plant's message names the field (`battery.cells`, ...)
-            let field = match &e {
-                plant_sim::PlantError::InvalidParam { field, .. } => field.clone(),
-                _ => "battery".into(),
-            };
-            return Err(err(&field, e.to_string()));
+            return Err(match &e {
+                plant_sim::PlantError::InvalidParam {
+                    field,
+                    value,
+                    reason,
+                } => err(field, format!("got {value}: {reason}")),
+                _ => err("battery", e.to_string()),
+            });
         }
         if !(0.0..=1.0).contains(&spec.sensors.gnss_delay_s) {
             return Err(err(
@@ -577,7 +580,8 @@ impl Profile {
                 Bus::Dbc(d) if d.map.route(Channel::BatteryVoltage).is_none() =>
                     " (the bus map routes no battery.voltage: no battery_status)",
                 Bus::Dbc(_) => "",
-                Bus::DroneCan(_) => " (voltage from the ESC's status; no current on DroneCAN)",
+                Bus::DroneCan(_) =>
+                    " (voltage and current from the ESC's status: the servos and avionics go uncounted)",
             }
         )
     }

@@ -6,7 +6,8 @@
 //! Sent, from the newest flight record: HEARTBEAT (1 Hz; fixed wing,
 //! armed and mode in `base_mode`, PX4's navigation state in
 //! `custom_mode`), SYS_STATUS (2 Hz, with the battery's voltage, current and
-//! charge left when the bus carries one), ATTITUDE and GLOBAL_POSITION_INT
+//! charge left when the bus carries one), BATTERY_STATUS (1 Hz, with a
+//! battery: what QGroundControl's battery display reads), ATTITUDE and GLOBAL_POSITION_INT
 //! (20 Hz), VFR_HUD and SERVO_OUTPUT_RAW (10 Hz), NAMED_VALUE_FLOAT with
 //! the RCAC gains (2 Hz), MISSION_CURRENT (1 Hz), HOME_POSITION (every
 //! 5 s and on request), and STATUSTEXT for every event of
@@ -390,6 +391,56 @@ fn sys_status(r: &FlightRecord) -> MavMessage {
     })
 }
 
+/// BATTERY_STATUS, what QGroundControl's battery display reads: the pack
+/// voltage in the first cell slot (a power module measures no cells), the
+/// current, the charge drawn and left, the time to empty; `None` without a
+/// battery.
+fn battery_status(r: &FlightRecord) -> Option<MavMessage> {
+    let p = &r.power;
+    if !p.connected {
+        return None;
+    }
+    let ok = |v: f64| v.is_finite() && v >= 0.0;
+    let mut voltages = [u16::MAX; 10];
+    voltages[0] = (p.voltage_v * 1000.0).clamp(0.0, 65_534.0) as u16;
+    use crate::node::battery_monitor::warning as w;
+    Some(MavMessage::BATTERY_STATUS(mc::BATTERY_STATUS_DATA {
+        id: 0,
+        battery_function: mc::MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: mc::MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+        temperature: i16::MAX,
+        voltages,
+        current_battery: if ok(p.current_a) {
+            (p.current_a * 100.0).min(32_767.0) as i16
+        } else {
+            -1
+        },
+        current_consumed: if ok(p.discharged_mah) {
+            p.discharged_mah.round().min(f64::from(i32::MAX)) as i32
+        } else {
+            -1
+        },
+        energy_consumed: -1,
+        battery_remaining: if ok(p.remaining) {
+            (p.remaining * 100.0).round().min(100.0) as i8
+        } else {
+            -1
+        },
+        time_remaining: if ok(p.time_remaining_s) {
+            p.time_remaining_s.round().min(f64::from(i32::MAX)) as i32
+        } else {
+            0
+        },
+        charge_state: match p.warning {
+            w::NONE => mc::MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+            w::LOW => mc::MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+            w::CRITICAL => mc::MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+            _ => mc::MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+        },
+        ..mc::BATTERY_STATUS_DATA::DEFAULT
+    }))
+}
+
 fn servo_outputs(r: &FlightRecord, m: [f64; 4], ms: u32) -> MavMessage {
     let a = &r.telemetry.actuators;
     let pwm = |v: f64, max: f64| -> u16 {
@@ -443,9 +494,10 @@ fn for_autopilot(component: u8) -> bool {
 }
 
 /// Rates of the periodic messages (period in ms).
-const STREAMS: [(Stream, u64); 9] = [
+const STREAMS: [(Stream, u64); 10] = [
     (Stream::Heartbeat, 1000),
     (Stream::SysStatus, 500),
+    (Stream::Battery, 1000),
     (Stream::Attitude, 50),
     (Stream::GlobalPosition, 50),
     (Stream::VfrHud, 100),
@@ -459,6 +511,7 @@ const STREAMS: [(Stream, u64); 9] = [
 enum Stream {
     Heartbeat,
     SysStatus,
+    Battery,
     Attitude,
     GlobalPosition,
     VfrHud,
@@ -608,6 +661,10 @@ impl Link {
         let msg = match s {
             Stream::Heartbeat => return self.heartbeat(),
             Stream::SysStatus => sys_status(&r),
+            Stream::Battery => match battery_status(&r) {
+                Some(m) => m,
+                None => return,
+            },
             Stream::Attitude => {
                 let rates = r.telemetry.rates;
                 MavMessage::ATTITUDE(mc::ATTITUDE_DATA {

@@ -46,6 +46,8 @@ enum Cmd {
     Gateway(cli::gateway::GatewayArgs),
     /// Run the plant as CAN nodes in real time (1 kHz physics; sensors and servo feedback at the profile's rates, DBC frames or DroneCAN nodes).
     Plant(cli::plant::PlantArgs),
+    /// Emulate the profile's servos as independent CAN nodes with their own dynamics (a stand-in for vendor servos on a HIL bench); stuck/free/silent/resume on stdin.
+    Servos(cli::servos::ServosArgs),
     /// Measure the real-time loop's wake-up latency and compute time without CAN (compare with cyclictest).
     Latency(cli::latency::LatencyArgs),
     /// Decode a candump log through the DBC and recompute the flight's metrics.
@@ -74,6 +76,7 @@ fn main() -> std::process::ExitCode {
         Cmd::Montecarlo(a) => cli::montecarlo::run(a),
         Cmd::Gateway(a) => cli::gateway::run(a),
         Cmd::Plant(a) => cli::plant::run(a),
+        Cmd::Servos(a) => cli::servos::run(a),
         Cmd::Latency(a) => cli::latency::run(a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Monitor(a) => cli::monitor::run(a),

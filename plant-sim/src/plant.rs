@@ -317,6 +317,10 @@ pub struct Plant {
     battery: Battery,
     /// The ESC's current from the pack (A).
     esc_input_current: f64,
+    /// Surfaces whose deflection is measured on real hardware (a HIL
+    /// bench) rather than modelled: the value set by
+    /// [`Plant::set_external_surface`], in bus order.
+    external: [Option<f64>; 4],
 }
 
 impl Plant {
@@ -360,6 +364,7 @@ impl Plant {
             specific_force: [0.0; 3],
             battery: Battery::new(cfg.battery),
             esc_input_current: 0.0,
+            external: [None; 4],
             cfg,
         };
         p.activate_faults();
@@ -466,12 +471,38 @@ impl Plant {
     }
 
     fn surfaces_effective(&self) -> Surfaces {
+        let s = |i: usize| self.external[i].unwrap_or(self.servos[i].effective_position());
         Surfaces {
-            left_aileron: self.servos[0].effective_position(),
-            right_aileron: self.servos[1].effective_position(),
-            elevator: self.servos[2].effective_position(),
-            rudder: self.servos[3].effective_position(),
+            left_aileron: s(0),
+            right_aileron: s(1),
+            elevator: s(2),
+            rudder: s(3),
         }
+    }
+
+    /// The deflection of surface `index` (bus order) as measured on the
+    /// real servo of a HIL bench (rad), or `None` to model it again. A
+    /// measured surface replaces the servo model in the aerodynamics and in
+    /// the truth; its modelled servo neither moves nor draws current from
+    /// the battery (a bench servo has its own supply), and its faults are
+    /// the hardware's, not the plant's.
+    pub fn set_external_surface(&mut self, index: usize, deflection: Option<f64>) {
+        let Some(e) = self.external.get_mut(index) else {
+            return;
+        };
+        match deflection {
+            None => *e = None,
+            Some(v) if v.is_finite() => *e = Some(v),
+            Some(_) => {} // a non-finite reading keeps the last one
+        }
+    }
+
+    /// Which surfaces are measured rather than modelled (bit = bus order).
+    pub fn external_surfaces(&self) -> u8 {
+        self.external
+            .iter()
+            .enumerate()
+            .fold(0, |m, (i, e)| m | (u8::from(e.is_some()) << i))
     }
 
     fn wind_input(&self) -> WindInput {
@@ -572,7 +603,13 @@ impl Plant {
         self.x = x1;
         // Truth and sensors at the new state, with this step's propeller.
         let l = loads_with_prop(&self.cfg.airframe, &self.aero, &self.x, &wind, &surf, prop);
-        let servos: f64 = self.servos.iter().map(Servo::current).sum();
+        let servos: f64 = self
+            .servos
+            .iter()
+            .zip(self.external)
+            .filter(|(_, e)| e.is_none())
+            .map(|(s, _)| s.current())
+            .sum();
         // the ESC draws from the pack the power it gives the motor: its
         // input current is the winding current scaled by the duty cycle
         // (v_in / V_pack) and its efficiency
@@ -599,6 +636,9 @@ impl Plant {
         ];
         self.status.standby = 0;
         for (i, s) in self.servos.iter_mut().enumerate() {
+            if self.external[i].is_some() {
+                continue; // the real servo moves on its own
+            }
             s.set_standby(timed_out);
             if timed_out {
                 self.status.standby |= 1 << i;
@@ -688,11 +728,14 @@ impl Plant {
             va: l.air.va,
             alpha: l.air.alpha,
             beta: l.air.beta,
-            surfaces: Surfaces {
-                left_aileron: self.servos[0].position(),
-                right_aileron: self.servos[1].position(),
-                elevator: self.servos[2].position(),
-                rudder: self.servos[3].position(),
+            surfaces: {
+                let s = |i: usize| self.external[i].unwrap_or(self.servos[i].position());
+                Surfaces {
+                    left_aileron: s(0),
+                    right_aileron: s(1),
+                    elevator: s(2),
+                    rudder: s(3),
+                }
             },
             throttle: self.throttle,
             motor_omega: l.prop.omega,
@@ -897,6 +940,56 @@ mod tests {
             c.battery.cells = cells;
             assert!(Plant::new(c).is_ok(), "{cells} cells");
         }
+    }
+
+    #[test]
+    fn a_measured_surface_replaces_the_servo_model() {
+        let mut p = Plant::new(PlantConfig::aerosonde(1)).expect("valid");
+        p.set_commands(&SurfaceCommands {
+            left_aileron: 0.2,
+            throttle: 1.0,
+            ..Default::default()
+        });
+        p.set_external_surface(0, Some(-0.1));
+        p.set_external_surface(9, Some(1.0)); // no such surface: ignored
+        for _ in 0..200 {
+            p.step();
+        }
+        assert_eq!(p.external_surfaces(), 0b0001);
+        // the measured deflection, not the command, is the truth
+        assert_eq!(p.truth().surfaces.left_aileron, -0.1);
+        p.set_external_surface(0, Some(f64::NAN));
+        p.step();
+        assert_eq!(p.truth().surfaces.left_aileron, -0.1, "NaN keeps the last");
+        // the modelled servo stood still meanwhile; modelled again, it moves
+        p.set_external_surface(0, None);
+        assert_eq!(p.external_surfaces(), 0);
+        for _ in 0..200 {
+            p.step();
+        }
+        assert!(p.truth().surfaces.left_aileron > 0.15);
+    }
+
+    #[test]
+    fn a_measured_surface_acts_in_the_aerodynamics() {
+        let roll_after = |external: Option<f64>| {
+            let mut p = Plant::new(PlantConfig::aerosonde(1)).expect("valid");
+            p.set_commands(&SurfaceCommands {
+                throttle: 1.0,
+                ..Default::default()
+            });
+            while p.status().on_rail {
+                p.step();
+            }
+            p.set_external_surface(0, external);
+            p.set_external_surface(1, external.map(|v| -v));
+            for _ in 0..300 {
+                p.step();
+            }
+            p.truth().rates[0]
+        };
+        // left trailing edge down, right up: a positive roll
+        assert!(roll_after(Some(0.1)) > roll_after(None) + 0.1);
     }
 
     #[test]

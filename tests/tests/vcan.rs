@@ -737,6 +737,16 @@ fn example_profile() -> PathBuf {
 }
 
 impl Proc {
+    /// Waits until a line containing `needle` has been printed, or fails
+    /// the test with what the process printed.
+    fn expect_line(&mut self, needle: &str, limit: Duration) {
+        assert!(
+            self.wait_for_line(needle, limit),
+            "no `{needle}` within {limit:?}:\n{}",
+            self.output()
+        );
+    }
+
     /// Waits until a line containing `needle` has been printed.
     fn wait_for_line(&mut self, needle: &str, limit: Duration) -> bool {
         let t0 = Instant::now();
@@ -1187,4 +1197,230 @@ fn vcan_dronecan_servo_node_without_heartbeat_is_flagged() {
         n20["last_seen"].as_f64().unwrap_or(0.0) - n21["last_seen"].as_f64().unwrap_or(0.0) > 3.0,
         "{nodes:?}"
     );
+}
+
+fn hil_bench_profile() -> PathBuf {
+    repo().join("profiles/hil-bench.toml")
+}
+
+/// The last value of `channel` in `frames` (decoded through `profile`).
+fn last_value(
+    profile: &gateway::profile::Profile,
+    frames: &[(Instant, Frame)],
+    channel: dbc::Channel,
+) -> Option<f64> {
+    let d = profile.dbc().ok()?;
+    let r = d.map.route(channel)?;
+    let m = &d.db.messages[r.message];
+    let f = frames.iter().rev().find(|(_, f)| f.id == m.id)?;
+    let mut v = vec![0.0; m.signals.len()];
+    m.decode(f.1.payload(), &mut v).ok()?;
+    Some(r.to_si(v[r.signal]))
+}
+
+/// Issue M: hardware in the loop, three processes. `hil plant --hardware
+/// all` emulates no servo and no ESC; `hil servos` stands in for the
+/// vendor's servos (its own dynamics); the gateway holds the real ESC at
+/// zero, disarmed, while the simulated motor flies on GW_SETPOINTS'
+/// throttle. A servo stuck on the "hardware" (typed into `hil servos`) is
+/// flagged within a second, and the adaptive mission completes.
+#[test]
+fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
+    let out = out_dir("hil");
+    let path = hil_bench_profile();
+    let prof = path.to_str().unwrap_or_default().to_string();
+    let profile = gateway::profile::Profile::load(&path).expect("hil-bench profile");
+    let i = iface();
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(&["--profile", &prof, "--hardware", "all"], false);
+    let mut s = Proc::spawn(&["servos", "--can", &i, "--profile", &prof], true);
+    let mut g = Proc::spawn(
+        &[
+            "gateway",
+            "--can",
+            &i,
+            "--out",
+            &o,
+            "--profile",
+            &prof,
+            "--hardware",
+            "all",
+            "--adaptive",
+            "--loiter-seconds",
+            "5",
+            "--max-time",
+            "240",
+        ],
+        true,
+    );
+    assert!(
+        g.wait_for_line("ready to arm", Duration::from_secs(20)),
+        "never ready to arm:\n{}\nplant:\n{}\nservos:\n{}",
+        g.output(),
+        p.output(),
+        s.output()
+    );
+    g.send_line("arm");
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(5)),
+        "{}",
+        g.output()
+    );
+    assert_esc_held(&profile);
+    // ~30 s into the mission: the left aileron's servo sticks at 10°
+    std::thread::sleep(Duration::from_secs(30));
+    let listener = std::thread::spawn(capture_for_stuck);
+    std::thread::sleep(Duration::from_millis(300));
+    let typed = Instant::now();
+    s.send_line("stuck left_aileron 10");
+    let frames = listener.join().unwrap_or_default();
+    let flagged = first_flagged(&frames, 0b0001)
+        .unwrap_or_else(|| panic!("never flagged:\n{}\nservos:\n{}", g.output(), s.output()));
+    let dt = flagged.saturating_duration_since(typed);
+    let code = g.wait(Duration::from_secs(260));
+    s.terminate();
+    p.terminate();
+    let plant_out = p.output();
+    println!(
+        "HIL over vcan: stuck left aileron flagged {dt:?} after typing\n{}",
+        plant_out
+            .lines()
+            .filter(|l| l.contains("hardware"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    assert!(
+        dt < Duration::from_millis(1200),
+        "flagged {dt:?} after the servo stuck"
+    );
+    assert_eq!(
+        code,
+        Some(0),
+        "gateway:\n{}\nplant:\n{plant_out}",
+        g.output()
+    );
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true, "{m}");
+    println!(
+        "HIL over vcan: J_traj {:.2} m, J_phi {:.4} rad (the gateway's estimate)",
+        m["J_traj"].as_f64().unwrap_or(f64::NAN),
+        m["J_phi"].as_f64().unwrap_or(f64::NAN)
+    );
+    let gw = json(&out.join("gateway.json"));
+    assert_eq!(
+        gw["supervisor"]["faulty"], 1,
+        "only the stuck aileron: {gw}"
+    );
+    // the plant reports each hardware servo's feedback age
+    for surface in ["left_aileron", "right_aileron", "elevator", "rudder"] {
+        assert!(
+            plant_out.contains(&format!("hardware {surface}: feedback age p50")),
+            "{plant_out}"
+        );
+    }
+}
+
+/// Issue M: a hardware servo that stops answering (`silent elevator`):
+/// the plant says so at once and holds it, the gateway flags it, and when
+/// it answers again (`resume elevator`) the plant says that too.
+#[test]
+fn vcan_hil_silent_servo_is_reported_flagged_and_noticed_when_it_resumes() {
+    let out = out_dir("hil-silent");
+    let path = hil_bench_profile();
+    let prof = path.to_str().unwrap_or_default().to_string();
+    let i = iface();
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(&["--profile", &prof], false);
+    let mut s = Proc::spawn(&["servos", "--can", &i, "--profile", &prof], true);
+    let mut g = Proc::spawn(
+        &[
+            "gateway",
+            "--can",
+            &i,
+            "--out",
+            &o,
+            "--profile",
+            &prof,
+            "--max-time",
+            "60",
+        ],
+        true,
+    );
+    g.expect_line("ready to arm", Duration::from_secs(20));
+    g.send_line("arm");
+    g.expect_line("armed at", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_secs(6));
+    s.send_line("silent elevator");
+    p.expect_line("hardware elevator is silent", Duration::from_secs(1));
+    std::thread::sleep(Duration::from_secs(1));
+    s.send_line("resume elevator");
+    p.expect_line("hardware elevator answers again", Duration::from_secs(1));
+    std::thread::sleep(Duration::from_millis(500));
+    g.terminate();
+    s.terminate();
+    p.terminate();
+    let gw = json(&out.join("gateway.json"));
+    assert_eq!(gw["supervisor"]["faulty"], 0b0100, "the elevator: {gw}");
+    // the elevator's silence of a second, as the plant reported it (a
+    // starved guest may add short ones of its own)
+    let plant_out = p.output();
+    let back = plant_out
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("plant: hardware elevator answers again after ")?
+                .strip_suffix(" s of silence")?
+                .parse::<f64>()
+                .ok()
+        })
+        .fold(0.0f64, f64::max);
+    assert!((0.9..1.5).contains(&back), "{plant_out}");
+}
+
+/// HIL with a hardware ESC: the real ESC is held at zero and disarmed,
+/// while the simulation gets the autopilot's throttle (full on the
+/// catapult and in the climb) in GW_SETPOINTS.
+#[allow(clippy::expect_used)] // a test helper: the bench DBC must load
+fn assert_esc_held(profile: &gateway::profile::Profile) {
+    let flying = capture(Duration::from_millis(600));
+    let db = bench_database().expect("bench db");
+    let gws = db.by_name("GW_SETPOINTS").expect("GW_SETPOINTS");
+    let thr_i = gws.signal_index("GWS_Throttle").expect("GWS_Throttle");
+    let sim_throttle = flying
+        .iter()
+        .filter(|(_, f)| f.id == gws.id)
+        .filter_map(|(_, f)| {
+            let mut v = vec![0.0; gws.signals.len()];
+            gws.decode(f.payload(), &mut v).ok().map(|()| v[thr_i])
+        })
+        .fold(0.0f64, f64::max);
+    assert!(
+        sim_throttle > 0.3,
+        "the simulated motor's throttle {sim_throttle}"
+    );
+    assert_eq!(
+        last_value(profile, &flying, dbc::Channel::CmdThrottle),
+        Some(0.0),
+        "the real ESC's throttle"
+    );
+    assert_eq!(
+        last_value(profile, &flying, dbc::Channel::CmdEscArm),
+        Some(0.0),
+        "the real ESC is not armed"
+    );
+}
+
+/// When GW_STATUS first flags a surface of `mask`.
+#[allow(clippy::expect_used)] // a test helper: the bench DBC must load
+fn first_flagged(frames: &[(Instant, Frame)], mask: u32) -> Option<Instant> {
+    let db = bench_database().expect("bench db");
+    let gw = db.by_name("GW_STATUS").expect("GW_STATUS");
+    let fi = gw.signal_index("GW_FaultySurfaces").expect("signal");
+    frames.iter().find_map(|(t, f)| {
+        if f.id != gw.id {
+            return None;
+        }
+        let mut v = vec![0.0; gw.signals.len()];
+        gw.decode(f.payload(), &mut v).ok()?;
+        (v[fi] as u32 & mask != 0).then_some(*t)
+    })
 }

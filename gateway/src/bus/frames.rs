@@ -50,6 +50,26 @@ impl<const N: usize> Layout<N> {
     }
 }
 
+/// The signals a HIL session adds to the status frames (bench DBC 2.1),
+/// each optional: an older DBC without them still flies, without HIL.
+pub mod hil {
+    use super::Layout;
+    use dbc::Database;
+
+    /// The throttle the autopilot asked for, which a hardware ESC does not
+    /// get (0..1).
+    pub const SIM_THROTTLE: (&str, &str) = ("GW_SETPOINTS", "GWS_Throttle");
+    /// Hardware servos whose feedback stopped (bits).
+    pub const HW_SILENT: (&str, &str) = ("PLANT_STATUS", "PS_HwSilent");
+    /// The gateway is armed: a hardware ESC's simulated motor may run.
+    pub const GW_ARMED: (&str, &str) = ("GW_STATUS", "GW_Armed");
+
+    /// The layout of one of these signals in `db`, if it has it.
+    pub fn layout(db: &Database, (message, signal): (&str, &str)) -> Option<Layout<1>> {
+        Layout::find(db, message, [signal]).ok()
+    }
+}
+
 /// The plant's status (`PLANT_STATUS`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlantStatus {
@@ -63,6 +83,9 @@ pub struct PlantStatus {
     pub on_ground: bool,
     /// Servos in standby after a command timeout (bits).
     pub standby: u8,
+    /// Hardware servos whose feedback stopped (bits; `PS_HwSilent`, not
+    /// one of [`PlantStatus::SIGNALS`]: older DBCs lack it).
+    pub hw_silent: u8,
 }
 
 impl PlantStatus {
@@ -101,6 +124,7 @@ impl PlantStatus {
             crashed: v[2] > 0.5,
             on_ground: v[3] > 0.5,
             standby: v[4] as u8,
+            hw_silent: 0,
         }
     }
 }
@@ -222,6 +246,7 @@ mod tests {
             crashed: false,
             on_ground: true,
             standby: 0b10,
+            hw_silent: 0,
         };
         let mut scratch = vec![9.0; db.messages[ps.message].signals.len()];
         ps.fill(&mut scratch, status.values());

@@ -1,6 +1,7 @@
-//! The in-memory bus of the lockstep runner: two ends, bounded queues,
-//! no local loopback. Frames still go through the DBC codec, so
-//! quantisation and rates are those of the bench.
+//! The in-memory bus of the lockstep runner: two ends (gateway, plant),
+//! or three on a HIL bench (the servo nodes too), bounded queues, no local
+//! loopback: every frame reaches every other end. Frames still go through
+//! the DBC codec, so quantisation and rates are those of the bench.
 
 use std::collections::VecDeque;
 
@@ -35,13 +36,16 @@ impl Queue {
     }
 }
 
-/// An in-memory bus between two nodes, A and B (each receives what the
-/// other sends, as on a real bus without local loopback).
+/// An in-memory bus between nodes A and B, and C where there is one
+/// (each receives what the others send, as on a real bus without local
+/// loopback).
 #[derive(Debug, Clone)]
 pub struct MemBus {
-    to_a: Queue,
-    to_b: Queue,
-    stats: [TransportStats; 2],
+    /// The receive queue of each end.
+    queues: [Queue; 3],
+    /// How many ends there are (2 or 3).
+    ends: usize,
+    stats: [TransportStats; 3],
     capture: Option<Vec<RxFrame>>,
 }
 
@@ -52,17 +56,28 @@ pub enum End {
     A,
     /// Node B (the plant).
     B,
+    /// Node C (a HIL bench's servo nodes), on a bus made with
+    /// [`MemBus::with_third_end`].
+    C,
 }
 
 impl MemBus {
     /// A bus whose receive queues hold `cap` frames each.
     pub fn new(cap: usize) -> Self {
         Self {
-            to_a: Queue::new(cap),
-            to_b: Queue::new(cap),
-            stats: [TransportStats::default(); 2],
+            queues: [Queue::new(cap), Queue::new(cap), Queue::new(0)],
+            ends: 2,
+            stats: [TransportStats::default(); 3],
             capture: None,
         }
+    }
+
+    /// A bus with a third end, C, whose queue holds `cap` frames too.
+    pub fn with_third_end(cap: usize) -> Self {
+        let mut b = Self::new(cap);
+        b.queues[2] = Queue::new(cap);
+        b.ends = 3;
+        b
     }
 
     /// Records every frame sent on the bus (for a candump log). Not for
@@ -106,22 +121,17 @@ impl CanPort for MemPort<'_> {
         if let Some(c) = self.bus.capture.as_mut() {
             c.push(rx);
         }
-        let (q, other) = match self.end {
-            End::A => (&mut self.bus.to_b, End::B),
-            End::B => (&mut self.bus.to_a, End::A),
-        };
-        if q.push(rx) {
-            self.bus.stats[other as usize].dropped += 1;
+        let me = self.end as usize;
+        for other in (0..self.bus.ends).filter(|e| *e != me) {
+            if self.bus.queues[other].push(rx) {
+                self.bus.stats[other].dropped += 1;
+            }
         }
-        self.bus.stats[self.end as usize].sent += 1;
+        self.bus.stats[me].sent += 1;
     }
 
     fn recv(&mut self) -> Option<RxFrame> {
-        let q = match self.end {
-            End::A => &mut self.bus.to_a,
-            End::B => &mut self.bus.to_b,
-        };
-        let f = q.q.pop_front();
+        let f = self.bus.queues[self.end as usize].q.pop_front();
         if f.is_some() {
             self.bus.stats[self.end as usize].received += 1;
         }
@@ -149,5 +159,19 @@ mod tests {
         assert!(b.recv().is_none());
         assert_eq!(bus.stats(End::B).dropped, 1);
         assert!(bus.port(End::A).recv().is_none(), "no local loopback");
+    }
+
+    #[test]
+    fn a_third_end_hears_both_and_is_heard_by_both() {
+        let mut bus = MemBus::with_third_end(8);
+        bus.port(End::A).send(&Frame::new(0x100, false, &[1]), 0.0);
+        bus.port(End::C).send(&Frame::new(0x120, false, &[2]), 0.0);
+        let got = |bus: &mut MemBus, e| {
+            let mut p = bus.port(e);
+            std::iter::from_fn(|| p.recv().map(|r| r.frame.data[0])).collect::<Vec<_>>()
+        };
+        assert_eq!(got(&mut bus, End::B), [1, 2]);
+        assert_eq!(got(&mut bus, End::C), [1]);
+        assert_eq!(got(&mut bus, End::A), [2]);
     }
 }

@@ -85,6 +85,7 @@ fn lockstep_stats(stats: &mut StatsView, st: &gateway::record::RecordStatus) {
     .into();
     stats.faults["faulty_surfaces"] = st.faulty.into();
     stats.faults["plant_faults"] = st.plant_faults.into();
+    stats.faults["hardware_silent"] = st.hw_silent.into();
 }
 
 impl FlightSink for &mut FlySink {

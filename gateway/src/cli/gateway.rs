@@ -47,6 +47,9 @@ pub struct GatewayArgs {
     /// MAVLink telemetry for a ground station: udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
     #[arg(long, value_name = "URL", value_parser = super::parse_mavlink_url)]
     mavlink: Option<String>,
+    /// Hardware in the loop: the devices that are real on the bench (as `hil plant --hardware`), overriding the profile's `[hil] hardware`. With `esc` among them the real ESC is held at the profile's `esc_bench_throttle` (0: not even armed) while the simulated motor flies on the autopilot's throttle.
+    #[arg(long, value_name = "LIST")]
+    hardware: Option<gateway::profile::hardware::Hardware>,
 }
 
 /// Runs `hil gateway` and prints its summary.
@@ -57,6 +60,23 @@ pub fn run(a: GatewayArgs) -> Result<()> {
     let mut profile = a.profile.load()?;
     if let Some(t) = a.loiter_seconds {
         profile = profile.with_loiter_seconds(t)?;
+    }
+    if let Some(hw) = a.hardware {
+        profile = profile.with_hardware(hw).context("--hardware")?;
+    }
+    if profile.hardware.esc {
+        eprintln!(
+            "hardware in the loop: {}; the real ESC is held at {:.0} % throttle{}",
+            profile.hardware.describe(),
+            profile.spec.hil.esc_bench_throttle * 100.0,
+            if profile.spec.hil.esc_bench_throttle > 0.0 {
+                " (the profile's esc_bench_throttle: mind the propeller)"
+            } else {
+                " and disarmed"
+            }
+        );
+    } else if profile.hardware.any() {
+        eprintln!("hardware in the loop: {}", profile.hardware.describe());
     }
     let explicit = profile.explicit_arming();
     if profile.spec.example {

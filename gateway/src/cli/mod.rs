@@ -14,6 +14,7 @@ pub mod params;
 pub mod plant;
 pub mod profile;
 pub mod replay;
+pub mod servos;
 pub mod signals;
 pub mod sweep;
 

@@ -33,6 +33,9 @@ pub struct PlantArgs {
     /// Do not read `fault SPEC` and `safety on|off` commands from standard input.
     #[arg(long)]
     no_stdin: bool,
+    /// Hardware in the loop: the devices that are real on the bench (left_aileron, right_aileron, elevator, rudder, esc, all, or none), overriding the profile's `[hil] hardware`. The plant stops emulating them and flies on the servos' measured positions; needs the explicit arming policy.
+    #[arg(long, value_name = "LIST")]
+    hardware: Option<gateway::profile::hardware::Hardware>,
 }
 
 /// Runs `hil plant` and prints how it ended.
@@ -49,6 +52,16 @@ pub fn run(a: PlantArgs) -> Result<()> {
         mission: None,
     }
     .load()?;
+    let profile = match a.hardware {
+        Some(hw) => profile.with_hardware(hw).context("--hardware")?,
+        None => profile,
+    };
+    if profile.hardware.any() {
+        eprintln!(
+            "plant: hardware in the loop: {} (not emulated; the plant flies on their reports)",
+            profile.hardware.describe()
+        );
+    }
     let o = PlantOptions {
         can: a.can,
         profile,
@@ -70,6 +83,17 @@ pub fn run(a: PlantArgs) -> Result<()> {
         r.rx.e2e.errors(),
         r.caught_up
     );
+    for h in &r.hardware {
+        println!(
+            "plant: hardware {}: feedback age p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms over {} steps; silent {} time(s)",
+            h.surface,
+            h.age.p50_us / 1e3,
+            h.age.p99_us / 1e3,
+            h.age.max_us / 1e3,
+            h.age.n,
+            h.silences
+        );
+    }
     if r.crashed {
         bail!("the aircraft crashed");
     }

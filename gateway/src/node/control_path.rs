@@ -6,8 +6,8 @@
 use controller::{ActuatorCommands, Autopilot, MapProjection, Measurements, Mode};
 use dbc::{Channel, GnssLayout, Surface};
 
-use crate::bus::codec::{ChannelValues, RxOutcome, RxStats, is_command};
-use crate::bus::frames::{GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
+use crate::bus::codec::{ChannelValues, RxStats, is_command};
+use crate::bus::frames::{self, GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
 use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
 use crate::node::battery_monitor::{BatteryConfig, BatteryMonitor, PowerView};
@@ -61,6 +61,15 @@ pub struct ControlPath {
     /// times of its latitude, longitude and altitude.
     gnss_local: ([f64; 3], [f64; 3]),
     battery: BatteryMonitor,
+    /// HIL: the signals of the status frames that carry the autopilot's
+    /// throttle and the plant's silent hardware servos.
+    sim_throttle_layout: Option<Layout<1>>,
+    hw_silent_layout: Option<Layout<1>>,
+    /// HIL with a hardware ESC: the highest throttle it is sent.
+    esc_hold: Option<f64>,
+    /// The throttle of the last command, after the output stage (what the
+    /// simulated motor of a HIL bench flies on).
+    sim_throttle: f64,
 }
 
 impl ControlPath {
@@ -110,6 +119,13 @@ impl ControlPath {
             }
         };
         let (gw_status_layout, gw_setpoints_layout, plant_status_layout, longest) = layouts;
+        let (sim_throttle_layout, hw_silent_layout) = match &profile.bus {
+            Bus::Dbc(d) => (
+                frames::hil::layout(&d.db, frames::hil::SIM_THROTTLE),
+                frames::hil::layout(&d.db, frames::hil::HW_SILENT),
+            ),
+            Bus::DroneCan(_) => (None, None),
+        };
         // servo feedback is lost after 2.5 of its periods (at least the
         // configured timeout)
         let mut sup = sup;
@@ -155,6 +171,13 @@ impl ControlPath {
             dt: 0.004,
             gnss_local: ([f64::NEG_INFINITY; 3], [0.0; 3]),
             battery: BatteryMonitor::new(BatteryConfig::of_profile(profile)),
+            sim_throttle_layout,
+            hw_silent_layout,
+            esc_hold: profile
+                .hardware
+                .esc
+                .then_some(profile.spec.hil.esc_bench_throttle),
+            sim_throttle: 0.0,
         })
     }
 
@@ -370,6 +393,7 @@ impl ControlPath {
             failsafe: sup.failsafe != FailsafeCause::None,
             faulty: sup.faulty,
             plant_faults: self.plant_status().active_faults,
+            hw_silent: self.plant_status().hw_silent,
         }
     }
 
@@ -381,22 +405,22 @@ impl ControlPath {
         now: f64,
         dt: f64,
     ) -> Option<ActuatorCommands> {
-        let budget = crate::bus::codec::rx_budget(self.codec.expected_rx_rate(), dt);
-        for n in 0.. {
-            if n == budget {
-                self.codec.note_budget_exhausted();
-                break;
-            }
-            let Some(f) = port.recv() else { break };
-            if let RxOutcome::Ignored(i) = self.codec.receive(&f, &mut self.rx)
-                && let Some(ps) = self.plant_status_layout
+        let (ps, silent) = (self.plant_status_layout, self.hw_silent_layout);
+        let (plant, scratch) = (&mut self.plant, &mut self.scratch);
+        self.codec.drain(port, &mut self.rx, dt, |link, i, f| {
+            if let Some(ps) = ps
                 && i == ps.message
-                && let Link::Dbc(codec) = &mut self.codec
-                && codec.decode_values(&f, &mut self.scratch).is_some()
+                && let Link::Dbc(codec) = link
+                && codec.decode_values(f, scratch).is_some()
             {
-                self.plant = PlantStatus::from_values(ps.read(&self.scratch));
+                *plant = PlantStatus::from_values(ps.read(scratch));
+                if let Some(l) = silent
+                    && l.message == ps.message
+                {
+                    plant.hw_silent = l.read(scratch)[0] as u8;
+                }
             }
-        }
+        });
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();
@@ -496,6 +520,11 @@ impl ControlPath {
             phase: t.phase as u8,
         };
         layout.fill(&mut self.scratch, sp.values());
+        if let Some(l) = self.sim_throttle_layout
+            && l.message == layout.message
+        {
+            self.scratch[l.signals[0]] = self.sim_throttle;
+        }
         if let Some(f) = codec.encode_values(layout.message, &self.scratch) {
             port.send(&f, now);
         }
@@ -552,8 +581,20 @@ impl ControlPath {
         for (s, v) in Surface::ALL.into_iter().zip(out.servo) {
             t.set(s.command(), v, now);
         }
-        t.set(Channel::CmdThrottle, out.throttle, now);
-        t.set(Channel::CmdEscArm, arm, now);
+        self.sim_throttle = out.throttle;
+        match self.esc_hold {
+            // HIL: the bench's real ESC gets at most its bench throttle, and
+            // is not armed at all while that is zero (an armed ESC may idle-
+            // spin); the simulated motor flies on GW_SETPOINTS' throttle
+            Some(limit) => {
+                t.set(Channel::CmdThrottle, out.throttle.min(limit), now);
+                t.set(Channel::CmdEscArm, if limit > 0.0 { arm } else { 0.0 }, now);
+            }
+            None => {
+                t.set(Channel::CmdThrottle, out.throttle, now);
+                t.set(Channel::CmdEscArm, arm, now);
+            }
+        }
         match &mut self.codec {
             Link::Dbc(codec) => {
                 for k in 0..self.cmd_msgs.len() {

@@ -5,8 +5,8 @@
 
 use dbc::Channel;
 
-use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats};
-use crate::bus::port::RxFrame;
+use crate::bus::codec::{BusCodec, ChannelValues, RxOutcome, RxStats, rx_budget};
+use crate::bus::port::{CanPort, RxFrame};
 use crate::node::dronecan_link::{DroneCanLink, Role};
 use crate::profile::{Bus, Profile};
 
@@ -54,6 +54,35 @@ impl Link {
             Self::Dbc(c) => c.expected_rx_rate(),
             Self::DroneCan(l) => l.expected_rx_rate(),
         }
+    }
+
+    /// Receives what `port` holds into `rx`, at most one cycle's budget of
+    /// frames for a cycle of `period` seconds (a flood is left to the next
+    /// cycle, and counted), handing each frame of a message this node does
+    /// not listen to to `ignored` with the codec, to decode it if it wants.
+    /// Returns whether any frame was accepted.
+    pub fn drain(
+        &mut self,
+        port: &mut impl CanPort,
+        rx: &mut ChannelValues,
+        period: f64,
+        mut ignored: impl FnMut(&mut Self, usize, &RxFrame),
+    ) -> bool {
+        let budget = rx_budget(self.expected_rx_rate(), period);
+        let mut accepted = false;
+        for n in 0.. {
+            if n == budget {
+                self.note_budget_exhausted();
+                break;
+            }
+            let Some(f) = port.recv() else { break };
+            match self.receive(&f, rx) {
+                RxOutcome::Accepted(_) => accepted = true,
+                RxOutcome::Ignored(i) => ignored(self, i, &f),
+                _ => {}
+            }
+        }
+        accepted
     }
 
     /// Counts a receive cycle that hit its frame budget.

@@ -1,17 +1,26 @@
 //! The plant as CAN nodes: receives servo and ESC commands, emits sensor
 //! frames and servo/ESC feedback at the DBC's cycle times. One call of
 //! [`PlantNode::tick`] is one physics step.
+//!
+//! On a HIL bench (the profile's hardware devices) the plant emulates
+//! nothing of a hardware servo: it sends no feedback for it, ignores its
+//! commands, and flies on the deflection the real servo reports
+//! ([`crate::node::hardware_feedback`]). A hardware ESC's motor is
+//! simulated on the throttle the gateway sends in `GW_SETPOINTS`, and runs
+//! while `GW_STATUS` says the gateway is armed.
 
 use controller::{MapProjection, Ne};
 use dbc::{Channel, GnssLayout, Surface};
 
-use crate::bus::frames::{Layout, PlantStatus};
+use crate::bus::frames::{self, Layout, PlantStatus};
+use crate::node::hardware_feedback::{FeedbackEvent, HardwareFeedback, HoldMode};
 use crate::profile::calibration::Calibration;
+use crate::profile::hardware::Hardware;
 use crate::profile::{Bus, Profile};
 use plant_sim::{Plant, SurfaceCommands};
 
-use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
-use crate::bus::port::CanPort;
+use crate::bus::codec::{ChannelValues, is_command};
+use crate::bus::port::{CanPort, RxFrame};
 use crate::node::dronecan_link::Role;
 use crate::node::link::Link;
 
@@ -107,6 +116,140 @@ pub struct PlantNode {
     /// The safety switch: its "arm" value, if the airframe has one, and
     /// whether it is held.
     safety: Option<(f64, bool)>,
+    /// HIL: the devices that are hardware, each hardware servo's reports
+    /// and when its position channel last arrived.
+    hil: Hil,
+}
+
+/// What the plant node keeps of a HIL bench.
+struct Hil {
+    hardware: Hardware,
+    feedback: [Option<HardwareFeedback>; 4],
+    seen: [f64; 4],
+    /// `GW_SETPOINTS.GWS_Throttle`, `GW_STATUS.GW_Armed`,
+    /// `PLANT_STATUS.PS_HwSilent`.
+    throttle_layout: Option<Layout<1>>,
+    armed_layout: Option<Layout<1>>,
+    silent_layout: Option<Layout<1>>,
+    /// The gateway's throttle and arming, as its status frames say.
+    sim_throttle: f64,
+    gw_armed: bool,
+    /// The profile's `esc_bench_throttle`, and whether the real ESC was
+    /// commanded above it (reported once).
+    bench_throttle: f64,
+    esc_warned: bool,
+    /// Events for the process to print, oldest first (a fixed ring: the
+    /// physics loop does not print).
+    events: [Option<HilEvent>; 16],
+    head: usize,
+}
+
+/// Something a HIL bench's operator must be told.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HilEvent {
+    /// A hardware servo's feedback changed (silent, resumed).
+    Feedback(Surface, FeedbackEvent),
+    /// The gateway commands the real ESC above the profile's bench
+    /// throttle: it does not run the HIL profile (`--hardware esc`).
+    EscCommanded(f64),
+}
+
+/// A HIL event in words, for the operator (stderr).
+pub fn describe_hil_event(e: &HilEvent) -> String {
+    match e {
+        HilEvent::Feedback(s, FeedbackEvent::Silent { since, held }) => format!(
+            "hardware {} is silent: no feedback since t={since:.2} s (bench clock); held at {:.2}° until it answers",
+            s.name(),
+            held.to_degrees()
+        ),
+        HilEvent::Feedback(s, FeedbackEvent::Resumed { silent_for }) => format!(
+            "hardware {} answers again after {silent_for:.2} s of silence",
+            s.name()
+        ),
+        HilEvent::EscCommanded(v) => format!(
+            "WARNING: the gateway commands the real ESC at {:.0} %, above the profile's esc_bench_throttle: it is not running the HIL profile (start it with the same profile or `--hardware esc`)",
+            v * 100.0
+        ),
+    }
+}
+
+impl Hil {
+    /// Nothing heard yet of `profile`'s hardware.
+    fn new(profile: &Profile) -> Self {
+        Self {
+            hardware: profile.hardware,
+            feedback: [None, None, None, None],
+            seen: [f64::NEG_INFINITY; 4],
+            throttle_layout: None,
+            armed_layout: None,
+            silent_layout: None,
+            sim_throttle: 0.0,
+            gw_armed: false,
+            bench_throttle: profile.spec.hil.esc_bench_throttle,
+            esc_warned: false,
+            events: [None; 16],
+            head: 0,
+        }
+    }
+
+    /// The status frames' HIL signals in `db`, and a report holder for
+    /// every hardware servo whose feedback frame has no cycle time (silent
+    /// after 0.2 s).
+    fn complete(&mut self, profile: &Profile, db: &dbc::Database) {
+        for s in Surface::ALL {
+            if self.hardware.surface(s) && self.feedback[s.index()].is_none() {
+                let cal = profile.calibration[s.index()];
+                self.feedback[s.index()] = Some(HardwareFeedback::new(
+                    HoldMode::Hold,
+                    0.2,
+                    (cal.min, cal.max),
+                ));
+            }
+        }
+        self.throttle_layout = frames::hil::layout(db, frames::hil::SIM_THROTTLE);
+        self.armed_layout = frames::hil::layout(db, frames::hil::GW_ARMED);
+        self.silent_layout = frames::hil::layout(db, frames::hil::HW_SILENT);
+    }
+
+    /// A status frame of the gateway's (`GW_SETPOINTS`, `GW_STATUS`): the
+    /// throttle and arming a hardware ESC's simulated motor runs on.
+    fn status_frame(&mut self, link: &mut Link, scratch: &mut [f64], message: usize, f: &RxFrame) {
+        let Link::Dbc(codec) = link else {
+            return;
+        };
+        for (layout, is_throttle) in [(self.throttle_layout, true), (self.armed_layout, false)] {
+            let Some(l) = layout else { continue };
+            if l.message != message || codec.decode_values(f, scratch).is_none() {
+                continue;
+            }
+            let v = l.read(scratch)[0];
+            if is_throttle {
+                self.sim_throttle = if v.is_finite() {
+                    v.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+            } else {
+                self.gw_armed = v > 0.5;
+            }
+        }
+    }
+
+    fn push(&mut self, e: HilEvent) {
+        let n = self.events.len();
+        // a full ring drops the oldest
+        let slot = (self.head + self.events.iter().filter(|e| e.is_some()).count()) % n;
+        if self.events[slot].is_some() {
+            self.head = (self.head + 1) % n;
+        }
+        self.events[slot] = Some(e);
+    }
+
+    fn pop(&mut self) -> Option<HilEvent> {
+        let e = self.events[self.head].take()?;
+        self.head = (self.head + 1) % self.events.len();
+        Some(e)
+    }
 }
 
 /// The plant's active faults as the `PLANT_STATUS` mask: one bit per
@@ -123,7 +266,15 @@ impl PlantNode {
     /// servos' calibration (the plant's truth: a profile that differs from
     /// the gateway's is a mis-configured airframe), home and safety switch.
     pub fn new(plant: Plant, profile: &Profile) -> Self {
-        let codec = Link::new(profile, Role::Plant, is_command);
+        let hw = profile.hardware;
+        // a hardware servo's position is heard, not emulated
+        let codec = Link::new(profile, Role::Plant, |c| {
+            is_command(c)
+                || Surface::ALL
+                    .iter()
+                    .any(|s| hw.surface(*s) && c == s.position())
+        });
+        let mut hil = Hil::new(profile);
         let dt_ms = plant.dt() * 1000.0;
         let mut tx = TxSchedule::default();
         let mut status = None;
@@ -135,7 +286,7 @@ impl PlantNode {
                 let m = &codec.database().messages[i];
                 let Some(cyc) = m.cycle_ms else { continue };
                 let period_ticks = ((cyc / dt_ms).round() as u64).max(1);
-                let servo = m
+                let routed: Vec<Channel> = m
                     .signals
                     .iter()
                     .filter_map(|s| {
@@ -143,11 +294,34 @@ impl PlantNode {
                             .find(|(_, r)| r.message == i && m.signals[r.signal].name == s.name)
                             .map(|(c, _)| c)
                     })
-                    .find_map(Surface::of_feedback);
+                    .collect();
+                let servo = routed.iter().copied().find_map(Surface::of_feedback);
+                let esc = routed.iter().any(|c| {
+                    matches!(
+                        c,
+                        Channel::EscRpm | Channel::EscCurrent | Channel::EscStatus
+                    )
+                });
+                if servo.is_some_and(|s| hw.surface(s)) || (esc && hw.esc) {
+                    // the hardware reports for itself
+                    if let Some(s) = servo {
+                        let cal = profile.calibration[s.index()];
+                        // silent after 2.5 report periods, at least 0.2 s
+                        // (as the gateway counts a servo's feedback lost)
+                        let timeout = (2.5e-3 * cyc).max(0.2);
+                        hil.feedback[s.index()] = Some(HardwareFeedback::new(
+                            HoldMode::Hold,
+                            timeout,
+                            (cal.min, cal.max),
+                        ));
+                    }
+                    continue;
+                }
                 // spread the slow messages over the ticks of their period
                 let phase = (tx.slots.len() as u64) % period_ticks;
                 tx.push(i, period_ticks, servo, phase);
             }
+            hil.complete(profile, codec.database());
             status = PlantStatus::layout(codec.database()).ok();
             longest = codec.database().widest_message();
             gnss_layout = map.gnss_layout();
@@ -175,6 +349,7 @@ impl PlantNode {
             },
             gnss_cache: ([f64::NAN; 2], [0.0; 2]),
             safety: profile.safety_switch.map(|v| (v, false)),
+            hil,
         }
     }
 
@@ -231,17 +406,16 @@ impl PlantNode {
     /// One physics step: take commands, step, send what is due.
     pub fn tick(&mut self, port: &mut impl CanPort) {
         let now = self.plant.time();
-        let mut got = false;
-        let budget = crate::bus::codec::rx_budget(self.codec.expected_rx_rate(), self.plant.dt());
-        for n in 0.. {
-            if n == budget {
-                self.codec.note_budget_exhausted();
-                break;
-            }
-            let Some(f) = port.recv() else { break };
-            if let RxOutcome::Accepted(_) = self.codec.receive(&f, &mut self.rx) {
-                got = true;
-            }
+        let (hil, scratch) = (&mut self.hil, &mut self.scratch);
+        let got = self
+            .codec
+            .drain(port, &mut self.rx, self.plant.dt(), |link, i, f| {
+                if hil.hardware.esc {
+                    hil.status_frame(link, scratch, i, f);
+                }
+            });
+        if self.hil.hardware.any() {
+            self.hil_feedback();
         }
         if got {
             let r = &self.rx;
@@ -261,7 +435,20 @@ impl PlantNode {
                     cal[s.index()].servo_to_surface(r.get(s.command()))
                 }
             });
-            self.armed = r.get(Channel::CmdEscArm) > 0.5;
+            let esc_cmd = r.get(Channel::CmdThrottle);
+            let throttle = if self.hil.hardware.esc {
+                // the real ESC's command is the bench's; the simulated motor
+                // runs on the autopilot's throttle while the gateway is armed
+                self.armed = self.hil.gw_armed;
+                if esc_cmd > self.hil.bench_throttle + 0.01 && !self.hil.esc_warned {
+                    self.hil.esc_warned = true;
+                    self.hil.push(HilEvent::EscCommanded(esc_cmd));
+                }
+                self.hil.sim_throttle
+            } else {
+                self.armed = r.get(Channel::CmdEscArm) > 0.5;
+                esc_cmd
+            };
             self.launched |= self.armed;
             self.cmd = SurfaceCommands {
                 left_aileron,
@@ -270,7 +457,7 @@ impl PlantNode {
                 rudder,
                 // a disarmed ESC does not spin the motor
                 throttle: if self.armed || !self.require_arm {
-                    r.get(Channel::CmdThrottle)
+                    throttle
                 } else {
                     0.0
                 },
@@ -293,8 +480,14 @@ impl PlantNode {
                 crashed: st.crash.is_some(),
                 on_ground: st.on_ground,
                 standby: st.standby,
+                hw_silent: self.hardware_silent(),
             };
             layout.fill(&mut self.scratch, status.values());
+            if let Some(l) = self.hil.silent_layout
+                && l.message == layout.message
+            {
+                self.scratch[l.signals[0]] = f64::from(status.hw_silent);
+            }
             if let Link::Dbc(codec) = &mut self.codec
                 && let Some(f) = codec.encode_values(layout.message, &self.scratch)
             {
@@ -302,6 +495,62 @@ impl PlantNode {
             }
         }
         self.tick += 1;
+    }
+
+    /// HIL: each hardware servo's fresh report, silence and return, and
+    /// the deflection the physics flies on this step.
+    fn hil_feedback(&mut self) {
+        let clock = self.tick as f64 * self.plant.dt();
+        for s in Surface::ALL {
+            let i = s.index();
+            let Some(fb) = self.hil.feedback[i].as_mut() else {
+                continue;
+            };
+            let t = self.rx.time(s.position());
+            let mut events = [None, None];
+            if t > self.hil.seen[i] {
+                self.hil.seen[i] = t;
+                let v = self.cal[i].surface_of_feedback(self.rx.get(s.position()));
+                events[0] = fb.report(clock, v);
+            }
+            events[1] = fb.check(clock);
+            // before its first report a hardware surface sits at neutral
+            let v = fb.value(clock).unwrap_or(0.0);
+            self.plant.set_external_surface(i, Some(v));
+            for e in events.into_iter().flatten() {
+                self.hil.push(HilEvent::Feedback(s, e));
+            }
+        }
+    }
+
+    /// Hardware servos whose feedback stopped (bit = bus order).
+    pub fn hardware_silent(&self) -> u8 {
+        self.hil.feedback.iter().enumerate().fold(0, |m, (i, f)| {
+            m | (u8::from(f.as_ref().is_some_and(HardwareFeedback::is_silent)) << i)
+        })
+    }
+
+    /// The oldest HIL event not yet taken (for the process to print).
+    pub fn pop_hil_event(&mut self) -> Option<HilEvent> {
+        self.hil.pop()
+    }
+
+    /// How the hardware servos' deflection is formed between two reports
+    /// (default [`HoldMode::Hold`]).
+    pub fn set_hold_mode(&mut self, mode: HoldMode) {
+        for f in self.hil.feedback.iter_mut().flatten() {
+            f.set_mode(mode);
+        }
+    }
+
+    /// The devices that are hardware.
+    pub fn hardware(&self) -> Hardware {
+        self.hil.hardware
+    }
+
+    /// Each hardware servo's report age over the run (p50/p99/max).
+    pub fn hardware_feedback_ages(&self) -> [Option<crate::rt::histogram::Percentiles>; 4] {
+        [0, 1, 2, 3].map(|i| self.hil.feedback[i].as_ref().map(HardwareFeedback::ages))
     }
 
     fn publish(&mut self, port: &mut impl CanPort, now: f64) {

@@ -24,6 +24,11 @@ pub struct SupervisorConfig {
     pub recovery_time: f64,
     /// Servo feedback older than this is "not live" (s).
     pub feedback_timeout: f64,
+    /// A servo whose feedback is missing this long while armed, with the
+    /// sensors still arriving, is flagged (s): a silent servo, not a
+    /// stalled bus or plant (then the failsafe acts). Longer than a
+    /// starved host's stalls.
+    pub silent_time: f64,
     /// A healthy servo reaches a command within this time (s): the
     /// actuator monitor judges each feedback sample against the commands
     /// of this long before it (see [`ActuatorMonitor`]).
@@ -44,6 +49,7 @@ impl Default for SupervisorConfig {
             min_timeout: 0.020,
             recovery_time: 0.2,
             feedback_timeout: 0.2,
+            silent_time: 0.5,
             follow_time: 0.15,
             fault_threshold: 4f64.to_radians(),
             fault_time: 0.4,
@@ -299,6 +305,17 @@ impl Supervisor {
         // Actuator monitor (only with live feedback and while armed), on
         // fresh samples only.
         if self.state.armed {
+            // A servo silent while the sensors still arrive has failed (its
+            // surface is where nobody knows); when everything stops (a
+            // stalled bus or plant) the failsafe acts and nothing is
+            // flagged.
+            if self.state.failsafe == FailsafeCause::None {
+                for s in Surface::ALL {
+                    if now - rx.time(s.position()) > c.silent_time {
+                        self.state.faulty |= 1 << s.index();
+                    }
+                }
+            }
             for s in Surface::ALL {
                 let i = s.index();
                 if missing & (1 << i) == 0 {
@@ -433,6 +450,47 @@ mod tests {
         let r = recovered.expect("recovered");
         assert!((0.2 - 1e-9..0.25).contains(&r), "recovered after {r}");
         assert_eq!((s.state().failsafe_entries, s.state().recoveries), (1, 1));
+    }
+
+    #[test]
+    fn a_servo_silent_while_the_sensors_arrive_is_flagged_but_not_when_all_stop() {
+        let silent = SupervisorConfig::default().silent_time;
+        // the elevator stops answering; the sensors go on
+        let mut s = bench_supervisor(false);
+        let mut t = 0.0;
+        let mut flagged_at = None;
+        for _ in 0..300 {
+            t += 0.004;
+            let mut rx = all_fresh(t);
+            if t > 0.2 {
+                rx.t[Channel::FbElevatorPos as usize] = 0.2;
+            }
+            let st = *s.update(t, &rx, &NONE, false);
+            if st.faulty != 0 && flagged_at.is_none() {
+                flagged_at = Some(t);
+                assert_eq!(st.faulty, 0b0100, "only the elevator");
+            }
+        }
+        let at = flagged_at.expect("the silent elevator is flagged");
+        assert!(
+            (silent..silent + 0.005).contains(&(at - 0.2)),
+            "flagged {} s after",
+            at - 0.2
+        );
+        // everything stops (a stalled plant or bus): failsafe, no flag
+        let mut s = bench_supervisor(false);
+        let mut t = 0.0;
+        for _ in 0..50 {
+            t += 0.004;
+            s.update(t, &all_fresh(t), &NONE, false);
+        }
+        let stop = all_fresh(t);
+        for _ in 0..200 {
+            t += 0.004;
+            let st = *s.update(t, &stop, &NONE, false);
+            assert_eq!(st.faulty, 0, "flagged at {t} though everything stopped");
+        }
+        assert_eq!(s.state().failsafe, FailsafeCause::SensorTimeout);
     }
 
     #[test]

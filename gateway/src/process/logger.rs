@@ -182,6 +182,7 @@ impl Logger<'_> {
                 failsafe: r.sup.failsafe != crate::node::supervisor::FailsafeCause::None,
                 faulty: r.sup.faulty,
                 plant_faults: r.plant.active_faults,
+                hw_silent: r.plant.hw_silent,
             },
             power: r.power,
         };
@@ -237,6 +238,7 @@ fn stats_view(r: &CycleRecord) -> StatsView {
             "active": r.plant.active_faults,
             "faulty_surfaces": r.sup.faulty,
             "crashed": r.plant.crashed,
+            "hardware_silent": r.plant.hw_silent,
         }),
         ..Default::default()
     }

@@ -10,6 +10,7 @@ pub mod gateway;
 pub mod latency;
 pub mod logger;
 pub mod plant;
+pub mod servos;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -55,9 +56,54 @@ fn gateway_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
     ids_of(profile, false)
 }
 
-/// What the plant receives: the command messages.
+/// What the plant receives: the command messages and, on a HIL bench, the
+/// hardware servos' feedback and (with a hardware ESC) the gateway's status
+/// and setpoints, which carry the simulated motor's throttle and arming.
 fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
-    ids_of(profile, true)
+    let mut ids = ids_of(profile, true);
+    let hw = profile.hardware;
+    if let (true, Ok(d)) = (hw.any(), profile.dbc()) {
+        let mut extra: Vec<usize> = dbc::Surface::ALL
+            .into_iter()
+            .filter(|s| hw.surface(*s))
+            .filter_map(|s| d.map.route(s.position()).map(|r| r.message))
+            .collect();
+        if hw.esc {
+            for name in [
+                crate::bus::frames::GatewayStatus::MESSAGE,
+                crate::bus::frames::GatewaySetpoints::MESSAGE,
+            ] {
+                extra.extend(d.db.index_of_name(name));
+            }
+        }
+        for i in extra {
+            let m = &d.db.messages[i];
+            if !ids.contains(&(m.id, m.extended)) {
+                ids.push((m.id, m.extended));
+            }
+        }
+    }
+    ids
+}
+
+/// What `hil servos` receives: the commands of the servos it emulates.
+fn servo_rx_ids(profile: &crate::profile::Profile, surfaces: u8) -> Vec<(u32, bool)> {
+    let Ok(d) = profile.dbc() else {
+        return Vec::new();
+    };
+    let mut ids = Vec::new();
+    for s in dbc::Surface::ALL {
+        if surfaces & (1 << s.index()) == 0 {
+            continue;
+        }
+        if let Some(r) = d.map.route(s.command()) {
+            let m = &d.db.messages[r.message];
+            if !ids.contains(&(m.id, m.extended)) {
+                ids.push((m.id, m.extended));
+            }
+        }
+    }
+    ids
 }
 
 /// Opens a SocketCAN interface receiving only the frames with `ids`.

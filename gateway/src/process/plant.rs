@@ -64,6 +64,19 @@ pub struct PlantOutcome {
     pub rx: RxStats,
     /// Real-time set-up obtained.
     pub rt: RtSetup,
+    /// HIL: each hardware servo's report age and silences.
+    pub hardware: Vec<HardwareReport>,
+}
+
+/// A hardware servo over a HIL run.
+#[derive(Debug, Clone, Serialize)]
+pub struct HardwareReport {
+    /// The surface.
+    pub surface: &'static str,
+    /// The age of the report the physics flew on, every step (µs).
+    pub age: crate::rt::histogram::Percentiles,
+    /// How often its feedback went silent.
+    pub silences: u32,
 }
 
 /// Runs `hil plant` until the aircraft has landed and stopped, crashed,
@@ -81,6 +94,32 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     if o.stdin_commands {
         std::thread::spawn(move || read_commands(command_sink));
     }
+    // HIL events leave the physics loop through a bounded queue and are
+    // printed by a thread of their own
+    let (mut hil_sink, mut hil_events) =
+        crate::rt::record_queue::record_queue::<crate::node::plant_node::HilEvent>(64);
+    let hil_printer = node.hardware().any().then(|| {
+        std::thread::spawn(move || {
+            use crate::node::hardware_feedback::FeedbackEvent;
+            use crate::node::plant_node::{HilEvent, describe_hil_event};
+            let mut silences = [0u32; 4];
+            loop {
+                let abandoned = hil_events.is_abandoned();
+                while let Ok(e) = hil_events.pop() {
+                    if let HilEvent::Feedback(s, FeedbackEvent::Silent { .. }) = e {
+                        silences[s.index()] += 1;
+                    }
+                    eprintln!("plant: {}", describe_hil_event(&e));
+                }
+                if abandoned {
+                    return silences;
+                }
+                // the physics loop queues few events: polled as the logger
+                // polls its queues
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        })
+    });
     let rt = setup_current_thread(o.priority, None);
     for w in &rt.warnings {
         eprintln!("plant: warning: {w}");
@@ -106,12 +145,28 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         for _ in 0..n {
             node.tick(&mut port);
         }
+        while let Some(e) = node.pop_hil_event() {
+            hil_sink.push(e);
+        }
         end_of_run(&node, tick.elapsed, &mut stopped_since, o.duration)
     });
     let reason = match end {
         LoopEnd::Done(r) => r,
         LoopEnd::Stopped => "stopped by signal".to_string(),
     };
+    drop(hil_sink);
+    let silences = hil_printer.and_then(|h| h.join().ok()).unwrap_or_default();
+    let hardware = dbc::Surface::ALL
+        .into_iter()
+        .zip(node.hardware_feedback_ages())
+        .filter_map(|(s, a)| {
+            a.map(|age| HardwareReport {
+                surface: s.name(),
+                age,
+                silences: silences[s.index()],
+            })
+        })
+        .collect();
     let st = *node.plant().status();
     Ok(PlantOutcome {
         reason,
@@ -121,6 +176,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         caught_up,
         rx: *node.rx_stats(),
         rt,
+        hardware,
     })
 }
 

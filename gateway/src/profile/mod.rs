@@ -11,6 +11,7 @@
 
 pub mod calibration;
 pub mod dronecan;
+pub mod hardware;
 pub mod mission_file;
 
 use std::collections::BTreeMap;
@@ -180,6 +181,9 @@ pub struct ProfileFile {
     /// default is the bench's 12-cell 16 Ah pack.
     #[serde(default)]
     pub battery: plant_sim::battery::BatteryParams,
+    /// `[hil]`: the devices that are real hardware on a HIL bench.
+    #[serde(default)]
+    pub hil: hardware::HilSpec,
     /// `[surfaces.NAME]`, one per surface.
     pub surfaces: BTreeMap<String, SurfaceSpec>,
 }
@@ -203,6 +207,8 @@ pub struct Profile {
     pub home: GeoPoint,
     /// The mission, local about home.
     pub mission: Mission,
+    /// The devices that are hardware (`[hil] hardware`, or `--hardware`).
+    pub hardware: hardware::Hardware,
 }
 
 /// The DBC side of a profile.
@@ -346,17 +352,7 @@ impl Profile {
                 format!("must be within (0, 1], got {}", spec.esc.max_throttle),
             ));
         }
-        if let Err(e) = spec.battery.validate() {
-            // the plant's message names the field (`battery.cells`, ...)
-            return Err(match &e {
-                plant_sim::PlantError::InvalidParam {
-                    field,
-                    value,
-                    reason,
-                } => err(field, format!("got {value}: {reason}")),
-                _ => err("battery", e.to_string()),
-            });
-        }
+        check_battery(&spec, file)?;
         if !(0.0..=1.0).contains(&spec.sensors.gnss_delay_s) {
             return Err(err(
                 "sensors.gnss_delay_s",
@@ -388,7 +384,8 @@ impl Profile {
                 file,
             )?;
         }
-        Ok(Self {
+        let hw = check_hil(&spec, file)?;
+        let p = Self {
             file: file.to_string(),
             bus,
             mission_file: mission_label,
@@ -397,7 +394,37 @@ impl Profile {
             safety_switch,
             home,
             mission: resolved.mission,
-        })
+            hardware: hardware::Hardware::NONE,
+        };
+        p.with_hardware(hw)
+    }
+
+    /// The profile with `hw` as its hardware devices (`--hardware`
+    /// overrides `[hil] hardware`). A HIL session needs explicit arming
+    /// (the real servos must not move before the user says so) and, for
+    /// now, a DBC bus.
+    pub fn with_hardware(mut self, hw: hardware::Hardware) -> Result<Self, GatewayError> {
+        let err =
+            |field: &str, m: String| GatewayError::Profile(ProfileError::new(&self.file, field, m));
+        if hw.any() {
+            if !self.explicit_arming() {
+                return Err(err(
+                    "arming.policy",
+                    format!(
+                        "hardware in the loop ({}) needs `policy = \"explicit\"`: real servos must not move until the user arms",
+                        hw.describe()
+                    ),
+                ));
+            }
+            if let Bus::DroneCan(_) = self.bus {
+                return Err(err(
+                    "hil.hardware",
+                    "hardware in the loop is built for DBC airframes so far; a DroneCAN airframe's servos cannot be hardware yet".into(),
+                ));
+            }
+        }
+        self.hardware = hw;
+        Ok(self)
     }
 
     /// The DBC, bus map, calibration and safety switch of a DBC profile.
@@ -566,6 +593,24 @@ impl Profile {
         o
     }
 
+    /// The `[hil]` line of [`Profile::describe`], on a HIL bench.
+    fn describe_hil(&self) -> Option<String> {
+        self.hardware.any().then(|| {
+            format!(
+                "hil       hardware in the loop: {}{}",
+                self.hardware.describe(),
+                if self.hardware.esc {
+                    format!(
+                        "; the real ESC held at {:.0} % throttle",
+                        self.spec.hil.esc_bench_throttle * 100.0
+                    )
+                } else {
+                    String::new()
+                }
+            )
+        })
+    }
+
     /// The `[battery]` line of [`Profile::describe`].
     fn describe_battery(&self) -> String {
         let b = &self.spec.battery;
@@ -627,6 +672,9 @@ impl Profile {
         );
         let _ = writeln!(o, "sensors   GNSS delay {:.3} s", s.sensors.gnss_delay_s);
         let _ = writeln!(o, "{}", self.describe_battery());
+        if let Some(l) = self.describe_hil() {
+            let _ = writeln!(o, "{l}");
+        }
         let _ = writeln!(o, "mission   {}", self.mission_file);
         let resolved = mission_file::ResolvedMission {
             mission: self.mission,
@@ -964,6 +1012,43 @@ pub fn load_profile(
         Some(m) => p.with_mission_file(m),
         None => Ok(p),
     }
+}
+
+/// `[battery]` checked as the plant will use it; an error names the field.
+fn check_battery(spec: &ProfileFile, file: &str) -> Result<(), GatewayError> {
+    let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
+    // as the plant will check it: the pack, and that it suits the motor
+    let mut plant = plant_sim::PlantConfig::aerosonde(0);
+    plant.battery = spec.battery;
+    if let Err(e) = plant.validate() {
+        // the plant's message names the field (`battery.cells`, ...)
+        return Err(match &e {
+            plant_sim::PlantError::InvalidParam {
+                field,
+                value,
+                reason,
+            } => err(field, format!("got {value}: {reason}")),
+            _ => err("battery", e.to_string()),
+        });
+    }
+    Ok(())
+}
+
+/// `[hil]`: the hardware devices named and the bench throttle in range.
+fn check_hil(spec: &ProfileFile, file: &str) -> Result<hardware::Hardware, GatewayError> {
+    let err = |field: &str, m: String| GatewayError::Profile(ProfileError::new(file, field, m));
+    let hw =
+        hardware::Hardware::from_names(&spec.hil.hardware).map_err(|m| err("hil.hardware", m))?;
+    if !(0.0..=spec.esc.max_throttle).contains(&spec.hil.esc_bench_throttle) {
+        return Err(err(
+            "hil.esc_bench_throttle",
+            format!(
+                "must be within 0..esc.max_throttle ({}), got {}",
+                spec.esc.max_throttle, spec.hil.esc_bench_throttle
+            ),
+        ));
+    }
+    Ok(hw)
 }
 
 #[cfg(test)]

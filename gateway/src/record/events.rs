@@ -150,6 +150,16 @@ impl EventTracker {
                 severity::NOTICE,
                 "Surface no longer flagged",
             ),
+            (
+                st.hw_silent & !pst.hw_silent,
+                severity::CRITICAL,
+                "Hardware servo silent (the plant holds it)",
+            ),
+            (
+                pst.hw_silent & !st.hw_silent,
+                severity::NOTICE,
+                "Hardware servo answers again",
+            ),
         ];
         for (mask, sev, what) in changes {
             if mask != 0 {

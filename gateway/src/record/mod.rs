@@ -118,6 +118,10 @@ pub struct RecordStatus {
     /// Faults the plant reports active (its fault mask; 0 without a plant
     /// status).
     pub plant_faults: u8,
+    /// HIL: hardware servos whose feedback the plant reports silent (bit =
+    /// bus order; 0 without hardware).
+    #[serde(default)]
+    pub hw_silent: u8,
 }
 
 impl FlightRecord {

@@ -60,6 +60,9 @@ pub struct FlightResult {
     /// The battery at the end: the plant's truth and the gateway's
     /// estimate.
     pub battery: BatteryReport,
+    /// HIL: the age of each hardware servo's report the plant flew on
+    /// (None for an emulated servo).
+    pub feedback_ages: [Option<crate::rt::histogram::Percentiles>; 4],
 }
 
 /// The flight battery at the end of a flight.
@@ -157,6 +160,25 @@ pub struct RunnerOptions<'a> {
     /// the gateway's cycles and the plant's bus exchange stall as on a busy
     /// host ([`Starvation`]).
     pub starvation: Option<Starvation>,
+    /// A HIL bench on the simulated clock (through frames only): the
+    /// profile's hardware servos are `hil servos`' nodes, with their own
+    /// model, on a third end of the bus, and the plant flies on their
+    /// reports.
+    pub hil: Option<HilBench>,
+}
+
+/// A HIL bench flown in lockstep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HilBench {
+    /// The emulated servos' dynamics.
+    pub model: crate::node::servo_node::ServoModel,
+    /// How the plant forms the deflection between two reports.
+    pub hold: crate::node::hardware_feedback::HoldMode,
+    /// Seed of the servos' feedback noise.
+    pub seed: u64,
+    /// Commands to the servos at sim times (s): what a user types into
+    /// `hil servos` (stuck, free, silent, resume).
+    pub events: [Option<(f64, crate::node::servo_node::ServoCommand)>; 4],
 }
 
 impl Default for RunnerOptions<'_> {
@@ -170,6 +192,7 @@ impl Default for RunnerOptions<'_> {
             stop: None,
             profile: None,
             starvation: None,
+            hil: None,
         }
     }
 }
@@ -258,6 +281,9 @@ struct Lockstep<'a> {
     ctl: ControlPath,
     node: PlantNode,
     bus: MemBus,
+    /// HIL: the servo nodes on the bus's third end, their clock (s) and
+    /// which of the bench's events have been applied (bits).
+    servos: Option<(crate::node::servo_node::ServoNode, f64, u8)>,
     /// Physics steps per control step.
     ticks_per_control: u64,
     /// Control period (s).
@@ -307,8 +333,36 @@ impl<'a> Lockstep<'a> {
         cfg.battery = profile.spec.battery;
         let plant = Plant::new(cfg)?;
         let ctl = ControlPath::new(ap, profile)?;
-        let node = PlantNode::new(plant, profile);
-        let mut bus = MemBus::new(256);
+        let mut node = PlantNode::new(plant, profile);
+        let servos = match opts.hil {
+            Some(h) if opts.exchange == Exchange::Frames => {
+                if profile.hardware.surfaces == 0 {
+                    return Err(GatewayError::Refused(
+                        "a HIL bench in lockstep needs a profile whose servos are hardware (Profile::with_hardware)".into(),
+                    ));
+                }
+                node.set_hold_mode(h.hold);
+                let n = crate::node::servo_node::ServoNode::new(
+                    profile,
+                    profile.hardware.surfaces,
+                    h.model,
+                    h.seed,
+                )
+                .map_err(GatewayError::Refused)?;
+                Some((n, 0.0, 0))
+            }
+            Some(_) => {
+                return Err(GatewayError::Refused(
+                    "a HIL bench needs the frames exchange".into(),
+                ));
+            }
+            None => None,
+        };
+        let mut bus = if servos.is_some() {
+            MemBus::with_third_end(256)
+        } else {
+            MemBus::new(256)
+        };
         bus.capture(opts.capture_frames || opts.stream_frames);
         let ticks_per_control = (node.plant().config().physics_hz / CONTROL_HZ)
             .round()
@@ -343,6 +397,7 @@ impl<'a> Lockstep<'a> {
             ctl,
             node,
             bus,
+            servos,
         })
     }
 
@@ -428,6 +483,7 @@ impl<'a> Lockstep<'a> {
                 plant_faults: crate::node::plant_node::faults_mask(
                     &self.node.plant().status().active_faults,
                 ),
+                hw_silent: self.node.hardware_silent(),
             },
         }
     }
@@ -485,6 +541,21 @@ impl<'a> Lockstep<'a> {
             match self.opts.exchange {
                 Exchange::Frames => {
                     let now = self.node.plant().time();
+                    if let Some((s, clock, applied)) = &mut self.servos {
+                        let dt = self.node.plant().dt();
+                        *clock += dt;
+                        let events = self.opts.hil.map(|h| h.events).unwrap_or_default();
+                        for (k, e) in events.iter().enumerate() {
+                            if let Some((at, c)) = e
+                                && *applied & (1 << k) == 0
+                                && now >= *at
+                            {
+                                *applied |= 1 << k;
+                                s.command(*c);
+                            }
+                        }
+                        s.tick(&mut self.bus.port(End::C), *clock, dt);
+                    }
                     if let Some((_, plant)) = &mut self.stalls
                         && plant.stalled(now)
                     {
@@ -546,6 +617,7 @@ impl<'a> Lockstep<'a> {
                     estimate: *self.ctl.power(),
                 }
             },
+            feedback_ages: self.node.hardware_feedback_ages(),
         }
     }
 }

@@ -1,0 +1,89 @@
+//! `hil servos`: the profile's servos as independent CAN nodes, a stand-in
+//! for vendor servos on a HIL bench.
+
+use anyhow::{Context, Result, bail};
+use gateway::node::servo_node::ServoModel;
+use gateway::process::servos::{ServosOptions, run_servos};
+use gateway::profile::hardware::Hardware;
+
+use super::ProfileArgs;
+
+/// `hil servos` options.
+#[derive(clap::Args, Debug)]
+pub struct ServosArgs {
+    /// CAN interface (e.g. vcan0).
+    #[arg(long, value_parser = super::parse_iface)]
+    can: String,
+    /// The airframe whose servos to emulate (its DBC, bus map and servo calibration) [default: the bench].
+    #[arg(long)]
+    profile: Option<std::path::PathBuf>,
+    /// The servos to emulate: surface names separated by commas, or all.
+    #[arg(long, default_value = "all", value_name = "LIST")]
+    surfaces: Hardware,
+    /// Servo model file (TOML: rate_limit_dps, bandwidth_hz, deadband_deg, backlash_deg, feedback_hz, quantisation_deg, latency_ms, noise_deg; omitted fields keep a typical digital servo's values).
+    #[arg(long)]
+    model: Option<std::path::PathBuf>,
+    /// Seed of the feedback noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Stop after this many seconds.
+    #[arg(long, default_value_t = 600.0, value_parser = super::parse_seconds)]
+    duration: f64,
+    /// SCHED_FIFO priority (1..99).
+    #[arg(long, default_value_t = 70, value_parser = clap::value_parser!(i32).range(1..=99))]
+    priority: i32,
+    /// Do not read `stuck SURFACE DEG`, `free SURFACE`, `silent SURFACE`, `resume SURFACE` from standard input.
+    #[arg(long)]
+    no_stdin: bool,
+}
+
+/// Runs `hil servos` and prints how it ended.
+pub fn run(a: ServosArgs) -> Result<()> {
+    if a.surfaces.surfaces == 0 {
+        bail!("--surfaces names no servo (the ESC is not emulated by `hil servos`)");
+    }
+    let model = match &a.model {
+        Some(p) => ServoModel::load(p).map_err(anyhow::Error::msg)?,
+        None => ServoModel::default(),
+    };
+    let profile = ProfileArgs {
+        profile: a.profile,
+        mission: None,
+    }
+    .load()?;
+    eprintln!(
+        "servos: emulating {} of {} ({:.0} °/s, {:.0} Hz, deadband {:.2}°, play {:.2}°, latency {:.1} ms); type `stuck SURFACE DEG`, `free SURFACE`, `silent SURFACE`, `resume SURFACE`",
+        Hardware {
+            surfaces: a.surfaces.surfaces,
+            esc: false
+        }
+        .describe(),
+        profile.spec.name,
+        model.rate_limit_dps,
+        model.bandwidth_hz,
+        model.deadband_deg,
+        model.backlash_deg,
+        model.latency_ms
+    );
+    let o = ServosOptions {
+        can: a.can,
+        profile,
+        surfaces: a.surfaces.surfaces,
+        model,
+        seed: a.seed,
+        duration: a.duration,
+        priority: a.priority,
+        stdin_commands: !a.no_stdin,
+        stop: super::signals::stop_flag(),
+    };
+    let r = run_servos(&o).context("servos")?;
+    println!(
+        "servos: {} after {:.1} s; commands rx {} accepted {} e2e errors {}",
+        r.reason,
+        r.seconds,
+        r.rx.frames,
+        r.rx.accepted,
+        r.rx.e2e.errors()
+    );
+    Ok(())
+}

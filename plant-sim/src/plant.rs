@@ -439,6 +439,12 @@ impl Plant {
 
     /// Adds a fault while running (onset clamped to now or later).
     pub fn inject(&mut self, f: Fault) -> Result<(), PlantError> {
+        if f.channel != Channel::Throttle && self.external[f.channel.index()].is_some() {
+            return Err(PlantError::FaultSpec {
+                spec: f.to_string(),
+                reason: "that surface is hardware in the loop: its faults are the hardware's (`hil servos`: stuck, silent)".into(),
+            });
+        }
         match self.faults.iter_mut().find(|s| s.is_none()) {
             Some(slot) => {
                 *slot = Some(Fault {

@@ -203,3 +203,65 @@ fn a_hil_profile_needs_explicit_arming_and_a_dbc_bus() {
         "no hardware: no HIL"
     );
 }
+
+#[test]
+fn the_example_airframe_flies_on_its_hardware_servos_through_its_calibration() {
+    // reversed right-aileron and rudder servos, ratios and trims that are
+    // not 1 and 0: the servo node and the plant undo them as the profile says
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../profiles/example-airframe/profile.toml");
+    let example = Profile::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let hil = example
+        .clone()
+        .with_hardware(Hardware::ALL)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let (ha, hn, r) = j_traj(&hil, Some(bench(HoldMode::Hold, [None; 4])), 1);
+    let (ea, en, _) = j_traj(&example, None, 1);
+    println!(
+        "example airframe, J_traj adaptive/nominal: emulated {ea:.3}/{en:.3} m, HIL {ha:.3}/{hn:.3} m"
+    );
+    assert!(r.feedback_ages.iter().all(Option::is_some));
+    assert!((ha / ea - 1.0).abs() < 0.30, "HIL {ha} emulated {ea}");
+}
+
+/// A plant on a HIL bench and a gateway that is not (or the other way
+/// round) never arm: the gateway would command the bench's real ESC, or
+/// the plant fly its own servo model against real servos.
+#[test]
+fn a_gateway_and_plant_that_disagree_about_hil_never_arm() {
+    use gateway::bus::mem_bus::{End, MemBus};
+    use gateway::node::control_path::ControlPath;
+    use gateway::node::plant_node::PlantNode;
+    use gateway::node::servo_node::ServoNode;
+    let hil = hil_profile(Hardware::ALL);
+    let plain = hil_profile(Hardware::NONE);
+    for (gw_profile, plant_profile) in [(&plain, &hil), (&hil, &plain)] {
+        let spec = spec(false);
+        let ap = controller::Autopilot::new(
+            spec.autopilot_params(&AutopilotParams::default()),
+            gw_profile.mission,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let mut ctl = ControlPath::new(ap, gw_profile).unwrap_or_else(|e| panic!("{e}"));
+        let plant = plant_sim::Plant::new(spec.plant_config()).unwrap_or_else(|e| panic!("{e}"));
+        let mut node = PlantNode::new(plant, plant_profile);
+        let mut servos = ServoNode::new(&hil, 0b1111, ServoModel::default(), 1)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut bus = MemBus::with_third_end(256);
+        let mut clock = 0.0;
+        for _ in 0..1000 {
+            ctl.request_arm();
+            ctl.step_bus(&mut bus.port(End::A), clock, 0.004);
+            for _ in 0..4 {
+                clock += 0.001;
+                if plant_profile.hardware.any() {
+                    servos.tick(&mut bus.port(End::C), clock, 0.001);
+                }
+                node.tick(&mut bus.port(End::B));
+            }
+        }
+        assert!(ctl.hil_mismatch(), "the mismatch is seen");
+        assert!(!ctl.supervisor().armed, "armed despite the mismatch");
+        assert!(!node.launched(), "the catapult fired");
+    }
+}

@@ -1203,19 +1203,41 @@ fn hil_bench_profile() -> PathBuf {
     repo().join("profiles/hil-bench.toml")
 }
 
-/// The last value of `channel` in `frames` (decoded through `profile`).
-fn last_value(
+/// Every value of `channel` in `frames` (decoded through `profile`).
+fn values(
     profile: &gateway::profile::Profile,
     frames: &[(Instant, Frame)],
     channel: dbc::Channel,
-) -> Option<f64> {
-    let d = profile.dbc().ok()?;
-    let r = d.map.route(channel)?;
+) -> Vec<f64> {
+    let Ok(d) = profile.dbc() else {
+        return Vec::new();
+    };
+    let Some(r) = d.map.route(channel) else {
+        return Vec::new();
+    };
     let m = &d.db.messages[r.message];
-    let f = frames.iter().rev().find(|(_, f)| f.id == m.id)?;
-    let mut v = vec![0.0; m.signals.len()];
-    m.decode(f.1.payload(), &mut v).ok()?;
-    Some(r.to_si(v[r.signal]))
+    frames
+        .iter()
+        .filter(|(_, f)| f.id == m.id)
+        .filter_map(|(_, f)| {
+            let mut v = vec![0.0; m.signals.len()];
+            m.decode(f.payload(), &mut v).ok()?;
+            Some(r.to_si(v[r.signal]))
+        })
+        .collect()
+}
+
+/// Every ESC command in `frames` holds the real ESC: zero throttle,
+/// disarmed (and there were commands: the gateway is flying).
+fn assert_esc_frames_held(profile: &gateway::profile::Profile, frames: &[(Instant, Frame)]) {
+    for (c, what) in [
+        (dbc::Channel::CmdThrottle, "throttle"),
+        (dbc::Channel::CmdEscArm, "arm"),
+    ] {
+        let v = values(profile, frames, c);
+        assert!(v.len() > 100, "{} ESC {what} commands", v.len());
+        assert!(v.iter().all(|x| *x == 0.0), "the real ESC's {what}: {v:?}");
+    }
 }
 
 /// Issue M: hardware in the loop, three processes. `hil plant --hardware
@@ -1274,6 +1296,7 @@ fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
     let typed = Instant::now();
     s.send_line("stuck left_aileron 10");
     let frames = listener.join().unwrap_or_default();
+    assert_esc_frames_held(&profile, &frames);
     let flagged = first_flagged(&frames, 0b0001)
         .unwrap_or_else(|| panic!("never flagged:\n{}\nservos:\n{}", g.output(), s.output()));
     let dt = flagged.saturating_duration_since(typed);
@@ -1397,16 +1420,7 @@ fn assert_esc_held(profile: &gateway::profile::Profile) {
         sim_throttle > 0.3,
         "the simulated motor's throttle {sim_throttle}"
     );
-    assert_eq!(
-        last_value(profile, &flying, dbc::Channel::CmdThrottle),
-        Some(0.0),
-        "the real ESC's throttle"
-    );
-    assert_eq!(
-        last_value(profile, &flying, dbc::Channel::CmdEscArm),
-        Some(0.0),
-        "the real ESC is not armed"
-    );
+    assert_esc_frames_held(profile, &flying);
 }
 
 /// When GW_STATUS first flags a surface of `mask`.

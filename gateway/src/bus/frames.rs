@@ -63,6 +63,10 @@ pub mod hil {
     pub const HW_SILENT: (&str, &str) = ("PLANT_STATUS", "PS_HwSilent");
     /// The gateway is armed: a hardware ESC's simulated motor may run.
     pub const GW_ARMED: (&str, &str) = ("GW_STATUS", "GW_Armed");
+    /// The plant runs a HIL bench.
+    pub const PLANT_HIL: (&str, &str) = ("PLANT_STATUS", "PS_Hil");
+    /// Every signal a HIL session needs.
+    pub const ALL: [(&str, &str); 4] = [SIM_THROTTLE, HW_SILENT, GW_ARMED, PLANT_HIL];
 
     /// The layout of one of these signals in `db`, if it has it.
     pub fn layout(db: &Database, (message, signal): (&str, &str)) -> Option<Layout<1>> {
@@ -86,6 +90,9 @@ pub struct PlantStatus {
     /// Hardware servos whose feedback stopped (bits; `PS_HwSilent`, not
     /// one of [`PlantStatus::SIGNALS`]: older DBCs lack it).
     pub hw_silent: u8,
+    /// The plant runs a HIL bench (`PS_Hil`; `None` without the signal or
+    /// before the first status).
+    pub hil: Option<bool>,
 }
 
 impl PlantStatus {
@@ -125,6 +132,7 @@ impl PlantStatus {
             on_ground: v[3] > 0.5,
             standby: v[4] as u8,
             hw_silent: 0,
+            hil: None,
         }
     }
 }
@@ -247,6 +255,7 @@ mod tests {
             on_ground: true,
             standby: 0b10,
             hw_silent: 0,
+            hil: None,
         };
         let mut scratch = vec![9.0; db.messages[ps.message].signals.len()];
         ps.fill(&mut scratch, status.values());

@@ -64,7 +64,7 @@ pub fn run(a: GatewayArgs) -> Result<()> {
     if let Some(hw) = a.hardware {
         profile = profile.with_hardware(hw).context("--hardware")?;
     }
-    if profile.hardware.esc {
+    if profile.hardware.any() {
         eprintln!(
             "hardware in the loop: {}; the real ESC is held at {:.0} % throttle{}",
             profile.hardware.describe(),
@@ -75,8 +75,6 @@ pub fn run(a: GatewayArgs) -> Result<()> {
                 " and disarmed"
             }
         );
-    } else if profile.hardware.any() {
-        eprintln!("hardware in the loop: {}", profile.hardware.describe());
     }
     let explicit = profile.explicit_arming();
     if profile.spec.example {

@@ -56,6 +56,14 @@ pub fn run(a: PlantArgs) -> Result<()> {
         Some(hw) => profile.with_hardware(hw).context("--hardware")?,
         None => profile,
     };
+    if let Some(f) = faults.iter().find(|f| {
+        f.channel != plant_sim::Channel::Throttle
+            && profile.hardware.surfaces & (1 << f.channel.index()) != 0
+    }) {
+        bail!(
+            "--fault {f}: that surface is hardware in the loop, its faults are the hardware's (`hil servos`: stuck SURFACE DEG, silent SURFACE)"
+        );
+    }
     if profile.hardware.any() {
         eprintln!(
             "plant: hardware in the loop: {} (not emulated; the plant flies on their reports)",

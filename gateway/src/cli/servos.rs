@@ -17,9 +17,9 @@ pub struct ServosArgs {
     /// The airframe whose servos to emulate (its DBC, bus map and servo calibration) [default: the bench].
     #[arg(long)]
     profile: Option<std::path::PathBuf>,
-    /// The servos to emulate: surface names separated by commas, or all.
-    #[arg(long, default_value = "all", value_name = "LIST")]
-    surfaces: Hardware,
+    /// The servos to emulate: surface names separated by commas, or all [default: the profile's `[hil] hardware` servos].
+    #[arg(long, value_name = "LIST")]
+    surfaces: Option<Hardware>,
     /// Servo model file (TOML: rate_limit_dps, bandwidth_hz, deadband_deg, backlash_deg, feedback_hz, quantisation_deg, latency_ms, noise_deg; omitted fields keep a typical digital servo's values).
     #[arg(long)]
     model: Option<std::path::PathBuf>,
@@ -39,9 +39,6 @@ pub struct ServosArgs {
 
 /// Runs `hil servos` and prints how it ended.
 pub fn run(a: ServosArgs) -> Result<()> {
-    if a.surfaces.surfaces == 0 {
-        bail!("--surfaces names no servo (the ESC is not emulated by `hil servos`)");
-    }
     let model = match &a.model {
         Some(p) => ServoModel::load(p).map_err(anyhow::Error::msg)?,
         None => ServoModel::default(),
@@ -51,10 +48,33 @@ pub fn run(a: ServosArgs) -> Result<()> {
         mission: None,
     }
     .load()?;
+    let surfaces = a.surfaces.unwrap_or(profile.hardware).surfaces;
+    if surfaces == 0 {
+        bail!(
+            "no servo to emulate: the profile names no hardware servo ([hil] hardware) and --surfaces none (the ESC is not emulated by `hil servos`)"
+        );
+    }
+    let extra = surfaces & !profile.hardware.surfaces;
+    if extra != 0 {
+        eprintln!(
+            "servos: warning: {} not hardware in {}: the plant emulates {} as well, so two nodes will answer (give `hil plant --hardware` the same list)",
+            Hardware {
+                surfaces: extra,
+                esc: false
+            }
+            .describe(),
+            profile.file,
+            if extra.count_ones() == 1 {
+                "it"
+            } else {
+                "them"
+            }
+        );
+    }
     eprintln!(
         "servos: emulating {} of {} ({:.0} °/s, {:.0} Hz, deadband {:.2}°, play {:.2}°, latency {:.1} ms); type `stuck SURFACE DEG`, `free SURFACE`, `silent SURFACE`, `resume SURFACE`",
         Hardware {
-            surfaces: a.surfaces.surfaces,
+            surfaces,
             esc: false
         }
         .describe(),
@@ -68,7 +88,7 @@ pub fn run(a: ServosArgs) -> Result<()> {
     let o = ServosOptions {
         can: a.can,
         profile,
-        surfaces: a.surfaces.surfaces,
+        surfaces,
         model,
         seed: a.seed,
         duration: a.duration,

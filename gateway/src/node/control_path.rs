@@ -6,7 +6,7 @@
 use controller::{ActuatorCommands, Autopilot, MapProjection, Measurements, Mode};
 use dbc::{Channel, GnssLayout, Surface};
 
-use crate::bus::codec::{ChannelValues, RxStats, is_command};
+use crate::bus::codec::{ChannelValues, RxOutcome, RxStats, is_command};
 use crate::bus::frames::{self, GatewaySetpoints, GatewayStatus, Layout, PlantStatus};
 use crate::bus::port::CanPort;
 use crate::node::actuator_output::{ActuatorOutput, OutputSaturation, ServoCommands};
@@ -65,6 +65,9 @@ pub struct ControlPath {
     /// throttle and the plant's silent hardware servos.
     sim_throttle_layout: Option<Layout<1>>,
     hw_silent_layout: Option<Layout<1>>,
+    plant_hil_layout: Option<Layout<1>>,
+    /// This gateway runs a HIL bench (the profile's hardware devices).
+    hil: bool,
     /// HIL with a hardware ESC: the highest throttle it is sent.
     esc_hold: Option<f64>,
     /// The throttle of the last command, after the output stage (what the
@@ -119,12 +122,13 @@ impl ControlPath {
             }
         };
         let (gw_status_layout, gw_setpoints_layout, plant_status_layout, longest) = layouts;
-        let (sim_throttle_layout, hw_silent_layout) = match &profile.bus {
+        let (sim_throttle_layout, hw_silent_layout, plant_hil_layout) = match &profile.bus {
             Bus::Dbc(d) => (
                 frames::hil::layout(&d.db, frames::hil::SIM_THROTTLE),
                 frames::hil::layout(&d.db, frames::hil::HW_SILENT),
+                frames::hil::layout(&d.db, frames::hil::PLANT_HIL),
             ),
-            Bus::DroneCan(_) => (None, None),
+            Bus::DroneCan(_) => (None, None, None),
         };
         // servo feedback is lost after 2.5 of its periods (at least the
         // configured timeout)
@@ -173,9 +177,13 @@ impl ControlPath {
             battery: BatteryMonitor::new(BatteryConfig::of_profile(profile)),
             sim_throttle_layout,
             hw_silent_layout,
+            plant_hil_layout,
+            hil: profile.hardware.any(),
+            // in any HIL session the real ESC is held: a servo-only bench
+            // may still have the airframe's ESC on the bus
             esc_hold: profile
                 .hardware
-                .esc
+                .any()
                 .then_some(profile.spec.hil.esc_bench_throttle),
             sim_throttle: 0.0,
         })
@@ -338,6 +346,14 @@ impl ControlPath {
         &self.measured
     }
 
+    /// Whether the plant says it runs a HIL bench and this gateway does
+    /// not, or the other way round: then arming is refused (a gateway not
+    /// in HIL mode would command a bench's real ESC; a plant not in HIL
+    /// mode would fly its own servo model against real servos).
+    pub fn hil_mismatch(&self) -> bool {
+        self.plant.hil.is_some_and(|h| h != self.hil)
+    }
+
     /// The flight battery as the gateway estimates it.
     pub fn power(&self) -> &PowerView {
         self.battery.view()
@@ -405,22 +421,33 @@ impl ControlPath {
         now: f64,
         dt: f64,
     ) -> Option<ActuatorCommands> {
-        let (ps, silent) = (self.plant_status_layout, self.hw_silent_layout);
+        let (ps, silent, hil) = (
+            self.plant_status_layout,
+            self.hw_silent_layout,
+            self.plant_hil_layout,
+        );
         let (plant, scratch) = (&mut self.plant, &mut self.scratch);
-        self.codec.drain(port, &mut self.rx, dt, |link, i, f| {
-            if let Some(ps) = ps
-                && i == ps.message
-                && let Link::Dbc(codec) = link
-                && codec.decode_values(f, scratch).is_some()
-            {
-                *plant = PlantStatus::from_values(ps.read(scratch));
-                if let Some(l) = silent
-                    && l.message == ps.message
+        self.codec
+            .drain(port, &mut self.rx, dt, |link, outcome, f| {
+                if let RxOutcome::Ignored(i) = outcome
+                    && let Some(ps) = ps
+                    && i == ps.message
+                    && let Link::Dbc(codec) = link
+                    && codec.decode_values(f, scratch).is_some()
                 {
-                    plant.hw_silent = l.read(scratch)[0] as u8;
+                    *plant = PlantStatus::from_values(ps.read(scratch));
+                    if let Some(l) = silent
+                        && l.message == ps.message
+                    {
+                        plant.hw_silent = l.read(scratch)[0] as u8;
+                    }
+                    if let Some(l) = hil
+                        && l.message == ps.message
+                    {
+                        plant.hil = Some(l.read(scratch)[0] > 0.5);
+                    }
                 }
-            }
-        });
+            });
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();
@@ -429,6 +456,7 @@ impl ControlPath {
         let view = SurfaceView {
             measured: self.surface_feedback(),
             node_faults: self.codec.dronecan().map_or(0, |l| l.node_faults(now)),
+            arm_inhibit: self.hil_mismatch(),
         };
         let st = *self.sup.update(now, &self.rx, &view, request);
         if let Link::DroneCan(_) = self.codec {

@@ -15,6 +15,9 @@
 
 use crate::rt::histogram::{Histogram, Percentiles};
 
+/// The most any surface deflects (rad): ±60°.
+pub const MAX_TRAVEL: f64 = std::f64::consts::FRAC_PI_3;
+
 /// How the value between two reports is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub enum HoldMode {
@@ -82,6 +85,9 @@ impl HardwareFeedback {
         if !v.is_finite() {
             return None;
         }
+        // no surface travels beyond ±60°: a report past it is a wrong unit
+        // or scale in the bus map, not a deflection to fly on
+        let v = v.clamp(-MAX_TRAVEL, MAX_TRAVEL);
         let resumed = self.silent.then(|| FeedbackEvent::Resumed {
             silent_for: self.last.map_or(0.0, |(t0, _)| t - t0),
         });

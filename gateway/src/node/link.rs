@@ -58,15 +58,15 @@ impl Link {
 
     /// Receives what `port` holds into `rx`, at most one cycle's budget of
     /// frames for a cycle of `period` seconds (a flood is left to the next
-    /// cycle, and counted), handing each frame of a message this node does
-    /// not listen to to `ignored` with the codec, to decode it if it wants.
-    /// Returns whether any frame was accepted.
+    /// cycle, and counted), handing each frame and what became of it to
+    /// `each` with the codec (to decode a message this node does not listen
+    /// to, if it wants). Returns whether any frame was accepted.
     pub fn drain(
         &mut self,
         port: &mut impl CanPort,
         rx: &mut ChannelValues,
         period: f64,
-        mut ignored: impl FnMut(&mut Self, usize, &RxFrame),
+        mut each: impl FnMut(&mut Self, RxOutcome, &RxFrame),
     ) -> bool {
         let budget = rx_budget(self.expected_rx_rate(), period);
         let mut accepted = false;
@@ -76,11 +76,9 @@ impl Link {
                 break;
             }
             let Some(f) = port.recv() else { break };
-            match self.receive(&f, rx) {
-                RxOutcome::Accepted(_) => accepted = true,
-                RxOutcome::Ignored(i) => ignored(self, i, &f),
-                _ => {}
-            }
+            let outcome = self.receive(&f, rx);
+            accepted |= matches!(outcome, RxOutcome::Accepted(_));
+            each(self, outcome, &f);
         }
         accepted
     }

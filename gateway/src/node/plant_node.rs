@@ -13,13 +13,13 @@ use controller::{MapProjection, Ne};
 use dbc::{Channel, GnssLayout, Surface};
 
 use crate::bus::frames::{self, Layout, PlantStatus};
-use crate::node::hardware_feedback::{FeedbackEvent, HardwareFeedback, HoldMode};
+use crate::node::hardware_feedback::{FeedbackEvent, HardwareFeedback, HoldMode, MAX_TRAVEL};
 use crate::profile::calibration::Calibration;
 use crate::profile::hardware::Hardware;
 use crate::profile::{Bus, Profile};
 use plant_sim::{Plant, SurfaceCommands};
 
-use crate::bus::codec::{ChannelValues, is_command};
+use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
 use crate::bus::port::{CanPort, RxFrame};
 use crate::node::dronecan_link::Role;
 use crate::node::link::Link;
@@ -119,6 +119,9 @@ pub struct PlantNode {
     /// HIL: the devices that are hardware, each hardware servo's reports
     /// and when its position channel last arrived.
     hil: Hil,
+    /// The messages that carry commands (DBC; empty on DroneCAN, whose
+    /// plant link accepts nothing else).
+    command_msgs: Vec<usize>,
 }
 
 /// What the plant node keeps of a HIL bench.
@@ -131,9 +134,14 @@ struct Hil {
     throttle_layout: Option<Layout<1>>,
     armed_layout: Option<Layout<1>>,
     silent_layout: Option<Layout<1>>,
-    /// The gateway's throttle and arming, as its status frames say.
+    /// `PLANT_STATUS.PS_Hil`.
+    hil_layout: Option<Layout<1>>,
+    /// The gateway's throttle and arming, as its status frames say, and
+    /// when each last arrived (the tick clock, s).
     sim_throttle: f64,
     gw_armed: bool,
+    throttle_seen: f64,
+    armed_seen: f64,
     /// The profile's `esc_bench_throttle`, and whether the real ESC was
     /// commanded above it (reported once).
     bench_throttle: f64,
@@ -144,13 +152,17 @@ struct Hil {
     head: usize,
 }
 
+/// How long the gateway's status frames stay valid for the simulated
+/// motor (s): five periods of `GW_STATUS`.
+const GATEWAY_STATUS_TIMEOUT: f64 = 0.5;
+
 /// Something a HIL bench's operator must be told.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HilEvent {
     /// A hardware servo's feedback changed (silent, resumed).
     Feedback(Surface, FeedbackEvent),
-    /// The gateway commands the real ESC above the profile's bench
-    /// throttle: it does not run the HIL profile (`--hardware esc`).
+    /// The gateway commands (or arms) the real ESC above the profile's
+    /// bench throttle: it does not run the HIL profile.
     EscCommanded(f64),
 }
 
@@ -167,7 +179,7 @@ pub fn describe_hil_event(e: &HilEvent) -> String {
             s.name()
         ),
         HilEvent::EscCommanded(v) => format!(
-            "WARNING: the gateway commands the real ESC at {:.0} %, above the profile's esc_bench_throttle: it is not running the HIL profile (start it with the same profile or `--hardware esc`)",
+            "WARNING: the gateway commands the real ESC at {:.0} %, above the profile's esc_bench_throttle: it is not running the HIL profile (start it with the same profile and the same `--hardware`)",
             v * 100.0
         ),
     }
@@ -183,8 +195,11 @@ impl Hil {
             throttle_layout: None,
             armed_layout: None,
             silent_layout: None,
+            hil_layout: None,
             sim_throttle: 0.0,
             gw_armed: false,
+            throttle_seen: f64::NEG_INFINITY,
+            armed_seen: f64::NEG_INFINITY,
             bench_throttle: profile.spec.hil.esc_bench_throttle,
             esc_warned: false,
             events: [None; 16],
@@ -195,25 +210,32 @@ impl Hil {
     /// The status frames' HIL signals in `db`, and a report holder for
     /// every hardware servo whose feedback frame has no cycle time (silent
     /// after 0.2 s).
-    fn complete(&mut self, profile: &Profile, db: &dbc::Database) {
+    fn complete(&mut self, db: &dbc::Database) {
         for s in Surface::ALL {
             if self.hardware.surface(s) && self.feedback[s.index()].is_none() {
-                let cal = profile.calibration[s.index()];
                 self.feedback[s.index()] = Some(HardwareFeedback::new(
                     HoldMode::Hold,
                     0.2,
-                    (cal.min, cal.max),
+                    (-MAX_TRAVEL, MAX_TRAVEL),
                 ));
             }
         }
         self.throttle_layout = frames::hil::layout(db, frames::hil::SIM_THROTTLE);
         self.armed_layout = frames::hil::layout(db, frames::hil::GW_ARMED);
         self.silent_layout = frames::hil::layout(db, frames::hil::HW_SILENT);
+        self.hil_layout = frames::hil::layout(db, frames::hil::PLANT_HIL);
     }
 
-    /// A status frame of the gateway's (`GW_SETPOINTS`, `GW_STATUS`): the
-    /// throttle and arming a hardware ESC's simulated motor runs on.
-    fn status_frame(&mut self, link: &mut Link, scratch: &mut [f64], message: usize, f: &RxFrame) {
+    /// A status frame of the gateway's (`GW_SETPOINTS`, `GW_STATUS`) at
+    /// `clock`: the throttle and arming the simulated motor runs on.
+    fn status_frame(
+        &mut self,
+        link: &mut Link,
+        scratch: &mut [f64],
+        message: usize,
+        f: &RxFrame,
+        clock: f64,
+    ) {
         let Link::Dbc(codec) = link else {
             return;
         };
@@ -229,9 +251,22 @@ impl Hil {
                 } else {
                     0.0
                 };
+                self.throttle_seen = clock;
             } else {
                 self.gw_armed = v > 0.5;
+                self.armed_seen = clock;
             }
+        }
+    }
+
+    /// A gateway not heard for [`GATEWAY_STATUS_TIMEOUT`] neither arms the
+    /// simulated motor nor throttles it.
+    fn age_gateway_status(&mut self, clock: f64) {
+        if clock - self.armed_seen > GATEWAY_STATUS_TIMEOUT {
+            self.gw_armed = false;
+        }
+        if clock - self.throttle_seen > GATEWAY_STATUS_TIMEOUT {
+            self.sim_throttle = 0.0;
         }
     }
 
@@ -274,6 +309,10 @@ impl PlantNode {
                     .iter()
                     .any(|s| hw.surface(*s) && c == s.position())
         });
+        let command_msgs = match &codec {
+            Link::Dbc(c) => c.messages_with(is_command),
+            Link::DroneCan(_) => Vec::new(),
+        };
         let mut hil = Hil::new(profile);
         let dt_ms = plant.dt() * 1000.0;
         let mut tx = TxSchedule::default();
@@ -305,14 +344,13 @@ impl PlantNode {
                 if servo.is_some_and(|s| hw.surface(s)) || (esc && hw.esc) {
                     // the hardware reports for itself
                     if let Some(s) = servo {
-                        let cal = profile.calibration[s.index()];
                         // silent after 2.5 report periods, at least 0.2 s
                         // (as the gateway counts a servo's feedback lost)
                         let timeout = (2.5e-3 * cyc).max(0.2);
                         hil.feedback[s.index()] = Some(HardwareFeedback::new(
                             HoldMode::Hold,
                             timeout,
-                            (cal.min, cal.max),
+                            (-MAX_TRAVEL, MAX_TRAVEL),
                         ));
                     }
                     continue;
@@ -321,7 +359,7 @@ impl PlantNode {
                 let phase = (tx.slots.len() as u64) % period_ticks;
                 tx.push(i, period_ticks, servo, phase);
             }
-            hil.complete(profile, codec.database());
+            hil.complete(codec.database());
             status = PlantStatus::layout(codec.database()).ok();
             longest = codec.database().widest_message();
             gnss_layout = map.gnss_layout();
@@ -350,6 +388,7 @@ impl PlantNode {
             gnss_cache: ([f64::NAN; 2], [0.0; 2]),
             safety: profile.safety_switch.map(|v| (v, false)),
             hil,
+            command_msgs,
         }
     }
 
@@ -406,63 +445,30 @@ impl PlantNode {
     /// One physics step: take commands, step, send what is due.
     pub fn tick(&mut self, port: &mut impl CanPort) {
         let now = self.plant.time();
-        let (hil, scratch) = (&mut self.hil, &mut self.scratch);
-        let got = self
-            .codec
-            .drain(port, &mut self.rx, self.plant.dt(), |link, i, f| {
-                if hil.hardware.esc {
-                    hil.status_frame(link, scratch, i, f);
+        let (hil, scratch, commands) = (&mut self.hil, &mut self.scratch, &self.command_msgs);
+        let clock = self.tick as f64 * self.plant.dt();
+        let mut got = false;
+        self.codec
+            .drain(port, &mut self.rx, self.plant.dt(), |link, outcome, f| {
+                match outcome {
+                    // a command (a hardware servo's feedback is not one:
+                    // the plant's command timeout must still see a silent
+                    // gateway)
+                    RxOutcome::Accepted(i) => {
+                        got |= commands.is_empty() || commands.contains(&i);
+                    }
+                    RxOutcome::Ignored(i) if hil.hardware.any() => {
+                        hil.status_frame(link, scratch, i, f, clock);
+                    }
+                    _ => {}
                 }
             });
         if self.hil.hardware.any() {
             self.hil_feedback();
+            self.hil.age_gateway_status(clock);
         }
         if got {
-            let r = &self.rx;
-            let cal = &self.cal;
-            // a servo never commanded holds where it is (a DroneCAN
-            // ArmingStatus can come before the first ArrayCommand)
-            let held = [
-                self.cmd.left_aileron,
-                self.cmd.right_aileron,
-                self.cmd.elevator,
-                self.cmd.rudder,
-            ];
-            let [left_aileron, right_aileron, elevator, rudder] = Surface::ALL.map(|s| {
-                if r.time(s.command()) == f64::NEG_INFINITY {
-                    held[s.index()]
-                } else {
-                    cal[s.index()].servo_to_surface(r.get(s.command()))
-                }
-            });
-            let esc_cmd = r.get(Channel::CmdThrottle);
-            let throttle = if self.hil.hardware.esc {
-                // the real ESC's command is the bench's; the simulated motor
-                // runs on the autopilot's throttle while the gateway is armed
-                self.armed = self.hil.gw_armed;
-                if esc_cmd > self.hil.bench_throttle + 0.01 && !self.hil.esc_warned {
-                    self.hil.esc_warned = true;
-                    self.hil.push(HilEvent::EscCommanded(esc_cmd));
-                }
-                self.hil.sim_throttle
-            } else {
-                self.armed = r.get(Channel::CmdEscArm) > 0.5;
-                esc_cmd
-            };
-            self.launched |= self.armed;
-            self.cmd = SurfaceCommands {
-                left_aileron,
-                right_aileron,
-                elevator,
-                rudder,
-                // a disarmed ESC does not spin the motor
-                throttle: if self.armed || !self.require_arm {
-                    throttle
-                } else {
-                    0.0
-                },
-            };
-            self.plant.set_commands(&self.cmd);
+            self.take_commands();
         }
         if self.launched || !self.require_arm {
             self.plant.step();
@@ -481,12 +487,18 @@ impl PlantNode {
                 on_ground: st.on_ground,
                 standby: st.standby,
                 hw_silent: self.hardware_silent(),
+                hil: Some(self.hil.hardware.any()),
             };
             layout.fill(&mut self.scratch, status.values());
             if let Some(l) = self.hil.silent_layout
                 && l.message == layout.message
             {
                 self.scratch[l.signals[0]] = f64::from(status.hw_silent);
+            }
+            if let Some(l) = self.hil.hil_layout
+                && l.message == layout.message
+            {
+                self.scratch[l.signals[0]] = f64::from(u8::from(self.hil.hardware.any()));
             }
             if let Link::Dbc(codec) = &mut self.codec
                 && let Some(f) = codec.encode_values(layout.message, &self.scratch)
@@ -495,6 +507,62 @@ impl PlantNode {
             }
         }
         self.tick += 1;
+    }
+
+    /// The latest commands: the surfaces (as the calibration maps the
+    /// servo commands; a servo never commanded holds), the ESC's arming
+    /// and throttle (on a HIL bench the simulated motor's, from the
+    /// gateway's status frames).
+    fn take_commands(&mut self) {
+        let r = &self.rx;
+        let cal = &self.cal;
+        // a servo never commanded holds where it is (a DroneCAN
+        // ArmingStatus can come before the first ArrayCommand)
+        let held = [
+            self.cmd.left_aileron,
+            self.cmd.right_aileron,
+            self.cmd.elevator,
+            self.cmd.rudder,
+        ];
+        let [left_aileron, right_aileron, elevator, rudder] = Surface::ALL.map(|s| {
+            if r.time(s.command()) == f64::NEG_INFINITY {
+                held[s.index()]
+            } else {
+                cal[s.index()].servo_to_surface(r.get(s.command()))
+            }
+        });
+        let esc_cmd = r.get(Channel::CmdThrottle);
+        let esc_arm = r.get(Channel::CmdEscArm) > 0.5;
+        let throttle = if self.hil.hardware.any() {
+            // a HIL session: the real ESC's command is the bench's; the
+            // simulated motor runs on the autopilot's throttle while the
+            // gateway is armed
+            self.armed = self.hil.gw_armed;
+            let over = esc_cmd > self.hil.bench_throttle + 0.01
+                || (esc_arm && self.hil.bench_throttle == 0.0);
+            if over && !self.hil.esc_warned {
+                self.hil.esc_warned = true;
+                self.hil.push(HilEvent::EscCommanded(esc_cmd));
+            }
+            self.hil.sim_throttle
+        } else {
+            self.armed = esc_arm;
+            esc_cmd
+        };
+        self.launched |= self.armed;
+        self.cmd = SurfaceCommands {
+            left_aileron,
+            right_aileron,
+            elevator,
+            rudder,
+            // a disarmed ESC does not spin the motor
+            throttle: if self.armed || !self.require_arm {
+                throttle
+            } else {
+                0.0
+            },
+        };
+        self.plant.set_commands(&self.cmd);
     }
 
     /// HIL: each hardware servo's fresh report, silence and return, and

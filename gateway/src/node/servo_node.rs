@@ -87,7 +87,11 @@ impl ServoModel {
                 self.rate_limit_dps,
                 self.rate_limit_dps > 0.0,
             ),
-            ("bandwidth_hz", self.bandwidth_hz, self.bandwidth_hz > 0.0),
+            (
+                "bandwidth_hz",
+                self.bandwidth_hz,
+                self.bandwidth_hz > 0.0 && self.bandwidth_hz <= 100.0,
+            ),
             (
                 "deadband_deg",
                 self.deadband_deg,
@@ -111,7 +115,8 @@ impl ServoModel {
             (
                 "latency_ms",
                 self.latency_ms,
-                (0.0..500.0).contains(&self.latency_ms),
+                // the commands waiting out the latency fit the ring at 250 Hz
+                (0.0..200.0).contains(&self.latency_ms),
             ),
             (
                 "noise_deg",
@@ -314,13 +319,18 @@ impl ServoNode {
             let t = self.rx.time(c);
             if t > v.seen {
                 v.seen = t;
+                if v.len == PENDING {
+                    // full: the oldest takes effect early rather than never
+                    let cmd = v.pending[v.head].1;
+                    v.head = (v.head + 1) % PENDING;
+                    v.len -= 1;
+                    if cmd.is_finite() && (cmd - v.target).abs() > deadband {
+                        v.target = cmd;
+                    }
+                }
                 let slot = (v.head + v.len) % PENDING;
                 v.pending[slot] = (now, self.rx.get(c));
-                if v.len == PENDING {
-                    v.head = (v.head + 1) % PENDING;
-                } else {
-                    v.len += 1;
-                }
+                v.len += 1;
             }
             // the newest command older than the latency takes effect
             while v.len > 0 && v.pending[v.head].0 <= now - latency {
@@ -338,8 +348,10 @@ impl ServoNode {
                     v.motor = at;
                 }
                 None => {
-                    let rate = (omega * (v.target - v.motor)).clamp(-rate_max, rate_max);
-                    v.motor += rate * dt;
+                    // the exact step of the first-order lag (stable at any
+                    // bandwidth), then the rate limit
+                    let step = (v.target - v.motor) * (1.0 - (-omega * dt).exp());
+                    v.motor += step.clamp(-rate_max * dt, rate_max * dt);
                     if v.motor - v.shaft > play {
                         v.shaft = v.motor - play;
                     } else if v.shaft - v.motor > play {

@@ -200,6 +200,9 @@ pub struct SurfaceView {
     /// NodeStatus stopped, or its health is not OK): flagged faulty like a
     /// stuck surface, and not ready to arm (bit per surface).
     pub node_faults: u8,
+    /// Arming is not allowed for a reason outside the servos (a plant whose
+    /// HIL set-up differs from the gateway's).
+    pub arm_inhibit: bool,
 }
 
 impl Supervisor {
@@ -267,7 +270,7 @@ impl Supervisor {
         if self.state.armed {
             self.state.faulty |= surfaces.node_faults;
         }
-        let ready = missing == 0 && surfaces.node_faults == 0;
+        let ready = missing == 0 && surfaces.node_faults == 0 && !surfaces.arm_inhibit;
         self.state.ready_to_arm = ready;
         if !self.state.armed {
             if ready && (arm_request || !self.explicit) {
@@ -311,7 +314,7 @@ impl Supervisor {
             // flagged.
             if self.state.failsafe == FailsafeCause::None {
                 for s in Surface::ALL {
-                    if now - rx.time(s.position()) > c.silent_time {
+                    if now - rx.time(s.position()) > c.silent_time.max(c.feedback_timeout) {
                         self.state.faulty |= 1 << s.index();
                     }
                 }
@@ -356,6 +359,7 @@ mod tests {
     const NONE: SurfaceView = SurfaceView {
         measured: [0.0; 4],
         node_faults: 0,
+        arm_inhibit: false,
     };
 
     #[test]
@@ -517,6 +521,7 @@ mod tests {
             let view = SurfaceView {
                 measured,
                 node_faults: 0,
+                arm_inhibit: false,
             };
             if s.update(t, &rx, &view, false).faulty & 1 != 0 && flagged_at.is_none() {
                 flagged_at = Some(t - 0.4);

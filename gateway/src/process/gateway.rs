@@ -95,6 +95,8 @@ pub struct CycleRecord {
     pub nodes: crate::node::dronecan_link::NodeSummary,
     /// The flight battery.
     pub power: crate::node::battery_monitor::PowerView,
+    /// The plant's HIL set-up differs from the gateway's (arming refused).
+    pub hil_mismatch: bool,
 }
 
 /// The end of a gateway run.
@@ -380,6 +382,7 @@ fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> Cyc
         saturation: *ctl.output_saturation(),
         nodes: ctl.dronecan().map(|l| l.summary()).unwrap_or_default(),
         power: *ctl.power(),
+        hil_mismatch: ctl.hil_mismatch(),
     }
 }
 

@@ -64,6 +64,8 @@ struct Logger<'a> {
     k: u64,
     /// What was last said about arming: (ready, armed, refusals).
     arming: (bool, bool, u32),
+    /// The HIL mismatch was reported.
+    hil_mismatch_told: bool,
 }
 
 /// Runs until the control thread is done and both queues are drained.
@@ -93,6 +95,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         error: None,
         k: 0,
         arming: (false, false, 0),
+        hil_mismatch_told: false,
     };
     let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
     loop {
@@ -135,6 +138,22 @@ impl Logger<'_> {
     /// Tells the operator what arming waits for: said once per change,
     /// always (not only with progress lines), on standard error.
     fn arming(&mut self, r: &CycleRecord) {
+        if r.hil_mismatch && !self.hil_mismatch_told {
+            self.hil_mismatch_told = true;
+            eprintln!(
+                "not arming: the plant {} a HIL bench and this gateway {}: start both with the same profile and the same --hardware",
+                if self.opts.profile.hardware.any() {
+                    "does not run"
+                } else {
+                    "runs"
+                },
+                if self.opts.profile.hardware.any() {
+                    "does"
+                } else {
+                    "does not"
+                }
+            );
+        }
         let now = (r.sup.ready_to_arm, r.sup.armed, r.sup.arm_refusals);
         if now == self.arming {
             return;

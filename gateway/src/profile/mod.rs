@@ -416,11 +416,29 @@ impl Profile {
                     ),
                 ));
             }
-            if let Bus::DroneCan(_) = self.bus {
-                return Err(err(
-                    "hil.hardware",
-                    "hardware in the loop is built for DBC airframes so far; a DroneCAN airframe's servos cannot be hardware yet".into(),
-                ));
+            match &self.bus {
+                Bus::DroneCan(_) => {
+                    return Err(err(
+                        "hil.hardware",
+                        "hardware in the loop is built for DBC airframes so far; a DroneCAN airframe's servos cannot be hardware yet".into(),
+                    ));
+                }
+                Bus::Dbc(d) => {
+                    // the simulated motor's throttle and arming, the plant's
+                    // HIL flag and silent servos travel in the status frames
+                    if let Some((m, sig)) = crate::bus::frames::hil::ALL
+                        .into_iter()
+                        .find(|s| crate::bus::frames::hil::layout(&d.db, *s).is_none())
+                    {
+                        return Err(err(
+                            "dbc",
+                            format!(
+                                "hardware in the loop needs {m}.{sig} in the DBC (bench DBC 2.1 has it; {} does not)",
+                                d.dbc_file
+                            ),
+                        ));
+                    }
+                }
             }
         }
         self.hardware = hw;

@@ -1374,6 +1374,10 @@ fn vcan_hil_silent_servo_is_reported_flagged_and_noticed_when_it_resumes() {
     g.send_line("arm");
     g.expect_line("armed at", Duration::from_secs(5));
     std::thread::sleep(Duration::from_secs(6));
+    // the aircraft flies: the simulated motor got the gateway's arming and
+    // throttle although the ESC is not among the hardware
+    let sim = plant_sim_time(&capture(Duration::from_millis(300)));
+    assert!(sim > 3.0, "plant sim time {sim} s 6 s after arming");
     s.send_line("silent elevator");
     p.expect_line("hardware elevator is silent", Duration::from_secs(1));
     std::thread::sleep(Duration::from_secs(1));
@@ -1438,4 +1442,21 @@ fn first_flagged(frames: &[(Instant, Frame)], mask: u32) -> Option<Instant> {
         gw.decode(f.payload(), &mut v).ok()?;
         (v[fi] as u32 & mask != 0).then_some(*t)
     })
+}
+
+/// The plant's latest sim time in `frames` (PLANT_STATUS), 0 without one.
+#[allow(clippy::expect_used)] // a test helper: the bench DBC must load
+fn plant_sim_time(frames: &[(Instant, Frame)]) -> f64 {
+    let db = bench_database().expect("bench db");
+    let ps = db.by_name("PLANT_STATUS").expect("PLANT_STATUS");
+    let i = ps.signal_index("PS_SimTime").expect("PS_SimTime");
+    frames
+        .iter()
+        .rev()
+        .find(|(_, f)| f.id == ps.id)
+        .and_then(|(_, f)| {
+            let mut v = vec![0.0; ps.signals.len()];
+            ps.decode(f.payload(), &mut v).ok().map(|()| v[i])
+        })
+        .unwrap_or(0.0)
 }

@@ -57,8 +57,8 @@ fn gateway_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
 }
 
 /// What the plant receives: the command messages and, on a HIL bench, the
-/// hardware servos' feedback and (with a hardware ESC) the gateway's status
-/// and setpoints, which carry the simulated motor's throttle and arming.
+/// hardware servos' feedback and the gateway's status and setpoints, which
+/// carry the simulated motor's throttle and arming.
 fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
     let mut ids = ids_of(profile, true);
     let hw = profile.hardware;
@@ -68,13 +68,13 @@ fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
             .filter(|s| hw.surface(*s))
             .filter_map(|s| d.map.route(s.position()).map(|r| r.message))
             .collect();
-        if hw.esc {
-            for name in [
-                crate::bus::frames::GatewayStatus::MESSAGE,
-                crate::bus::frames::GatewaySetpoints::MESSAGE,
-            ] {
-                extra.extend(d.db.index_of_name(name));
-            }
+        // in any HIL session the simulated motor runs on the gateway's
+        // status frames (its arming and throttle)
+        for name in [
+            crate::bus::frames::GatewayStatus::MESSAGE,
+            crate::bus::frames::GatewaySetpoints::MESSAGE,
+        ] {
+            extra.extend(d.db.index_of_name(name));
         }
         for i in extra {
             let m = &d.db.messages[i];

@@ -209,7 +209,9 @@ fn vcan_the_hil_under_test_is_an_optimised_build() {
 #[test]
 fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     let out = out_dir("mission");
-    let mut p = plant(&[], false);
+    let truth = out.join("plant");
+    let truth_dir = truth.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(&["--out", &truth_dir], false);
     // A ground station's socket on loopback for the MAVLink telemetry.
     let gcs = std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("udp: {e}"));
     let url = format!(
@@ -254,6 +256,7 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
         "J_traj {j} m (gateway-measured), bound {traj_max}\n{report}"
     );
     assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
+    assert_truth_judged(&truth, traj_max);
     // A healthy adaptive flight: no surface flagged faulty (issue F).
     let flagged = &m["surface_flagged_at"];
     for s in ["left_aileron", "right_aileron", "elevator", "rudder"] {
@@ -1459,4 +1462,25 @@ fn plant_sim_time(frames: &[(Instant, Frame)]) -> f64 {
             ps.decode(f.payload(), &mut v).ok().map(|()| v[i])
         })
         .unwrap_or(0.0)
+}
+
+/// The flight judged from the plant's truth (`hil plant --out`), as
+/// lockstep judges (issue R): lockstep flies this seed to J_traj 0.92 m.
+fn assert_truth_judged(truth: &std::path::Path, traj_max: f64) {
+    let t = json(&truth.join("metrics.json"));
+    let tm = &t["metrics"];
+    let tj = tm["J_traj"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "bench DBC over vcan, judged from the plant's truth: J_traj {tj:.3} m, J_phi {:.4} rad, J_theta {:.4} rad over {} setpoint frames; {} truth rows",
+        tm["J_phi"].as_f64().unwrap_or(f64::NAN),
+        tm["J_theta"].as_f64().unwrap_or(f64::NAN),
+        tm["window_samples"],
+        t["truth_rows"]
+    );
+    assert!(tj.is_finite() && tj < traj_max, "truth J_traj {tj}: {t}");
+    assert!(tm["window_samples"].as_u64().unwrap_or(0) > 500, "{t}");
+    let rows = std::fs::read_to_string(truth.join("timeseries.csv"))
+        .map(|s| s.lines().count())
+        .unwrap_or(0);
+    assert!(rows > 2000, "{rows} rows of truth");
 }

@@ -36,6 +36,9 @@ pub struct PlantArgs {
     /// Hardware in the loop: the devices that are real on the bench (left_aileron, right_aileron, elevator, rudder, esc, all, or none), overriding the profile's `[hil] hardware`. The plant stops emulating them and flies on the servos' measured positions; needs the explicit arming policy.
     #[arg(long, value_name = "LIST")]
     hardware: Option<gateway::profile::hardware::Hardware>,
+    /// Write the truth here: timeseries.csv (the true state at 50 Hz) and metrics.json (J_Φ, J_Θ, J_traj judged from the truth at each of the gateway's setpoint frames, as lockstep judges; DBC buses).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
 }
 
 /// Runs `hil plant` and prints how it ended.
@@ -80,6 +83,7 @@ pub fn run(a: PlantArgs) -> Result<()> {
         priority: a.priority,
         stdin_commands: !a.no_stdin,
         stop: super::signals::stop_flag(),
+        out: a.out,
     };
     let r = run_plant(&o).context("plant")?;
     println!(
@@ -91,6 +95,12 @@ pub fn run(a: PlantArgs) -> Result<()> {
         r.rx.e2e.errors(),
         r.caught_up
     );
+    if r.truth.window_samples > 0 {
+        println!(
+            "plant: judged from the truth over {} setpoint frames: J_phi {:.4} rad, J_theta {:.4} rad, J_traj {:.3} m",
+            r.truth.window_samples, r.truth.j_phi, r.truth.j_theta, r.truth.j_traj
+        );
+    }
     for h in &r.hardware {
         println!(
             "plant: hardware {}: feedback age p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms over {} steps; silent {} time(s)",

@@ -122,6 +122,36 @@ pub struct PlantNode {
     /// The messages that carry commands (DBC; empty on DroneCAN, whose
     /// plant link accepts nothing else).
     command_msgs: Vec<usize>,
+    /// The paper's metrics judged from the truth: at each of the gateway's
+    /// setpoint frames, its bank and elevation setpoints against the true
+    /// attitude and the true distance to its leg's path, over the mission
+    /// window (phase cruise), as lockstep judges.
+    truth: TruthJudge,
+}
+
+/// The truth-judged metrics' state.
+#[derive(Debug, Clone)]
+struct TruthJudge {
+    layout: Option<Layout<4>>,
+    mission: controller::Mission,
+    errors: crate::sim::metrics::TrackingErrors,
+}
+
+/// J_Φ, J_Θ (rad) and J_traj (m) from the plant's truth, over the samples
+/// of the mission window.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TruthMetrics {
+    /// RMS bank setpoint error (rad).
+    #[serde(rename = "J_phi")]
+    pub j_phi: f64,
+    /// RMS elevation setpoint error (rad).
+    #[serde(rename = "J_theta")]
+    pub j_theta: f64,
+    /// RMS distance to the path (m).
+    #[serde(rename = "J_traj")]
+    pub j_traj: f64,
+    /// Setpoint frames in the window.
+    pub window_samples: u64,
 }
 
 /// What the plant node keeps of a HIL bench.
@@ -182,6 +212,40 @@ pub fn describe_hil_event(e: &HilEvent) -> String {
             "WARNING: the gateway commands the real ESC at {:.0} %, above the profile's esc_bench_throttle: it is not running the HIL profile (start it with the same profile and the same `--hardware`)",
             v * 100.0
         ),
+    }
+}
+
+impl TruthJudge {
+    /// A setpoint frame of the gateway's: judged against the truth, in the
+    /// mission window.
+    fn setpoints(
+        &mut self,
+        link: &mut Link,
+        scratch: &mut [f64],
+        message: usize,
+        f: &RxFrame,
+        truth: &plant_sim::Truth,
+    ) {
+        let Some(l) = self.layout else {
+            return;
+        };
+        let Link::Dbc(codec) = link else {
+            return;
+        };
+        if l.message != message || codec.decode_values(f, scratch).is_none() {
+            return;
+        }
+        let sp = frames::GatewaySetpoints::from_values(l.read(scratch));
+        if sp.phase != controller::FlightPhase::Cruise as u8 {
+            return;
+        }
+        let pos = Ne::new(truth.pos[0], truth.pos[1]);
+        let path_error = self.mission.path_error(usize::from(sp.leg), pos);
+        self.errors.add(
+            sp.roll_sp - truth.euler[0],
+            sp.pitch_sp - truth.euler[1],
+            path_error,
+        );
     }
 }
 
@@ -389,6 +453,14 @@ impl PlantNode {
             safety: profile.safety_switch.map(|v| (v, false)),
             hil,
             command_msgs,
+            truth: TruthJudge {
+                layout: match &profile.bus {
+                    Bus::Dbc(d) => frames::GatewaySetpoints::layout(&d.db).ok(),
+                    Bus::DroneCan(_) => None,
+                },
+                mission: profile.mission,
+                errors: crate::sim::metrics::TrackingErrors::default(),
+            },
         }
     }
 
@@ -446,6 +518,7 @@ impl PlantNode {
     pub fn tick(&mut self, port: &mut impl CanPort) {
         let now = self.plant.time();
         let (hil, scratch, commands) = (&mut self.hil, &mut self.scratch, &self.command_msgs);
+        let (judge, truth) = (&mut self.truth, self.plant.truth());
         let clock = self.tick as f64 * self.plant.dt();
         let mut got = false;
         self.codec
@@ -457,8 +530,11 @@ impl PlantNode {
                     RxOutcome::Accepted(i) => {
                         got |= commands.is_empty() || commands.contains(&i);
                     }
-                    RxOutcome::Ignored(i) if hil.hardware.any() => {
-                        hil.status_frame(link, scratch, i, f, clock);
+                    RxOutcome::Ignored(i) => {
+                        judge.setpoints(link, scratch, i, f, truth);
+                        if hil.hardware.any() {
+                            hil.status_frame(link, scratch, i, f, clock);
+                        }
                     }
                     _ => {}
                 }
@@ -588,6 +664,18 @@ impl PlantNode {
             for e in events.into_iter().flatten() {
                 self.hil.push(HilEvent::Feedback(s, e));
             }
+        }
+    }
+
+    /// The paper's metrics judged from the plant's truth (NaN before the
+    /// mission window; a DroneCAN bus carries no setpoints).
+    pub fn truth_metrics(&self) -> TruthMetrics {
+        let (j_phi, j_theta, j_traj) = self.truth.errors.rms();
+        TruthMetrics {
+            j_phi,
+            j_theta,
+            j_traj,
+            window_samples: self.truth.errors.samples(),
         }
     }
 

@@ -56,20 +56,19 @@ fn gateway_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
     ids_of(profile, false)
 }
 
-/// What the plant receives: the command messages and, on a HIL bench, the
-/// hardware servos' feedback and the gateway's status and setpoints, which
-/// carry the simulated motor's throttle and arming.
+/// What the plant receives: the command messages, the gateway's status
+/// and setpoints (the truth is judged at each setpoint frame; on a HIL
+/// bench they carry the simulated motor's arming and throttle) and, on a
+/// HIL bench, the hardware servos' feedback.
 fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
     let mut ids = ids_of(profile, true);
     let hw = profile.hardware;
-    if let (true, Ok(d)) = (hw.any(), profile.dbc()) {
+    if let Ok(d) = profile.dbc() {
         let mut extra: Vec<usize> = dbc::Surface::ALL
             .into_iter()
             .filter(|s| hw.surface(*s))
             .filter_map(|s| d.map.route(s.position()).map(|r| r.message))
             .collect();
-        // in any HIL session the simulated motor runs on the gateway's
-        // status frames (its arming and throttle)
         for name in [
             crate::bus::frames::GatewayStatus::MESSAGE,
             crate::bus::frames::GatewaySetpoints::MESSAGE,

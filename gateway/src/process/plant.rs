@@ -45,6 +45,9 @@ pub struct PlantOptions {
     pub stdin_commands: bool,
     /// Set to stop the run after the current physics step.
     pub stop: Arc<AtomicBool>,
+    /// Where to write the truth (`timeseries.csv` at 50 Hz) and the
+    /// metrics judged from it (`metrics.json`).
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// The end of a plant run.
@@ -66,6 +69,8 @@ pub struct PlantOutcome {
     pub rt: RtSetup,
     /// HIL: each hardware servo's report age and silences.
     pub hardware: Vec<HardwareReport>,
+    /// The paper's metrics judged from the truth, as lockstep judges.
+    pub truth: crate::node::plant_node::TruthMetrics,
 }
 
 /// A hardware servo over a HIL run.
@@ -88,6 +93,17 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     cfg.sensors.gnss_delay = o.profile.gnss_delay();
     cfg.battery = o.profile.spec.battery;
     let plant = Plant::new(cfg)?;
+    // the truth's time series: its own thread writes what the physics loop
+    // queues (50 Hz), so the loop never touches a file
+    let _out_lock = match &o.out {
+        Some(d) => Some(crate::out::flight_logs::prepare_out_dir(d)?),
+        None => None,
+    };
+    let (mut truth_sink, truth_rows) = crate::rt::record_queue::record_queue::<TruthRow>(1024);
+    let truth_writer = match &o.out {
+        Some(d) => Some(truth_writer(d, truth_rows)?),
+        None => None,
+    };
     let mut port = open_can(&o.can, &plant_rx_ids(&o.profile))?;
     let mut node = PlantNode::new(plant, &o.profile);
     let (command_sink, mut commands) = crate::rt::record_queue::record_queue::<PlantCommand>(16);
@@ -96,35 +112,15 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     }
     // HIL events leave the physics loop through a bounded queue and are
     // printed by a thread of their own
-    let (mut hil_sink, mut hil_events) =
+    let (mut hil_sink, hil_events) =
         crate::rt::record_queue::record_queue::<crate::node::plant_node::HilEvent>(64);
-    let hil_printer = node.hardware().any().then(|| {
-        std::thread::spawn(move || {
-            use crate::node::hardware_feedback::FeedbackEvent;
-            use crate::node::plant_node::{HilEvent, describe_hil_event};
-            let mut silences = [0u32; 4];
-            loop {
-                let abandoned = hil_events.is_abandoned();
-                while let Ok(e) = hil_events.pop() {
-                    if let HilEvent::Feedback(s, FeedbackEvent::Silent { .. }) = e {
-                        silences[s.index()] += 1;
-                    }
-                    eprintln!("plant: {}", describe_hil_event(&e));
-                }
-                if abandoned {
-                    return silences;
-                }
-                // the physics loop queues few events: polled as the logger
-                // polls its queues
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-        })
-    });
+    let hil_printer = node.hardware().any().then(|| hil_printer(hil_events));
     let rt = setup_current_thread(o.priority, None);
     for w in &rt.warnings {
         eprintln!("plant: warning: {w}");
     }
     let mut caught_up = 0u64;
+    let (mut ticks, mut last_row) = (0u64, f64::NEG_INFINITY);
     let mut stopped_since: Option<f64> = None;
     let (_, end) = cycle::run(node.plant().dt(), &o.stop, |tick| {
         while let Ok(c) = commands.pop() {
@@ -144,6 +140,12 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         caught_up += n - 1;
         for _ in 0..n {
             node.tick(&mut port);
+            ticks += 1;
+            let t = node.plant().time();
+            if o.out.is_some() && ticks.is_multiple_of(TRUTH_EVERY) && t > last_row {
+                last_row = t;
+                truth_sink.push(TruthRow::of(node.plant().truth()));
+            }
         }
         while let Some(e) = node.pop_hil_event() {
             hil_sink.push(e);
@@ -155,19 +157,20 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         LoopEnd::Stopped => "stopped by signal".to_string(),
     };
     drop(hil_sink);
+    drop(truth_sink);
+    let rows_written = match truth_writer {
+        Some(h) => Some(h.join().map_err(|_| GatewayError::ThreadPanicked {
+            thread: "plant truth writer",
+            message: "the truth's time series is incomplete".into(),
+        })??),
+        None => None,
+    };
     let silences = hil_printer.and_then(|h| h.join().ok()).unwrap_or_default();
-    let hardware = dbc::Surface::ALL
-        .into_iter()
-        .zip(node.hardware_feedback_ages())
-        .filter_map(|(s, a)| {
-            a.map(|age| HardwareReport {
-                surface: s.name(),
-                age,
-                silences: silences[s.index()],
-            })
-        })
-        .collect();
+    let hardware = hardware_reports(&node, silences);
     let st = *node.plant().status();
+    if let (Some(d), Some(rows)) = (&o.out, rows_written) {
+        write_truth_metrics(d, &node, rows)?;
+    }
     Ok(PlantOutcome {
         reason,
         sim_time: node.plant().time(),
@@ -177,7 +180,155 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         rx: *node.rx_stats(),
         rt,
         hardware,
+        truth: node.truth_metrics(),
     })
+}
+
+/// The thread that prints the HIL events the physics loop queues; it
+/// returns how often each hardware servo went silent.
+fn hil_printer(
+    mut events: rtrb::Consumer<crate::node::plant_node::HilEvent>,
+) -> std::thread::JoinHandle<[u32; 4]> {
+    std::thread::spawn(move || {
+        use crate::node::hardware_feedback::FeedbackEvent;
+        use crate::node::plant_node::{HilEvent, describe_hil_event};
+        let mut silences = [0u32; 4];
+        loop {
+            let abandoned = events.is_abandoned();
+            while let Ok(e) = events.pop() {
+                if let HilEvent::Feedback(s, FeedbackEvent::Silent { .. }) = e {
+                    silences[s.index()] += 1;
+                }
+                eprintln!("plant: {}", describe_hil_event(&e));
+            }
+            if abandoned {
+                return silences;
+            }
+            // the physics loop queues few events: polled as the logger
+            // polls its queues
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    })
+}
+
+/// Each hardware servo's report age and silences.
+fn hardware_reports(node: &PlantNode, silences: [u32; 4]) -> Vec<HardwareReport> {
+    dbc::Surface::ALL
+        .into_iter()
+        .zip(node.hardware_feedback_ages())
+        .filter_map(|(s, a)| {
+            a.map(|age| HardwareReport {
+                surface: s.name(),
+                age,
+                silences: silences[s.index()],
+            })
+        })
+        .collect()
+}
+
+/// `dir/metrics.json`: the metrics judged from the truth.
+fn write_truth_metrics(
+    dir: &std::path::Path,
+    node: &PlantNode,
+    rows: u64,
+) -> Result<(), GatewayError> {
+    let st = node.plant().status();
+    let v = serde_json::json!({
+        "source": "hil plant: the truth at each of the gateway's GW_SETPOINTS frames (50 Hz) in the mission window (phase cruise), J as lockstep defines it",
+        "metrics": node.truth_metrics(),
+        "sim_time": node.plant().time(),
+        "crashed": st.crash.is_some(),
+        "landed": st.on_ground && st.crash.is_none() && st.has_flown,
+        "truth_rows": rows,
+    });
+    crate::out::report::write_json(&dir.join("metrics.json"), &v)
+}
+
+/// The truth is queued every this many physics steps (50 Hz at 1 kHz).
+const TRUTH_EVERY: u64 = 20;
+
+/// One row of the truth's time series.
+#[derive(Debug, Clone, Copy)]
+struct TruthRow {
+    t: f64,
+    pos: [f64; 3],
+    va: f64,
+    euler: [f64; 3],
+    rates: [f64; 3],
+    surfaces: [f64; 4],
+    throttle: f64,
+}
+
+impl TruthRow {
+    fn of(t: &plant_sim::Truth) -> Self {
+        Self {
+            t: t.time,
+            pos: [t.pos[0], t.pos[1], -t.pos[2]],
+            va: t.va,
+            euler: t.euler,
+            rates: t.rates,
+            surfaces: [
+                t.surfaces.left_aileron,
+                t.surfaces.right_aileron,
+                t.surfaces.elevator,
+                t.surfaces.rudder,
+            ],
+            throttle: t.throttle,
+        }
+    }
+}
+
+/// Starts the thread that writes `dir/timeseries.csv` from `rows` until
+/// the loop drops its end; it returns the rows written.
+fn truth_writer(
+    dir: &std::path::Path,
+    mut rows: rtrb::Consumer<TruthRow>,
+) -> Result<std::thread::JoinHandle<Result<u64, GatewayError>>, GatewayError> {
+    use std::io::Write as _;
+    let path = dir.join("timeseries.csv");
+    let io = |what: &'static str, path: &std::path::Path| {
+        let path = path.to_path_buf();
+        move |source| GatewayError::Io {
+            path: path.clone(),
+            what,
+            source,
+        }
+    };
+    let file = std::fs::File::create(&path).map_err(io("cannot create it", &path))?;
+    Ok(std::thread::spawn(move || {
+        let mut w = std::io::BufWriter::new(file);
+        let write_err = io("cannot write it", &path);
+        writeln!(
+            w,
+            "t_s,north_m,east_m,alt_m,va_m_s,roll_rad,pitch_rad,yaw_rad,p_rad_s,q_rad_s,r_rad_s,la_rad,ra_rad,el_rad,ru_rad,throttle"
+        )
+        .map_err(&write_err)?;
+        let mut n = 0u64;
+        loop {
+            let abandoned = rows.is_abandoned();
+            while let Ok(r) = rows.pop() {
+                let mut line = format!("{:.3}", r.t);
+                for v in r
+                    .pos
+                    .iter()
+                    .chain([r.va].iter())
+                    .chain(&r.euler)
+                    .chain(&r.rates)
+                    .chain(&r.surfaces)
+                    .chain([r.throttle].iter())
+                {
+                    line.push_str(&format!(",{v:.5}"));
+                }
+                writeln!(w, "{line}").map_err(&write_err)?;
+                n += 1;
+            }
+            if abandoned {
+                w.flush().map_err(&write_err)?;
+                return Ok(n);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }))
 }
 
 /// Whether the plant run ends after this step, and why. A crash is kept

@@ -63,6 +63,9 @@ pub struct FlightResult {
     /// HIL: the age of each hardware servo's report the plant flew on
     /// (None for an emulated servo).
     pub feedback_ages: [Option<crate::rt::histogram::Percentiles>; 4],
+    /// The metrics as the plant node judges them from its truth at each of
+    /// the gateway's setpoint frames (what `hil plant --out` writes).
+    pub plant_judged: crate::node::plant_node::TruthMetrics,
 }
 
 /// The flight battery at the end of a flight.
@@ -618,6 +621,7 @@ impl<'a> Lockstep<'a> {
                 }
             },
             feedback_ages: self.node.hardware_feedback_ages(),
+            plant_judged: self.node.truth_metrics(),
         }
     }
 }

@@ -460,3 +460,44 @@ fn the_example_airframe_flies_its_mission_in_lockstep() {
         "{m}"
     );
 }
+
+/// A HIL profile flown by `hil fly`: its hardware servos are `hil servos`'
+/// stand-ins on the simulated bus (issue M), normalised by the nominal
+/// flown the same way; `--exchange direct` has no bus for them.
+#[test]
+fn a_hil_profile_flies_in_lockstep_on_the_servo_stand_ins() {
+    let profile = concat!(env!("CARGO_MANIFEST_DIR"), "/../profiles/hil-bench.toml");
+    let out = tmp("hilfly");
+    let o = out.to_string_lossy().into_owned();
+    let (code, err) = run(&[
+        "fly",
+        "--adaptive",
+        "--profile",
+        profile,
+        "--no-plots",
+        "--out",
+        &o,
+    ]);
+    no_panic(&err);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("hardware in the loop, in lockstep"), "{err}");
+    let m: serde_json::Value = match std::fs::read_to_string(out.join("metrics.json")) {
+        Ok(t) => serde_json::from_str(&t).unwrap_or_default(),
+        Err(e) => panic!("metrics.json: {e}"),
+    };
+    assert_eq!(m["completed"], true, "{m}");
+    assert!(m["J_traj_norm"].as_f64().is_some_and(f64::is_finite), "{m}");
+    let (code, err) = run(&[
+        "fly",
+        "--profile",
+        profile,
+        "--exchange",
+        "direct",
+        "--no-plots",
+        "--out",
+        &o,
+    ]);
+    no_panic(&err);
+    assert_ne!(code, Some(0));
+    assert!(err.contains("frames exchange"), "{err}");
+}

@@ -225,8 +225,17 @@ pub fn run(a: FlyArgs) -> Result<()> {
         stream_frames: frames,
         stop: Some(&stop),
         profile: Some(&profile),
+        // a HIL profile's hardware servos are `hil servos`' stand-ins here,
+        // on the simulated bus: the HIL bench rehearsed in lockstep
+        hil: gateway::sim::lockstep::HilBench::for_profile(Some(&profile), spec.seed),
         ..RunnerOptions::default()
     };
+    if opts.hil.is_some() {
+        eprintln!(
+            "hardware in the loop, in lockstep: {} flown on `hil servos`' stand-ins (their default model)",
+            profile.hardware.describe()
+        );
+    }
     let mut sink = FlySink {
         logs,
         every: every as u64,

@@ -184,6 +184,26 @@ pub struct HilBench {
     pub events: [Option<(f64, crate::node::servo_node::ServoCommand)>; 4],
 }
 
+impl HilBench {
+    /// `hil servos`' stand-ins with their default model, holding reports,
+    /// no commands typed: the bench a HIL profile flies in lockstep.
+    pub fn stand_ins(seed: u64) -> Self {
+        Self {
+            model: crate::node::servo_node::ServoModel::default(),
+            hold: crate::node::hardware_feedback::HoldMode::Hold,
+            seed,
+            events: [None; 4],
+        }
+    }
+
+    /// The stand-ins for `profile`'s hardware servos, if it has any.
+    pub fn for_profile(profile: Option<&Profile>, seed: u64) -> Option<Self> {
+        profile
+            .filter(|p| p.hardware.surfaces != 0)
+            .map(|_| Self::stand_ins(seed))
+    }
+}
+
 impl Default for RunnerOptions<'_> {
     fn default() -> Self {
         Self {
@@ -227,6 +247,7 @@ pub fn normalise_by_reference(
             record_hz: 0.0,
             exchange,
             profile,
+            hil: HilBench::for_profile(profile, spec.seed),
             ..RunnerOptions::default()
         };
         fly(&spec.reference(), base, opts)?.metrics
@@ -356,7 +377,7 @@ impl<'a> Lockstep<'a> {
             }
             Some(_) => {
                 return Err(GatewayError::Refused(
-                    "a HIL bench needs the frames exchange".into(),
+                    "a HIL profile flies in lockstep only over the frames exchange (`--exchange frames`, the default): its servos' stand-ins answer on the bus".into(),
                 ));
             }
             None => None,

@@ -129,21 +129,13 @@ pub fn run(a: GatewayArgs) -> Result<()> {
 /// Reads `arm` lines from standard input and raises the arm request; the
 /// control thread takes it (refused while a servo's feedback is not live).
 fn read_arm_commands(flag: &std::sync::atomic::AtomicBool) {
-    let mut line = String::new();
-    while std::io::stdin()
-        .read_line(&mut line)
-        .map(|n| n > 0)
-        .unwrap_or(false)
-    {
-        match line.trim() {
-            "arm" => flag.store(true, std::sync::atomic::Ordering::Relaxed),
-            "" => {}
-            other => {
-                eprintln!("unknown command `{other}` (expected: arm; Ctrl-C disarms and stops)")
-            }
+    gateway::process::each_stdin_line(|l| match l {
+        "arm" => flag.store(true, std::sync::atomic::Ordering::Relaxed),
+        "" => {}
+        other => {
+            eprintln!("unknown command `{other}` (expected: arm; Ctrl-C disarms and stops)")
         }
-        line.clear();
-    }
+    });
 }
 
 fn print_summary(r: &GatewayOutcome) {

@@ -20,7 +20,7 @@ use crate::profile::{Bus, Profile};
 use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
-use crate::bus::port::{CanPort, RxFrame};
+use crate::bus::port::CanPort;
 use crate::node::dronecan_link::Role;
 use crate::node::link::Link;
 
@@ -216,26 +216,18 @@ pub fn describe_hil_event(e: &HilEvent) -> String {
 }
 
 impl TruthJudge {
+    /// Whether message `i` is the gateway's setpoint frame.
+    fn wants(&self, i: usize) -> bool {
+        self.layout.is_some_and(|l| l.message == i)
+    }
+
     /// A setpoint frame of the gateway's: judged against the truth, in the
     /// mission window.
-    fn setpoints(
-        &mut self,
-        link: &mut Link,
-        scratch: &mut [f64],
-        message: usize,
-        f: &RxFrame,
-        truth: &plant_sim::Truth,
-    ) {
-        let Some(l) = self.layout else {
+    fn setpoints(&mut self, message: usize, decoded: &[f64], truth: &plant_sim::Truth) {
+        let Some(l) = self.layout.filter(|l| l.message == message) else {
             return;
         };
-        let Link::Dbc(codec) = link else {
-            return;
-        };
-        if l.message != message || codec.decode_values(f, scratch).is_none() {
-            return;
-        }
-        let sp = frames::GatewaySetpoints::from_values(l.read(scratch));
+        let sp = frames::GatewaySetpoints::from_values(l.read(decoded));
         if sp.phase != controller::FlightPhase::Cruise as u8 {
             return;
         }
@@ -250,6 +242,16 @@ impl TruthJudge {
 }
 
 impl Hil {
+    /// Whether message `i` carries the simulated motor's throttle or
+    /// arming (on a HIL bench).
+    fn wants(&self, i: usize) -> bool {
+        self.hardware.any()
+            && [self.throttle_layout, self.armed_layout]
+                .iter()
+                .flatten()
+                .any(|l| l.message == i)
+    }
+
     /// Nothing heard yet of `profile`'s hardware.
     fn new(profile: &Profile) -> Self {
         Self {
@@ -292,23 +294,12 @@ impl Hil {
 
     /// A status frame of the gateway's (`GW_SETPOINTS`, `GW_STATUS`) at
     /// `clock`: the throttle and arming the simulated motor runs on.
-    fn status_frame(
-        &mut self,
-        link: &mut Link,
-        scratch: &mut [f64],
-        message: usize,
-        f: &RxFrame,
-        clock: f64,
-    ) {
-        let Link::Dbc(codec) = link else {
-            return;
-        };
+    fn status_frame(&mut self, message: usize, decoded: &[f64], clock: f64) {
         for (layout, is_throttle) in [(self.throttle_layout, true), (self.armed_layout, false)] {
-            let Some(l) = layout else { continue };
-            if l.message != message || codec.decode_values(f, scratch).is_none() {
+            let Some(l) = layout.filter(|l| l.message == message) else {
                 continue;
-            }
-            let v = l.read(scratch)[0];
+            };
+            let v = l.read(decoded)[0];
             if is_throttle {
                 self.sim_throttle = if v.is_finite() {
                     v.clamp(0.0, 1.0)
@@ -530,10 +521,16 @@ impl PlantNode {
                     RxOutcome::Accepted(i) => {
                         got |= commands.is_empty() || commands.contains(&i);
                     }
-                    RxOutcome::Ignored(i) => {
-                        judge.setpoints(link, scratch, i, f, truth);
-                        if hil.hardware.any() {
-                            hil.status_frame(link, scratch, i, f, clock);
+                    // the gateway's setpoints and status, decoded once for
+                    // the truth judge and the HIL bench
+                    RxOutcome::Ignored(i) if judge.wants(i) || hil.wants(i) => {
+                        if let Link::Dbc(codec) = link
+                            && codec.decode_values(f, scratch).is_some()
+                        {
+                            judge.setpoints(i, scratch, truth);
+                            if hil.hardware.any() {
+                                hil.status_frame(i, scratch, clock);
+                            }
                         }
                     }
                     _ => {}

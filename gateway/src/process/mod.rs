@@ -17,6 +17,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crate::bus::socketcan::SocketCanPort;
 use crate::error::GatewayError;
 
+/// Calls `each` with every line of standard input, trimmed (empty ones
+/// too), until it ends or cannot be read: the command threads of `hil
+/// plant`, `hil servos` and `hil gateway`.
+pub fn each_stdin_line(mut each: impl FnMut(&str)) {
+    let mut line = String::new();
+    while std::io::stdin()
+        .read_line(&mut line)
+        .map(|n| n > 0)
+        .unwrap_or(false)
+    {
+        each(line.trim());
+        line.clear();
+    }
+}
+
 /// The IDs of the messages that carry a command channel of `profile`'s
 /// bus map (what the plant receives), or, `commands = false`, of every
 /// other message but the gateway's own status frames (what the gateway

@@ -377,13 +377,7 @@ enum PlantCommand {
 /// queues them for the physics loop; anything else is answered with the
 /// grammar.
 fn read_commands(mut sink: crate::rt::record_queue::RecordSink<PlantCommand>) {
-    let mut line = String::new();
-    while std::io::stdin()
-        .read_line(&mut line)
-        .map(|n| n > 0)
-        .unwrap_or(false)
-    {
-        let l = line.trim();
+    super::each_stdin_line(|l| {
         if let Some(spec) = l.strip_prefix("fault ") {
             match spec.parse::<Fault>() {
                 Ok(f) => {
@@ -419,6 +413,5 @@ fn read_commands(mut sink: crate::rt::record_queue::RecordSink<PlantCommand>) {
                 "plant: unknown command `{l}` (expected: fault CHANNEL:KIND[:VALUE][@T], safety on, safety off, heartbeat NODE_ID on|off)"
             );
         }
-        line.clear();
-    }
+    });
 }

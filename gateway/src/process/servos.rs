@@ -102,13 +102,7 @@ pub fn run_servos(o: &ServosOptions) -> Result<ServosOutcome, GatewayError> {
 /// Reads servo commands from standard input and queues them for the loop;
 /// anything else is answered with the grammar.
 fn read_commands(mut sink: RecordSink<ServoCommand>, surfaces: u8) {
-    let mut line = String::new();
-    while std::io::stdin()
-        .read_line(&mut line)
-        .map(|n| n > 0)
-        .unwrap_or(false)
-    {
-        let l = line.trim();
+    super::each_stdin_line(|l| {
         if !l.is_empty() {
             match l.parse::<ServoCommand>() {
                 Ok(c) if surfaces & (1 << c.surface().index()) == 0 => {
@@ -125,6 +119,5 @@ fn read_commands(mut sink: RecordSink<ServoCommand>, surfaces: u8) {
                 Err(e) => eprintln!("servos: {e}"),
             }
         }
-        line.clear();
-    }
+    });
 }

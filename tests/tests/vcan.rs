@@ -312,6 +312,104 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     export(&ulg);
 }
 
+/// `--trigger sensors`: the control step runs on each period's gyro and
+/// attitude samples. From the gateway's own frame log, every sensor
+/// period while armed holds exactly one step's commands, but for the
+/// periods the watchdog stepped in (counted); the latency figures are
+/// recorded from the kernel's receive stamps, and the truth judges the
+/// flight as lockstep would.
+#[test]
+fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded() {
+    let out = out_dir("triggered");
+    let truth = out.join("plant");
+    let truth_dir = truth.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(&["--out", &truth_dir], false);
+    let mut g = gateway(&out, &["--adaptive", "--trigger", "sensors"]);
+    let code = g.wait(Duration::from_secs(260));
+    p.terminate();
+    let report = format!("gateway:\n{}\nplant:\n{}", g.output(), p.output());
+    assert_eq!(code, Some(0), "{report}");
+    let gw = json(&out.join("gateway.json"));
+    let (t, lat) = (&gw["timing"], &gw["latency"]);
+    assert_eq!(lat["trigger"], "sensors", "{gw}");
+    let steps = lat["sensor_to_command"]["n"].as_u64().unwrap_or(0);
+    assert!(steps > 10_000, "{steps} commanded steps measured: {lat}");
+    let watchdog = t["watchdog"].as_u64().unwrap_or(u64::MAX);
+    let early = t["early"].as_u64().unwrap_or(u64::MAX);
+    let overruns = t["overruns"].as_u64().unwrap_or(u64::MAX);
+    // Each sensor period, from one ATTITUDE frame to the next, while the
+    // gateway commands: how many steps (elevator command frames) it holds.
+    let profile = gateway::profile::Profile::bench().unwrap_or_else(|e| panic!("{e}"));
+    let gateway::profile::Bus::Dbc(d) = &profile.bus else {
+        panic!("the bench is a DBC bus")
+    };
+    let id = |name: &str| {
+        d.db.messages
+            .iter()
+            .find(|m| m.name == name)
+            .map(|m| m.id)
+            .unwrap_or_else(|| panic!("{name} in the DBC"))
+    };
+    let (att, el) = (id("ATTITUDE"), id("SERVO_CMD_EL"));
+    let text = std::fs::read_to_string(out.join("flight.candump")).unwrap_or_default();
+    let frames = gateway::bus::candump::parse(&text, "flight.candump")
+        .unwrap_or_else(|e| panic!("candump: {e}"));
+    let (mut per_period, mut open, mut in_period) = ([0u64; 3], false, 0u64);
+    for f in &frames {
+        if f.frame.id == att {
+            if open && in_period <= 2 {
+                per_period[in_period as usize] += 1;
+            } else if open {
+                per_period[2] += 1;
+            }
+            open = true;
+            in_period = 0;
+        } else if f.frame.id == el {
+            in_period += 1;
+        }
+    }
+    // before arming no commands go out: count the periods from the first
+    let [none, one, more] = per_period;
+    println!(
+        "triggered over vcan: {one} periods with one step, {none} with none, {more} with two or more; watchdog steps {watchdog}, early steps {early}, overruns {overruns}; sample age p50 {} p99 {} max {} µs; sensor to command p50 {} p99 {} max {} µs; interval min {} p50 {} max {} µs",
+        lat["sample_age"]["p50_us"],
+        lat["sample_age"]["p99_us"],
+        lat["sample_age"]["max_us"],
+        lat["sensor_to_command"]["p50_us"],
+        lat["sensor_to_command"]["p99_us"],
+        lat["sensor_to_command"]["max_us"],
+        t["interval"]["min_us"],
+        t["interval"]["p50_us"],
+        t["interval"]["max_us"],
+    );
+    assert!(one > 10_000, "{one} periods with one step\n{report}");
+    assert!(
+        more <= watchdog + early,
+        "{more} periods with more than one step, {watchdog} watchdog and {early} early steps\n{report}"
+    );
+    // periods without a step: before arming (no commands yet) and those a
+    // stall swallowed, which the watchdog or the overruns count
+    let before_arming = frames
+        .iter()
+        .take_while(|f| f.frame.id != el)
+        .filter(|f| f.frame.id == att)
+        .count() as u64;
+    assert!(
+        none <= before_arming + watchdog + overruns + 2,
+        "{none} periods without a step ({before_arming} before arming), {watchdog} watchdog steps, {overruns} overruns\n{report}"
+    );
+    let guest = std::env::var("VCAN_GUEST").is_ok();
+    let s2c_p50 = lat["sensor_to_command"]["p50_us"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    assert!(
+        s2c_p50 > 0.0 && s2c_p50 < if guest { 4000.0 } else { 1000.0 },
+        "sensor to command p50 {s2c_p50} µs"
+    );
+    assert_truth_judged(&truth, if guest { 30.0 } else { 6.0 });
+    print_loop(&gw);
+}
+
 /// The gateway's loop timing and failsafe counts, for the record of a run.
 fn print_loop(gw: &serde_json::Value) {
     let (t, sup) = (&gw["timing"], &gw["supervisor"]);

@@ -158,6 +158,30 @@ impl SocketCanPort {
         self.last_kernel_stamp
     }
 
+    /// Sleeps until a frame (or an error frame) is waiting to be read or
+    /// `deadline_ns` (CLOCK_MONOTONIC) has passed; true if one is waiting.
+    /// A closed socket (interface down) sleeps to the deadline. For the
+    /// sensor-triggered control loop: `ppoll` with a nanosecond timeout,
+    /// the socket's only blocking call.
+    pub fn wait_readable(&self, deadline_ns: i64) -> bool {
+        use nix::poll::{PollFd, PollFlags, ppoll};
+        use nix::sys::time::TimeSpec;
+        use std::os::fd::AsFd as _;
+        let left = deadline_ns - crate::rt::clock::now_ns();
+        if left <= 0 {
+            return false;
+        }
+        let Some(s) = &self.sock else {
+            crate::rt::clock::sleep_until(deadline_ns);
+            return false;
+        };
+        let timeout = TimeSpec::new(left / 1_000_000_000, left % 1_000_000_000);
+        let mut fds = [PollFd::new(s.as_fd(), PollFlags::POLLIN)];
+        // EINTR or an error: not readable; the caller reads (and counts an
+        // error) or waits again until its deadline
+        matches!(ppoll(&mut fds, Some(timeout), None), Ok(n) if n > 0)
+    }
+
     /// Frames that carried a kernel timestamp.
     pub fn stamped_frames(&self) -> u64 {
         self.stamped

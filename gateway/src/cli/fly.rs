@@ -54,6 +54,9 @@ pub struct FlyArgs {
     /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).
     #[arg(long)]
     realtime: bool,
+    /// Fly the control steps at this physics step (0..3) of the plant's 4 ms sensor period instead of after its last (3): 1 is where `hil gateway --trigger sensors` steps, just after the attitude frame. The real-time path's delays in lockstep (ARCHITECTURE: "Lockstep and real time").
+    #[arg(long, value_name = "STEP", value_parser = clap::value_parser!(u64).range(0..=3))]
+    control_phase: Option<u64>,
     #[command(flatten)]
     zenoh: ZenohArgs,
     /// With --realtime: MAVLink telemetry for a ground station, udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
@@ -151,6 +154,14 @@ pub fn run(a: FlyArgs) -> Result<()> {
         profile = profile.with_loiter_seconds(t)?;
     }
     let exchange = Exchange::from(a.exchange);
+    if a.control_phase.is_some() && exchange == Exchange::Direct {
+        bail!(
+            "--control-phase places the control step against the plant's sensor frames; with --exchange direct there are none"
+        );
+    }
+    let control_phase = a
+        .control_phase
+        .map(|after_tick| gateway::sim::lockstep::ControlPhase { after_tick });
     let spec = RunSpec {
         alpha_d: base.alpha_d,
         adaptive: base.adaptive.enabled,
@@ -228,6 +239,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
         // a HIL profile's hardware servos are `hil servos`' stand-ins here,
         // on the simulated bus: the HIL bench rehearsed in lockstep
         hil: gateway::sim::lockstep::HilBench::for_profile(Some(&profile), spec.seed),
+        control_phase,
         ..RunnerOptions::default()
     };
     if opts.hil.is_some() {
@@ -271,8 +283,15 @@ pub fn run(a: FlyArgs) -> Result<()> {
         );
     }
     // Normalised by the healthy nominal with the same seed and wind.
-    normalise_by_reference(&mut metrics, &spec, &base, exchange, Some(&profile))
-        .context("reference flight")?;
+    normalise_by_reference(
+        &mut metrics,
+        &spec,
+        &base,
+        exchange,
+        Some(&profile),
+        control_phase,
+    )
+    .context("reference flight")?;
     report::write_json(&a.out.join("metrics.json"), &metrics)?;
     if !a.no_plots {
         gateway::out::plots::flight_plots(&a.out, &result, &base).context("plots")?;

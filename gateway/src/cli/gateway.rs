@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use gateway::process::gateway::{GatewayOptions, GatewayOutcome, run_gateway};
+use gateway::process::gateway::{GatewayOptions, GatewayOutcome, Trigger, run_gateway};
 
 use super::{AdaptArgs, ParamsArg, ProfileArgs, RtArgs, ZenohArgs};
 
@@ -22,9 +22,12 @@ pub struct GatewayArgs {
     /// Loiter time on the circle in seconds instead of the mission's (shorter for bench tests).
     #[arg(long, value_parser = super::parse_seconds)]
     loiter_seconds: Option<f64>,
-    /// Control rate (Hz, 10..2000).
+    /// Control rate (Hz, 10..2000). With `--trigger sensors`, the rate the sensors are expected at (the watchdog's period).
     #[arg(long, default_value_t = 250.0)]
     rate: f64,
+    /// What starts a control step: `timer` (the gateway's own periodic timer at --rate) or `sensors` (each new gyro and attitude sample, as PX4 runs its rate loop; a watchdog steps on time, counted, if a sample is 1.5 periods late).
+    #[arg(long, value_enum, default_value_t = Trigger::default())]
+    trigger: Trigger,
     #[command(flatten)]
     rt: RtArgs,
     /// End the run this many seconds after arming (it disarms: surfaces to trim, ESC to zero; mind it on a real airframe) [default: from the mission: twice its still-air duration plus 2 min, at least 400 s; 0: no limit].
@@ -105,6 +108,7 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         profile,
         arm_request,
         rate_hz: a.rate,
+        trigger: a.trigger,
         priority: a.rt.priority,
         cpu: a.rt.cpu,
         max_time: a
@@ -146,10 +150,25 @@ fn print_summary(r: &GatewayOutcome) {
         eprintln!("warning: {w}");
     }
     println!("{}", gateway::out::report::metrics_line(&r.metrics));
-    let (w, c) = (&r.timing.wake, &r.timing.compute);
+    let (w, c, i) = (&r.timing.wake, &r.timing.compute, &r.timing.interval);
     println!(
-        "loop: wake p50 {:.0} µs p99 {:.0} µs max {:.0} µs; compute p50 {:.0} µs p99 {:.0} µs; overruns {}; telemetry dropped {}",
-        w.p50_us, w.p99_us, w.max_us, c.p50_us, c.p99_us, r.timing.overruns, r.telemetry_dropped
+        "loop ({:?} trigger): wake p50 {:.0} µs p99 {:.0} µs max {:.0} µs; compute p50 {:.0} µs p99 {:.0} µs; interval {:.0}..{:.0} µs; overruns {}; watchdog steps {}; telemetry dropped {}",
+        r.latency.trigger,
+        w.p50_us,
+        w.p99_us,
+        w.max_us,
+        c.p50_us,
+        c.p99_us,
+        i.min_us,
+        i.max_us,
+        r.timing.overruns,
+        r.timing.watchdog,
+        r.telemetry_dropped
+    );
+    let (a, s2c) = (&r.latency.sample_age, &r.latency.sensor_to_command);
+    println!(
+        "latency (kernel receive stamps): sample age p50 {:.0} µs p99 {:.0} µs max {:.0} µs; sensor to command p50 {:.0} µs p99 {:.0} µs max {:.0} µs",
+        a.p50_us, a.p99_us, a.max_us, s2c.p50_us, s2c.p99_us, s2c.max_us
     );
     let (rx, e2e, sup) = (&r.rx, &r.rx.e2e, &r.supervisor);
     println!(

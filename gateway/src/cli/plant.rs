@@ -95,6 +95,12 @@ pub fn run(a: PlantArgs) -> Result<()> {
         r.rx.e2e.errors(),
         r.caught_up
     );
+    if r.command_age.n > 0 {
+        println!(
+            "plant: command age (kernel receive stamps) p50 {:.0} µs p99 {:.0} µs max {:.0} µs over {} physics cycles",
+            r.command_age.p50_us, r.command_age.p99_us, r.command_age.max_us, r.command_age.n
+        );
+    }
     if r.truth.window_samples > 0 {
         println!(
             "plant: judged from the truth over {} setpoint frames: J_phi {:.4} rad, J_theta {:.4} rad, J_traj {:.3} m",

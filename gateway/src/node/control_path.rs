@@ -28,6 +28,12 @@ enum GnssFrame {
     Local,
 }
 
+/// The channels whose fresh samples start a sensor-triggered control
+/// cycle (`hil gateway --trigger sensors`): the rate loop's gyro and the
+/// attitude loop's attitude (one frame or transfer each carries all three
+/// axes). The accelerometer, used only by TECS, does not wait.
+pub const TRIGGER_CHANNELS: [Channel; 2] = [Channel::GyroP, Channel::AttRoll];
+
 /// How long a safety-switch reading stays valid (s).
 const SWITCH_TIMEOUT: f64 = 0.5;
 
@@ -73,6 +79,8 @@ pub struct ControlPath {
     /// The throttle of the last command, after the output stage (what the
     /// simulated motor of a HIL bench flies on).
     sim_throttle: f64,
+    /// The arrival of each trigger channel's sample the last step used.
+    trigger_seen: [f64; 2],
 }
 
 impl ControlPath {
@@ -186,6 +194,7 @@ impl ControlPath {
                 .any()
                 .then_some(profile.spec.hil.esc_bench_throttle),
             sim_throttle: 0.0,
+            trigger_seen: [f64::NEG_INFINITY; 2],
         })
     }
 
@@ -413,14 +422,29 @@ impl ControlPath {
         }
     }
 
-    /// One cycle on a CAN port: drain and decode, supervise, step, encode
-    /// and send. Returns `None` while disarmed (nothing is commanded then).
-    pub fn step_bus(
-        &mut self,
-        port: &mut impl CanPort,
-        now: f64,
-        dt: f64,
-    ) -> Option<ActuatorCommands> {
+    /// Whether every trigger channel has a sample the last step did not
+    /// use: the sensor-triggered loop's cue to step.
+    pub fn trigger_ready(&self) -> bool {
+        TRIGGER_CHANNELS
+            .iter()
+            .zip(self.trigger_seen)
+            .all(|(c, seen)| self.rx.time(*c) > seen)
+    }
+
+    /// The arrival (s, on the port's clock) of the newest trigger-channel
+    /// sample received: the newest IMU or attitude sample a step uses.
+    pub fn newest_sample(&self) -> f64 {
+        TRIGGER_CHANNELS
+            .iter()
+            .map(|c| self.rx.time(*c))
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Receives and decodes what `port` holds (at most one cycle's budget
+    /// of frames for a cycle of `dt` seconds). [`ControlPath::step_bus`]
+    /// calls it first; the sensor-triggered loop also calls it while it
+    /// waits for its trigger.
+    pub fn receive(&mut self, port: &mut impl CanPort, dt: f64) {
         let (ps, silent, hil) = (
             self.plant_status_layout,
             self.hw_silent_layout,
@@ -448,6 +472,18 @@ impl ControlPath {
                     }
                 }
             });
+    }
+
+    /// One cycle on a CAN port: drain and decode, supervise, step, encode
+    /// and send. Returns `None` while disarmed (nothing is commanded then).
+    pub fn step_bus(
+        &mut self,
+        port: &mut impl CanPort,
+        now: f64,
+        dt: f64,
+    ) -> Option<ActuatorCommands> {
+        self.receive(port, dt);
+        self.trigger_seen = TRIGGER_CHANNELS.map(|c| self.rx.time(c));
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();

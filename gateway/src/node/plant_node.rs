@@ -701,6 +701,15 @@ impl PlantNode {
         self.hil.hardware
     }
 
+    /// The arrival (s, on the port's clock) of the newest command the
+    /// physics flies on: the surfaces' and the ESC's; −∞ before the first.
+    pub fn command_arrival(&self) -> f64 {
+        Surface::ALL
+            .iter()
+            .map(|s| self.rx.time(s.command()))
+            .fold(self.rx.time(Channel::CmdThrottle), f64::max)
+    }
+
     /// Each hardware servo's report age over the run (p50/p99/max).
     pub fn hardware_feedback_ages(&self) -> [Option<crate::rt::histogram::Percentiles>; 4] {
         [0, 1, 2, 3].map(|i| self.hil.feedback[i].as_ref().map(HardwareFeedback::ages))

@@ -28,8 +28,8 @@ use crate::out::flight_logs::{FlightLogs, prepare_out_dir};
 use crate::out::ulog::UlogMeta;
 use crate::profile::Profile;
 use crate::record::StateView;
-use crate::rt::cycle::{self, LoopEnd};
-use crate::rt::histogram::{LoopReport, LoopStats};
+use crate::rt::cycle::{self, LoopEnd, Tick, Woke};
+use crate::rt::histogram::{Histogram, LoopReport, LoopStats, Percentiles};
 use crate::rt::record_queue::{RecordSink, record_queue};
 use crate::rt::sched::{RtSetup, setup_current_thread};
 use crate::sim::metrics::{MetricAccumulator, RunMetrics};
@@ -49,8 +49,10 @@ pub struct GatewayOptions {
     /// Set (by a thread reading `arm` on standard input, say) to request
     /// arming; the control thread takes the request.
     pub arm_request: Arc<AtomicBool>,
-    /// Control rate (Hz).
+    /// Control rate (Hz): the timer's, or the sensors' expected rate.
     pub rate_hz: f64,
+    /// What starts a control cycle.
+    pub trigger: Trigger,
     /// SCHED_FIFO priority of the control thread (1..99).
     pub priority: i32,
     /// CPU to pin the control thread to.
@@ -97,6 +99,12 @@ pub struct CycleRecord {
     pub power: crate::node::battery_monitor::PowerView,
     /// The plant's HIL set-up differs from the gateway's (arming refused).
     pub hil_mismatch: bool,
+    /// This step's end-to-end latency (zero when nothing was commanded).
+    pub latency: CycleLatency,
+    /// What started this cycle.
+    pub woke: Woke,
+    /// Periods the loop has missed so far.
+    pub overruns: u64,
 }
 
 /// The end of a gateway run.
@@ -108,8 +116,11 @@ pub struct GatewayOutcome {
     pub reason: String,
     /// Metrics from the gateway's own measurements (no simulator truth).
     pub metrics: RunMetrics,
-    /// Wake-up latency, compute time and overruns of the control loop.
+    /// Wake-up latency, compute time, cycle interval, overruns and (with
+    /// `--trigger sensors`) watchdog cycles of the control loop.
     pub timing: LoopReport,
+    /// End-to-end latency of the commanded steps.
+    pub latency: LatencyReport,
     /// Real-time set-up obtained.
     pub rt: RtSetup,
     /// Receive counters of the codec.
@@ -151,6 +162,7 @@ pub struct DroneCanReport {
 struct ControlEnd {
     setup: RtSetup,
     stats: LoopStats,
+    latency: LatencyReport,
     completed: bool,
     reason: String,
     records_dropped: u64,
@@ -236,6 +248,7 @@ pub fn run_gateway(o: &GatewayOptions) -> Result<GatewayOutcome, GatewayError> {
             let c = ControlEnd {
                 setup: RtSetup::default(),
                 stats: LoopStats::default(),
+                latency: LatencyReport::default(),
                 completed: false,
                 reason: format!("the real-time thread panicked: {msg}"),
                 records_dropped: 0,
@@ -297,6 +310,7 @@ fn outcome(
         metrics,
         reason: c.reason,
         timing: c.stats.report(),
+        latency: c.latency,
         rt: c.setup,
         rx: *ctl.rx_stats(),
         tx: port.stats(),
@@ -315,9 +329,171 @@ fn outcome(
     }
 }
 
+/// What starts a control cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Trigger {
+    /// The gateway's own periodic timer (`--rate`), whatever the phase of
+    /// the sensor frames: the age of the data a step uses is a random
+    /// constant per run, anywhere within one period.
+    #[default]
+    Timer,
+    /// The arrival of the period's gyro and attitude samples, as PX4 runs
+    /// its rate controller on each new gyro sample; a watchdog steps on
+    /// time (counted) 1.5 periods after the last sample if none comes.
+    Sensors,
+}
+
+/// The control thread's cycle: the control path on the port, the cycle
+/// records, and what the thread measures of each step.
+struct GatewayCycle<'a> {
+    ctl: &'a mut ControlPath,
+    port: &'a mut TeePort<SocketCanPort>,
+    records: &'a mut RecordSink<CycleRecord>,
+    o: &'a GatewayOptions,
+    /// Fault injection for the shutdown test: a panic of the real-time
+    /// thread after this many seconds.
+    inject_panic_after: Option<f64>,
+    last: Option<f64>,
+    armed_at: Option<f64>,
+    latency: StepLatency,
+}
+
+impl GatewayCycle<'_> {
+    fn period(&self) -> f64 {
+        1.0 / self.o.rate_hz
+    }
+
+    fn step(&mut self, tick: &mut Tick) -> ControlFlow<(bool, String)> {
+        let now = tick.now;
+        let period = self.period();
+        let dt = self.last.map_or(period, |l| now - l).clamp(0.002, 0.04);
+        self.last = Some(now);
+        let ctl = &mut *self.ctl;
+        ctl.set_loop_overruns(tick.overruns);
+        if self
+            .o
+            .arm_request
+            .swap(false, std::sync::atomic::Ordering::Relaxed)
+        {
+            ctl.request_arm();
+        }
+        // One clock: received frames are stamped with CLOCK_MONOTONIC too.
+        let commanded = ctl.step_bus(self.port, now, dt).is_some();
+        let cycle = if commanded {
+            self.latency
+                .record(now, ctl.newest_sample(), crate::rt::clock::now_ns())
+        } else {
+            CycleLatency::default()
+        };
+        self.records.push(cycle_record(ctl, self.port, tick, cycle));
+        if self.inject_panic_after.is_some_and(|t| tick.elapsed > t) {
+            panic!("injected panic (HIL_INJECT_RT_PANIC_AFTER)");
+        }
+        if self.armed_at.is_none() && ctl.supervisor().armed {
+            self.armed_at = Some(tick.elapsed);
+        }
+        end_of_run(
+            ctl,
+            tick.elapsed,
+            self.armed_at.map(|t| tick.elapsed - t),
+            self.o,
+        )
+    }
+}
+
+impl cycle::TriggeredBody for GatewayCycle<'_> {
+    type Out = (bool, String);
+
+    fn wait_trigger(&mut self, deadline_ns: i64) -> Option<i64> {
+        let period = self.period();
+        loop {
+            self.ctl.receive(self.port, period);
+            if self.ctl.trigger_ready() {
+                return Some((self.ctl.newest_sample() * 1e9) as i64);
+            }
+            if crate::rt::clock::now_ns() >= deadline_ns {
+                return None;
+            }
+            self.port.inner().wait_readable(deadline_ns);
+        }
+    }
+
+    fn cycle(&mut self, tick: &mut Tick) -> ControlFlow<(bool, String)> {
+        self.step(tick)
+    }
+}
+
+/// The latency of one commanded step (µs), for the cycle record.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct CycleLatency {
+    /// Age of the newest gyro or attitude sample when the step began.
+    pub sample_age_us: f32,
+    /// From that sample's arrival to the command frames' `send`.
+    pub sensor_to_command_us: f32,
+}
+
+/// What the control thread measures of every commanded step, on the
+/// kernel's receive timestamps (allocated once; recording allocates
+/// nothing).
+#[derive(Debug, Clone, Default)]
+struct StepLatency {
+    sample_age: Histogram,
+    sensor_to_command: Histogram,
+    /// Steps whose newest sample had no arrival time (never received).
+    unstamped: u64,
+}
+
+impl StepLatency {
+    /// One step that began at `start` (s) on samples the newest of which
+    /// arrived at `arrival` (s), and sent its commands at `sent_ns`.
+    fn record(&mut self, start: f64, arrival: f64, sent_ns: i64) -> CycleLatency {
+        if !arrival.is_finite() {
+            self.unstamped += 1;
+            return CycleLatency::default();
+        }
+        let arrival_ns = (arrival * 1e9) as i64;
+        let start_ns = (start * 1e9) as i64;
+        // a sample that arrived while the step was draining is 0 old at
+        // its start
+        let age = (start_ns - arrival_ns).max(0);
+        let s2c = sent_ns - arrival_ns;
+        self.sample_age.record(age);
+        self.sensor_to_command.record(s2c);
+        CycleLatency {
+            sample_age_us: age as f32 * 1e-3,
+            sensor_to_command_us: s2c as f32 * 1e-3,
+        }
+    }
+
+    fn report(&self, trigger: Trigger) -> LatencyReport {
+        LatencyReport {
+            trigger,
+            sample_age: self.sample_age.percentiles(),
+            sensor_to_command: self.sensor_to_command.percentiles(),
+            unstamped: self.unstamped,
+        }
+    }
+}
+
+/// End-to-end latency of the commanded steps, from the kernel's receive
+/// timestamp of the newest gyro or attitude sample a step used.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct LatencyReport {
+    /// What started the cycles.
+    pub trigger: Trigger,
+    /// The sample's age when the step began.
+    pub sample_age: Percentiles,
+    /// From the sample's arrival to the command frames' `send`.
+    pub sensor_to_command: Percentiles,
+    /// Commanded steps without a stamped sample (not in the figures).
+    pub unstamped: u64,
+}
+
 /// The control thread: real-time set-up, then one control-path step per
-/// cycle until the mission ends, a limit is reached or the stop flag is
-/// set. Allocates nothing, takes no locks and does not log.
+/// cycle (on the timer or on the sensors' arrival, as `o.trigger` says)
+/// until the mission ends, a limit is reached or the stop flag is set.
+/// Allocates nothing, takes no locks and does not log.
 fn control_thread(
     ctl: &mut ControlPath,
     port: &mut TeePort<SocketCanPort>,
@@ -325,55 +501,55 @@ fn control_thread(
     o: &GatewayOptions,
 ) -> ControlEnd {
     let setup = setup_current_thread(o.priority, o.cpu);
-    // Fault injection for the shutdown test: a panic of the real-time
-    // thread after this many seconds.
-    let inject_panic_after: Option<f64> = std::env::var("HIL_INJECT_RT_PANIC_AFTER")
-        .ok()
-        .and_then(|v| v.parse().ok());
-    let mut last: Option<f64> = None;
-    let mut armed_at: Option<f64> = None;
-    let (stats, end) = cycle::run(1.0 / o.rate_hz, &o.stop, |tick| {
-        let now = tick.now;
-        let dt = last.map_or(1.0 / o.rate_hz, |l| now - l).clamp(0.002, 0.04);
-        last = Some(now);
-        ctl.set_loop_overruns(tick.overruns);
-        if o.arm_request
-            .swap(false, std::sync::atomic::Ordering::Relaxed)
-        {
-            ctl.request_arm();
-        }
-        // One clock: received frames are stamped with CLOCK_MONOTONIC too.
-        ctl.step_bus(port, now, dt);
-        records.push(cycle_record(ctl, port, tick.elapsed));
-        if inject_panic_after.is_some_and(|t| tick.elapsed > t) {
-            panic!("injected panic (HIL_INJECT_RT_PANIC_AFTER)");
-        }
-        if armed_at.is_none() && ctl.supervisor().armed {
-            armed_at = Some(tick.elapsed);
-        }
-        end_of_run(ctl, tick.elapsed, armed_at.map(|t| tick.elapsed - t), o)
-    });
+    let mut body = GatewayCycle {
+        ctl,
+        port,
+        records,
+        o,
+        inject_panic_after: std::env::var("HIL_INJECT_RT_PANIC_AFTER")
+            .ok()
+            .and_then(|v| v.parse().ok()),
+        last: None,
+        armed_at: None,
+        latency: StepLatency::default(),
+    };
+    let period = body.period();
+    let (stats, end) = match o.trigger {
+        Trigger::Timer => cycle::run(period, &o.stop, |tick| body.step(tick)),
+        Trigger::Sensors => cycle::run_triggered(period, &o.stop, &mut body),
+    };
     let (completed, reason) = match end {
         LoopEnd::Done(end) => end,
         LoopEnd::Stopped => (false, "stopped by signal".to_string()),
     };
+    let latency = body.latency.report(o.trigger);
+    let records_dropped = body.records.dropped();
     // However the loop ended: surfaces to trim, ESC to zero, then silence
     // (the frames still reach the flight log through the tee).
-    let disarmed = ctl.disarm(port, crate::rt::clock::monotonic());
+    let disarmed = body.ctl.disarm(body.port, crate::rt::clock::monotonic());
     ControlEnd {
         setup,
         stats,
+        latency,
         completed,
         reason,
-        records_dropped: records.dropped(),
+        records_dropped,
         disarmed,
     }
 }
 
 /// What the logger needs of one cycle (plain data, no allocation).
-fn cycle_record(ctl: &ControlPath, port: &TeePort<SocketCanPort>, t: f64) -> CycleRecord {
+fn cycle_record(
+    ctl: &ControlPath,
+    port: &TeePort<SocketCanPort>,
+    tick: &Tick,
+    latency: CycleLatency,
+) -> CycleRecord {
     CycleRecord {
-        t,
+        t: tick.elapsed,
+        latency,
+        woke: tick.woke,
+        overruns: tick.overruns,
         tel: *ctl.autopilot().telemetry(),
         measured: ctl.measured_state(),
         sup: *ctl.supervisor(),

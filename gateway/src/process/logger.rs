@@ -66,6 +66,46 @@ struct Logger<'a> {
     arming: (bool, bool, u32),
     /// The HIL mismatch was reported.
     hil_mismatch_told: bool,
+    /// The latency figures of the zenoh `loop` topic, since the start.
+    latency: LiveLatency,
+}
+
+/// What the logger keeps of the control steps' latency for the zenoh
+/// `loop` topic (the control thread keeps its own for `gateway.json`).
+#[derive(Default)]
+struct LiveLatency {
+    sample_age: crate::rt::histogram::Histogram,
+    sensor_to_command: crate::rt::histogram::Histogram,
+    watchdog: u64,
+    /// The topic's payload, refreshed at 10 Hz (the topic's rate).
+    view: serde_json::Value,
+}
+
+impl LiveLatency {
+    fn add(&mut self, r: &CycleRecord) {
+        if r.latency != super::gateway::CycleLatency::default() {
+            self.sample_age
+                .record((f64::from(r.latency.sample_age_us) * 1e3) as i64);
+            self.sensor_to_command
+                .record((f64::from(r.latency.sensor_to_command_us) * 1e3) as i64);
+        }
+        self.watchdog += u64::from(r.woke == crate::rt::cycle::Woke::Watchdog);
+    }
+
+    fn view(&mut self, r: &CycleRecord, refresh: bool) -> serde_json::Value {
+        if !refresh && !self.view.is_null() {
+            return self.view.clone();
+        }
+        self.view = serde_json::json!({
+            "trigger": r.woke,
+            "overruns": r.overruns,
+            "watchdog": self.watchdog,
+            "sample_age": self.sample_age.percentiles(),
+            "sensor_to_command": self.sensor_to_command.percentiles(),
+            "last": r.latency,
+        });
+        self.view.clone()
+    }
 }
 
 /// Runs until the control thread is done and both queues are drained.
@@ -96,6 +136,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         k: 0,
         arming: (false, false, 0),
         hil_mismatch_told: false,
+        latency: LiveLatency::default(),
     };
     let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
     loop {
@@ -205,8 +246,11 @@ impl Logger<'_> {
             },
             power: r.power,
         };
+        self.latency.add(r);
         if let Some(tp) = self.telemetry.as_mut() {
-            tp.publish(&sample, &stats_view(r));
+            let mut stats = stats_view(r);
+            stats.loop_stats = self.latency.view(r, self.k.is_multiple_of(25));
+            tp.publish(&sample, &stats);
         }
         if let Some(m) = self.mavlink.as_mut() {
             m.push(&sample);

@@ -69,6 +69,9 @@ pub struct PlantOutcome {
     pub rt: RtSetup,
     /// HIL: each hardware servo's report age and silences.
     pub hardware: Vec<HardwareReport>,
+    /// The age of the newest command each physics cycle flew on, from its
+    /// kernel receive stamp, once launched (µs).
+    pub command_age: crate::rt::histogram::Percentiles,
     /// The paper's metrics judged from the truth, as lockstep judges.
     pub truth: crate::node::plant_node::TruthMetrics,
 }
@@ -122,6 +125,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     let mut caught_up = 0u64;
     let (mut ticks, mut last_row) = (0u64, f64::NEG_INFINITY);
     let mut stopped_since: Option<f64> = None;
+    let mut command_age = crate::rt::histogram::Histogram::default();
     let (_, end) = cycle::run(node.plant().dt(), &o.stop, |tick| {
         while let Ok(c) = commands.pop() {
             match c {
@@ -147,6 +151,10 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
                 truth_sink.push(TruthRow::of(node.plant().truth()));
             }
         }
+        let arrival = node.command_arrival();
+        if node.launched() && arrival.is_finite() {
+            command_age.record(((tick.now - arrival) * 1e9) as i64);
+        }
         while let Some(e) = node.pop_hil_event() {
             hil_sink.push(e);
         }
@@ -169,7 +177,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
     let hardware = hardware_reports(&node, silences);
     let st = *node.plant().status();
     if let (Some(d), Some(rows)) = (&o.out, rows_written) {
-        write_truth_metrics(d, &node, rows)?;
+        write_truth_metrics(d, &node, rows, command_age.percentiles())?;
     }
     Ok(PlantOutcome {
         reason,
@@ -180,6 +188,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         rx: *node.rx_stats(),
         rt,
         hardware,
+        command_age: command_age.percentiles(),
         truth: node.truth_metrics(),
     })
 }
@@ -231,6 +240,7 @@ fn write_truth_metrics(
     dir: &std::path::Path,
     node: &PlantNode,
     rows: u64,
+    command_age: crate::rt::histogram::Percentiles,
 ) -> Result<(), GatewayError> {
     let st = node.plant().status();
     let v = serde_json::json!({
@@ -240,6 +250,7 @@ fn write_truth_metrics(
         "crashed": st.crash.is_some(),
         "landed": st.on_ground && st.crash.is_none() && st.has_flown,
         "truth_rows": rows,
+        "command_age": command_age,
     });
     crate::out::report::write_json(&dir.join("metrics.json"), &v)
 }

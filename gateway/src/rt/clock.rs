@@ -20,6 +20,17 @@ pub fn monotonic() -> f64 {
     now_ns() as f64 * 1e-9
 }
 
+/// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (at once if it has
+/// passed; an interrupted sleep returns early).
+pub fn sleep_until(deadline_ns: i64) {
+    let deadline = TimeSpec::new(deadline_ns / 1_000_000_000, deadline_ns % 1_000_000_000);
+    let _ = clock_nanosleep(
+        ClockId::CLOCK_MONOTONIC,
+        ClockNanosleepFlags::TIMER_ABSTIME,
+        &deadline,
+    );
+}
+
 /// A periodic timer on absolute deadlines: a late wake-up does not shift
 /// the schedule, and missed periods are skipped and counted.
 #[derive(Debug, Clone, Copy)]
@@ -43,14 +54,9 @@ impl PeriodicTimer {
     /// and how many deadlines were missed (the schedule then skips ahead,
     /// counting one overrun per missed period).
     pub fn wait(&mut self) -> (i64, u64) {
-        let deadline = TimeSpec::new(self.next_ns / 1_000_000_000, self.next_ns % 1_000_000_000);
         // An interrupted sleep (EINTR) returns early; the latency and the
         // schedule below are computed from the clock, so it is harmless.
-        let _ = clock_nanosleep(
-            ClockId::CLOCK_MONOTONIC,
-            ClockNanosleepFlags::TIMER_ABSTIME,
-            &deadline,
-        );
+        sleep_until(self.next_ns);
         let now = now_ns();
         let latency = now - self.next_ns;
         self.next_ns += self.period_ns;

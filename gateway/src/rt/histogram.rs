@@ -9,6 +9,7 @@ use serde::Serialize;
 #[derive(Debug, Clone)]
 pub struct Histogram {
     h: hdrhistogram::Histogram<u64>,
+    min_ns: i64,
     max_ns: i64,
 }
 
@@ -22,15 +23,21 @@ impl Default for Histogram {
         #[allow(clippy::expect_used)]
         let h = hdrhistogram::Histogram::new_with_bounds(1, HIST_MAX_NS, 3)
             .expect("constant histogram bounds are valid");
-        Self { h, max_ns: 0 }
+        Self {
+            h,
+            min_ns: i64::MAX,
+            max_ns: 0,
+        }
     }
 }
 
-/// p50, p99 and max of a histogram (µs).
+/// Minimum, p50, p99 and max of a histogram (µs).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Percentiles {
     /// Number of values recorded.
     pub n: u64,
+    /// Minimum (µs, exact; 0 when nothing was recorded).
+    pub min_us: f64,
     /// Median (µs, within 0.1 %).
     pub p50_us: f64,
     /// 99th percentile (µs, within 0.1 %).
@@ -45,6 +52,7 @@ impl Histogram {
     pub fn record(&mut self, ns: i64) {
         let v = u64::try_from(ns.max(1)).unwrap_or(1).min(HIST_MAX_NS);
         self.h.saturating_record(v);
+        self.min_ns = self.min_ns.min(ns);
         self.max_ns = self.max_ns.max(ns);
     }
 
@@ -62,6 +70,11 @@ impl Histogram {
         let max_us = self.max_ns as f64 / 1e3;
         Percentiles {
             n: self.h.len(),
+            min_us: if self.h.is_empty() {
+                0.0
+            } else {
+                self.min_ns as f64 / 1e3
+            },
             p50_us: self.quantile_us(0.5).min(max_us),
             p99_us: self.quantile_us(0.99).min(max_us),
             max_us,
@@ -76,8 +89,17 @@ pub struct LoopStats {
     pub wake: Histogram,
     /// Compute time of each cycle.
     pub compute: Histogram,
+    /// Time from each cycle's start to the next one's (its jitter is the
+    /// spread about the period).
+    pub interval: Histogram,
     /// Missed periods.
     pub overruns: u64,
+    /// Triggered loops: cycles the watchdog started (no trigger in time).
+    pub watchdog: u64,
+    /// Triggered loops: cycles that started less than half a period after
+    /// the previous one (a late trigger just after a watchdog cycle, or a
+    /// backlog of triggers after a stall).
+    pub early: u64,
 }
 
 /// The report of [`LoopStats`].
@@ -87,8 +109,14 @@ pub struct LoopReport {
     pub wake: Percentiles,
     /// Compute time.
     pub compute: Percentiles,
+    /// Time between cycle starts.
+    pub interval: Percentiles,
     /// Missed periods.
     pub overruns: u64,
+    /// Triggered loops: cycles the watchdog started.
+    pub watchdog: u64,
+    /// Triggered loops: cycles less than half a period after the previous.
+    pub early: u64,
 }
 
 impl LoopStats {
@@ -97,7 +125,10 @@ impl LoopStats {
         LoopReport {
             wake: self.wake.percentiles(),
             compute: self.compute.percentiles(),
+            interval: self.interval.percentiles(),
             overruns: self.overruns,
+            watchdog: self.watchdog,
+            early: self.early,
         }
     }
 }
@@ -117,6 +148,7 @@ mod tests {
         assert!((p.p50_us - 49.0).abs() < 0.1, "{p:?}");
         assert!((p.p99_us - 98.0).abs() < 0.1, "{p:?}");
         assert_eq!(p.max_us, 99.0);
+        assert_eq!(p.min_us, 0.0);
         h.record(50_000_000);
         assert_eq!(h.percentiles().max_us, 50_000.0);
     }

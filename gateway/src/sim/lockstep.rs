@@ -168,6 +168,38 @@ pub struct RunnerOptions<'a> {
     /// model, on a third end of the bus, and the plant flies on their
     /// reports.
     pub hil: Option<HilBench>,
+    /// Where in each sensor period the control step runs (through frames
+    /// only; `None`: after the period's last physics step, as lockstep
+    /// always has): the phase a real-time gateway steps at.
+    pub control_phase: Option<ControlPhase>,
+}
+
+/// Where a lockstep control step falls in the plant's sensor period, so
+/// that a lockstep flight has the real-time path's delays.
+///
+/// The plant runs its physics at 1 kHz and sends its IMU burst on three
+/// consecutive physics steps of each 4 ms period: `IMU_RATES` (gyro)
+/// after step 0, `ATTITUDE` after step 1, `IMU_ACCEL` after step 2. By
+/// default a lockstep control step runs after step 3, so it flies on a
+/// gyro sample 3 ms old and an attitude 2 ms old, and its commands act
+/// from the next physics step. A real-time gateway's step falls wherever
+/// its own timer puts it (`--trigger timer`: a random phase per run), or
+/// just after the attitude's arrival (`--trigger sensors`: after step 1,
+/// gyro 1 ms old, attitude fresh). Commands that reach the plant within
+/// a millisecond act from its next physics step in both; the frames'
+/// transmission times (about 0.13 ms per 8-byte frame at 1 Mbit/s) stay
+/// within that step and are not modelled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControlPhase {
+    /// The physics step of the period (0..3) after which the control step
+    /// runs; 3 is lockstep's default.
+    pub after_tick: u64,
+}
+
+impl ControlPhase {
+    /// The phase of `hil gateway --trigger sensors`: just after the
+    /// attitude frame (physics step 1).
+    pub const SENSOR_TRIGGERED: Self = Self { after_tick: 1 };
 }
 
 /// A HIL bench flown in lockstep.
@@ -216,6 +248,7 @@ impl Default for RunnerOptions<'_> {
             profile: None,
             starvation: None,
             hil: None,
+            control_phase: None,
         }
     }
 }
@@ -239,6 +272,7 @@ pub fn normalise_by_reference(
     base: &AutopilotParams,
     exchange: Exchange,
     profile: Option<&Profile>,
+    control_phase: Option<ControlPhase>,
 ) -> Result<(), GatewayError> {
     let reference = if spec.is_reference() {
         metrics.clone()
@@ -248,6 +282,7 @@ pub fn normalise_by_reference(
             exchange,
             profile,
             hil: HilBench::for_profile(profile, spec.seed),
+            control_phase,
             ..RunnerOptions::default()
         };
         fly(&spec.reference(), base, opts)?.metrics
@@ -265,6 +300,13 @@ pub fn fly_with(
     mut sink: impl FlightSink,
 ) -> Result<FlightResult, GatewayError> {
     let mut run = Lockstep::new(spec, base, opts)?;
+    if let Some(p) = opts.control_phase
+        && opts.exchange == Exchange::Frames
+    {
+        // shift the plant's transmit schedule against the control steps
+        // once: the steps then fall after physics step `after_tick`
+        run.physics_ticks((p.after_tick + 1) % run.ticks_per_control);
+    }
     let mut k: u64 = 0;
     let ended = loop {
         run.control_step();
@@ -561,7 +603,12 @@ impl<'a> Lockstep<'a> {
 
     /// Plant physics until the next control step.
     fn physics(&mut self) {
-        for _ in 0..self.ticks_per_control {
+        self.physics_ticks(self.ticks_per_control);
+    }
+
+    /// `n` physics steps.
+    fn physics_ticks(&mut self, n: u64) {
+        for _ in 0..n {
             match self.opts.exchange {
                 Exchange::Frames => {
                     let now = self.node.plant().time();

@@ -43,7 +43,7 @@ pub use autopilot::{Autopilot, Measurements, Mode};
 pub use error::ControllerError;
 pub use geo::{GeoPoint, MapProjection};
 pub use l1_guidance::Ne;
-pub use mission::{FlightPhase, Leg, Mission};
+pub use mission::{FlightPhase, Leg, Mission, PathErrors};
 pub use params::AutopilotParams;
 pub use telemetry::{RcacSnapshot, Telemetry};
 

@@ -202,6 +202,43 @@ impl Mission {
             None => 0.0,
         }
     }
+
+    /// The cross-track error of `pos` on leg `i`: the perpendicular
+    /// distance to the leg's line (through its start and its target), |r −
+    /// R| for a loiter. Unlike [`Mission::path_error`] it holds no
+    /// along-track part: an aircraft short of a leg's start (the previous
+    /// leg is accepted within the acceptance radius, some 14 m out) is on
+    /// its line, not 14 m off its path.
+    pub fn cross_track_error(&self, i: usize, pos: Ne) -> f64 {
+        match self.leg(i) {
+            Some(Leg::Takeoff { target, .. }) | Some(Leg::Waypoint { target, .. }) => {
+                let start = self.leg_start(i);
+                if target.sub(start).norm() < 1e-9 {
+                    pos.sub(start).norm()
+                } else {
+                    line_distance(start, target, pos)
+                }
+            }
+            _ => self.path_error(i, pos),
+        }
+    }
+
+    /// Both distances of `pos` to leg `i`'s path (J_traj's and J_xtrack's).
+    pub fn path_errors(&self, i: usize, pos: Ne) -> PathErrors {
+        PathErrors {
+            to_path: self.path_error(i, pos),
+            cross_track: self.cross_track_error(i, pos),
+        }
+    }
+}
+
+/// How far a position is from a leg's path (m).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathErrors {
+    /// To the path ([`Mission::path_error`]): J_traj.
+    pub to_path: f64,
+    /// Across the path ([`Mission::cross_track_error`]): J_xtrack.
+    pub cross_track: f64,
 }
 
 fn finite_ne(p: Ne) -> bool {
@@ -654,6 +691,16 @@ mod tests {
         assert!((m.path_error(0, Ne::new(100.0, 7.0)) - 7.0).abs() < 1e-12);
         assert!((m.path_error(1, Ne::new(400.0, 150.0 + 70.0)) - 5.0).abs() < 1e-12);
         assert!((m.path_error(2, Ne::new(100.0, -103.0)) - 3.0).abs() < 1e-12);
+        // 10 m short of leg 0's start (home) and 2 m to its side: √104 m
+        // from the segment, 2 m across its line
+        let short = m.path_errors(0, Ne::new(-10.0, 2.0));
+        assert!((short.to_path - 104f64.sqrt()).abs() < 1e-9, "{short:?}");
+        assert!((short.cross_track - 2.0).abs() < 1e-9, "{short:?}");
+        // beside the segment both agree, and a loiter's are the same
+        let on = m.path_errors(0, Ne::new(100.0, 7.0));
+        assert_eq!(on.to_path, on.cross_track);
+        let lo = m.path_errors(1, Ne::new(400.0, 150.0 + 70.0));
+        assert_eq!(lo.to_path, lo.cross_track);
     }
 
     #[test]

@@ -257,6 +257,7 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     );
     assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
     assert_truth_judged(&truth, traj_max);
+    assert_agrees_with_lockstep(&truth, "timer", None);
     // A healthy adaptive flight: no surface flagged faulty (issue F).
     let flagged = &m["surface_flagged_at"];
     for s in ["left_aileron", "right_aileron", "elevator", "rudder"] {
@@ -407,12 +408,98 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
         "sensor to command p50 {s2c_p50} µs"
     );
     assert_truth_judged(&truth, if guest { 30.0 } else { 6.0 });
+    assert_agrees_with_lockstep(&truth, "sensors", Some("1"));
     print_loop(&gw);
+}
+
+/// The real-time flight judged from the plant's truth against the same
+/// mission flown in lockstep (seed 1, no wind, 5 s loiter, adaptive), its
+/// control step at `phase` of the sensor period (`hil fly
+/// --control-phase`; `None`: lockstep's own): J_Φ and J_Θ within 15 % in
+/// the QEMU guest, 5 % natively (issue R's bounds). J_xtrack is bounded
+/// at 25 % in the guest: measured there 10–18 % below lockstep's, a
+/// difference whose cause is not yet found (the control phase and the
+/// judge are ruled out: see BENCHMARKS, "Lockstep and real time"). J_traj
+/// is printed, not bounded: its along-track part at the window's start
+/// moves it by 4 % per 20 ms of the moment the gateway enters the window.
+fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str, phase: Option<&str>) {
+    let out = out_dir(&format!("lockstep-{trigger}"));
+    let mut a = vec![
+        "fly",
+        "--adaptive",
+        "--loiter-seconds",
+        "5",
+        "--no-plots",
+        "--record-hz",
+        "1",
+        "--out",
+        out.to_str().unwrap_or("/tmp"),
+    ];
+    if let Some(p) = phase {
+        a.extend(["--control-phase", p]);
+    }
+    let mut f = Proc::spawn(&a, false);
+    let code = f.wait(Duration::from_secs(300));
+    assert_eq!(code, Some(0), "hil fly: {}", f.output());
+    let ls = json(&out.join("metrics.json"));
+    let rt = json(&truth.join("metrics.json"));
+    let rt = &rt["metrics"];
+    let guest = std::env::var("VCAN_GUEST").is_ok();
+    let mut table = String::new();
+    let mut worst: Option<(&str, f64, f64)> = None;
+    for (j, bound) in [
+        ("J_phi", if guest { 0.15 } else { 0.05 }),
+        ("J_theta", if guest { 0.15 } else { 0.05 }),
+        ("J_xtrack", if guest { 0.25 } else { 0.05 }),
+        ("J_traj", f64::INFINITY),
+    ] {
+        let (l, r) = (
+            ls[j].as_f64().unwrap_or(f64::NAN),
+            rt[j].as_f64().unwrap_or(f64::NAN),
+        );
+        let d = r / l - 1.0;
+        table.push_str(&format!(
+            "{j}: lockstep {l:.4}, real time {r:.4} ({:+.1} %); ",
+            100.0 * d
+        ));
+        // the one furthest out of its bound (NaN: a figure missing)
+        let over = if d.is_nan() {
+            f64::INFINITY
+        } else {
+            d.abs() / bound
+        };
+        if !worst.is_some_and(|(_, _, w)| w >= over) {
+            worst = Some((j, d, over));
+        }
+    }
+    println!(
+        "lockstep (control phase {}) against --trigger {trigger}, both judged from the truth: {table}",
+        phase.unwrap_or("3, lockstep's own")
+    );
+    let (j, d, over) = worst.unwrap_or(("none", f64::NAN, f64::INFINITY));
+    assert!(
+        over <= 1.0,
+        "{j} differs by {:.1} %, beyond its bound: {table}",
+        100.0 * d
+    );
 }
 
 /// The gateway's loop timing and failsafe counts, for the record of a run.
 fn print_loop(gw: &serde_json::Value) {
-    let (t, sup) = (&gw["timing"], &gw["supervisor"]);
+    let (t, sup, lat) = (&gw["timing"], &gw["supervisor"], &gw["latency"]);
+    println!(
+        "bench DBC over vcan ({} trigger): sample age p50 {} p99 {} max {} µs, sensor to command p50 {} p99 {} max {} µs, interval p50 {} max {} µs, watchdog steps {}",
+        lat["trigger"],
+        lat["sample_age"]["p50_us"],
+        lat["sample_age"]["p99_us"],
+        lat["sample_age"]["max_us"],
+        lat["sensor_to_command"]["p50_us"],
+        lat["sensor_to_command"]["p99_us"],
+        lat["sensor_to_command"]["max_us"],
+        t["interval"]["p50_us"],
+        t["interval"]["max_us"],
+        t["watchdog"]
+    );
     println!(
         "bench DBC over vcan: loop wake p50 {} p99 {} max {} µs, compute p50 {} p99 {} µs, overruns {}; failsafe entries {} recoveries {}, faulty {}",
         t["wake"]["p50_us"],
@@ -1575,6 +1662,12 @@ fn assert_truth_judged(truth: &std::path::Path, traj_max: f64) {
         tm["window_samples"],
         t["truth_rows"]
     );
+    let ca = &t["command_age"];
+    println!(
+        "the plant's command age (kernel receive stamps): p50 {} p99 {} max {} µs over {} physics cycles",
+        ca["p50_us"], ca["p99_us"], ca["max_us"], ca["n"]
+    );
+    assert!(ca["n"].as_u64().unwrap_or(0) > 10_000, "{t}");
     assert!(tj.is_finite() && tj < traj_max, "truth J_traj {tj}: {t}");
     assert!(tm["window_samples"].as_u64().unwrap_or(0) > 500, "{t}");
     let rows = std::fs::read_to_string(truth.join("timeseries.csv"))

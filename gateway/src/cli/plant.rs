@@ -103,8 +103,12 @@ pub fn run(a: PlantArgs) -> Result<()> {
     }
     if r.truth.window_samples > 0 {
         println!(
-            "plant: judged from the truth over {} setpoint frames: J_phi {:.4} rad, J_theta {:.4} rad, J_traj {:.3} m",
-            r.truth.window_samples, r.truth.j_phi, r.truth.j_theta, r.truth.j_traj
+            "plant: judged from the truth over {} setpoint frames: J_phi {:.4} rad, J_theta {:.4} rad, J_traj {:.3} m, J_xtrack {:.3} m",
+            r.truth.window_samples,
+            r.truth.j_phi,
+            r.truth.j_theta,
+            r.truth.j_traj,
+            r.truth.j_xtrack
         );
     }
     for h in &r.hardware {

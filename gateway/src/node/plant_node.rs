@@ -150,6 +150,9 @@ pub struct TruthMetrics {
     /// RMS distance to the path (m).
     #[serde(rename = "J_traj")]
     pub j_traj: f64,
+    /// RMS cross-track error (m): J_traj without its along-track part.
+    #[serde(rename = "J_xtrack")]
+    pub j_xtrack: f64,
     /// Setpoint frames in the window.
     pub window_samples: u64,
 }
@@ -232,11 +235,10 @@ impl TruthJudge {
             return;
         }
         let pos = Ne::new(truth.pos[0], truth.pos[1]);
-        let path_error = self.mission.path_error(usize::from(sp.leg), pos);
         self.errors.add(
             sp.roll_sp - truth.euler[0],
             sp.pitch_sp - truth.euler[1],
-            path_error,
+            self.mission.path_errors(usize::from(sp.leg), pos),
         );
     }
 }
@@ -672,6 +674,7 @@ impl PlantNode {
             j_phi,
             j_theta,
             j_traj,
+            j_xtrack: self.truth.errors.cross_track_rms(),
             window_samples: self.truth.errors.samples(),
         }
     }

@@ -223,12 +223,13 @@ impl Logger<'_> {
     fn record(&mut self, r: &CycleRecord) {
         self.arming(r);
         let pos = controller::Ne::new(r.measured.pos[0], r.measured.pos[1]);
-        let path_error = self.mission.path_error(r.tel.leg as usize, pos);
+        let path = self.mission.path_errors(r.tel.leg as usize, pos);
+        let path_error = path.to_path;
         self.metrics.add(
             &r.tel,
             [r.tel.roll, r.tel.pitch],
             [r.tel.rates.p, r.tel.rates.q, r.tel.rates.r],
-            path_error,
+            path,
             r.sup.faulty,
         );
         let sample = FlightRecord {

@@ -312,11 +312,18 @@ pub fn fly_with(
         run.control_step();
         let sample = run.sample();
         let truth = sample.state();
+        let path = controller::PathErrors {
+            to_path: sample.path_error,
+            cross_track: run.ctl.autopilot().mission().cross_track_error(
+                sample.telemetry.leg as usize,
+                controller::Ne::new(truth.pos[0], truth.pos[1]),
+            ),
+        };
         run.metrics.add(
             &sample.telemetry,
             [truth.roll, truth.pitch],
             truth.rates,
-            sample.path_error,
+            path,
             run.ctl.supervisor().faulty,
         );
         sink.sample(&sample);

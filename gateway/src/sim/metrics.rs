@@ -1,9 +1,13 @@
 //! The paper's metrics over the mission window (phase `Cruise`: from point
 //! T to the start of the final approach): J_Φ, J_Θ (RMS setpoint error,
 //! rad) and J_traj (RMS distance to the desired path, m), and the run
-//! object written to `metrics.json` / `results.json`.
+//! object written to `metrics.json` / `results.json`. J_xtrack is J_traj
+//! without its along-track part: the RMS perpendicular distance to each
+//! leg's line (the window opens when the take-off leg is accepted, some
+//! 14 m short of the next leg's start, so J_traj's first half second
+//! counts that distance; with a short loiter it dominates J_traj).
 
-use controller::{FlightPhase, Telemetry};
+use controller::{FlightPhase, PathErrors, Telemetry};
 use plant_sim::Crash;
 use serde::{Deserialize, Serialize};
 
@@ -22,16 +26,27 @@ pub struct TrackingErrors {
     s_phi: f64,
     s_theta: f64,
     s_traj: f64,
+    s_xtrack: f64,
 }
 
 impl TrackingErrors {
     /// Adds one sample: bank and elevation setpoint errors (rad) and the
-    /// distance to the path (m).
-    pub fn add(&mut self, e_roll: f64, e_pitch: f64, path_error: f64) {
+    /// distances to the path (m).
+    pub fn add(&mut self, e_roll: f64, e_pitch: f64, path: PathErrors) {
         self.n += 1;
         self.s_phi += e_roll.powi(2);
         self.s_theta += e_pitch.powi(2);
-        self.s_traj += path_error * path_error;
+        self.s_traj += path.to_path * path.to_path;
+        self.s_xtrack += path.cross_track * path.cross_track;
+    }
+
+    /// J_xtrack (m): the RMS cross-track error; NaN without samples.
+    pub fn cross_track_rms(&self) -> f64 {
+        if self.n > 0 {
+            (self.s_xtrack / self.n as f64).sqrt()
+        } else {
+            f64::NAN
+        }
     }
 
     /// Samples added.
@@ -79,7 +94,7 @@ impl MetricAccumulator {
     }
 
     /// Adds one control step: the autopilot's setpoints against the
-    /// attitude, the distance to the path, the body rates `rates` (rad/s)
+    /// attitude, the distances to the path, the body rates `rates` (rad/s)
     /// for the roughness figures, and the supervisor's faulty-surface mask
     /// (bit per surface, bus order).
     pub fn add(
@@ -87,7 +102,7 @@ impl MetricAccumulator {
         t: &Telemetry,
         attitude: [f64; 2],
         rates: [f64; 3],
-        path_error: f64,
+        path: PathErrors,
         faulty: u8,
     ) {
         for (i, f) in self.faulty.iter_mut().enumerate() {
@@ -100,11 +115,8 @@ impl MetricAccumulator {
         self.smooth
             .add(in_window, t.time, a.deflections(), self.limits, rates);
         if in_window {
-            self.errors.add(
-                t.roll_sp - attitude[0],
-                t.pitch_sp - attitude[1],
-                path_error,
-            );
+            self.errors
+                .add(t.roll_sp - attitude[0], t.pitch_sp - attitude[1], path);
             self.last = *t;
         }
     }
@@ -134,6 +146,7 @@ impl MetricAccumulator {
             j_phi,
             j_theta,
             j_traj,
+            j_xtrack: self.errors.cross_track_rms(),
             j_phi_norm: None,
             j_theta_norm: None,
             j_traj_norm: None,
@@ -236,6 +249,10 @@ pub struct RunMetrics {
     /// J_traj (m).
     #[serde(rename = "J_traj")]
     pub j_traj: f64,
+    /// J_xtrack (m): the RMS perpendicular distance to each leg's line,
+    /// J_traj without its along-track part at the window's start.
+    #[serde(rename = "J_xtrack", default = "nan")]
+    pub j_xtrack: f64,
     /// J_Φ / J_Φ of the healthy nominal.
     #[serde(rename = "J_phi_norm")]
     pub j_phi_norm: Option<f64>,
@@ -268,6 +285,11 @@ pub struct RunMetrics {
     /// rate limits, after allocation) acted, over the whole flight.
     #[serde(default)]
     pub output_saturation: crate::node::actuator_output::OutputSaturation,
+}
+
+/// J_xtrack of a run object written before it existed: unknown.
+fn nan() -> f64 {
+    f64::NAN
 }
 
 impl RunMetrics {

@@ -90,6 +90,9 @@ pub struct ReplayMetrics {
     /// RMS distance of the logged GNSS position to the path (m).
     #[serde(rename = "J_traj")]
     pub j_traj: f64,
+    /// RMS cross-track error (m): J_traj without its along-track part.
+    #[serde(rename = "J_xtrack")]
+    pub j_xtrack: f64,
     /// The gateway reported the landed phase.
     pub landed: bool,
     /// The plant reported a crash.
@@ -285,11 +288,10 @@ impl<'a> Replayer<'a> {
             }
             if self.in_window && self.att.0.is_finite() && self.pos.n.is_finite() {
                 self.m.window_samples += 1;
-                let path_error = self.mission.path_error(usize::from(sp.leg), self.pos);
                 self.errors.add(
                     sp.roll_sp - self.att.0,
                     sp.pitch_sp - self.att.1,
-                    path_error,
+                    self.mission.path_errors(usize::from(sp.leg), self.pos),
                 );
             }
         }
@@ -313,6 +315,7 @@ impl<'a> Replayer<'a> {
             )));
         }
         (m.j_phi, m.j_theta, m.j_traj) = self.errors.rms();
+        m.j_xtrack = self.errors.cross_track_rms();
         m.smoothness = self.smooth.finish();
         Ok(self.m)
     }

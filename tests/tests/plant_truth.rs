@@ -46,3 +46,59 @@ fn the_plant_judges_the_flight_as_lockstep_does() {
         );
     }
 }
+
+/// The real-time path's delays in lockstep (issue R): wherever the
+/// control step falls in the plant's 4 ms sensor period (`hil fly
+/// --control-phase`, 0..3; 1 is `--trigger sensors`, 3 lockstep's own),
+/// the vcan suite's mission (5 s of loiter, adaptive, seeds 1 and 2)
+/// flies to J_Φ, J_Θ and J_xtrack within 8 % of each other (measured:
+/// 2 %, 6 % and 6 % at most): a real-time gateway's random timer phase is
+/// not what sets its J apart from lockstep's. The plant's judgement
+/// agrees with lockstep's at every phase, J_xtrack included.
+#[test]
+fn the_control_step_phase_in_the_sensor_period_barely_moves_j() {
+    use gateway::sim::lockstep::ControlPhase;
+    let profile = gateway::profile::Profile::bench()
+        .and_then(|p| p.with_loiter_seconds(5.0))
+        .unwrap_or_else(|e| panic!("profile: {e}"));
+    for seed in [1, 2] {
+        let spec = RunSpec {
+            adaptive: true,
+            ..RunSpec::nominal(seed)
+        };
+        let mut js = Vec::new();
+        for after_tick in 0..4 {
+            let r = fly(
+                &spec,
+                &AutopilotParams::default(),
+                RunnerOptions {
+                    record_hz: 0.0,
+                    profile: Some(&profile),
+                    control_phase: Some(ControlPhase { after_tick }),
+                    ..RunnerOptions::default()
+                },
+            )
+            .unwrap_or_else(|e| panic!("flight: {e}"));
+            let (m, p) = (&r.metrics, r.plant_judged);
+            println!(
+                "seed {seed}, control after physics step {after_tick}: J_phi {:.4} J_theta {:.4} J_xtrack {:.3} J_traj {:.3}; judged J_xtrack {:.3}",
+                m.j_phi, m.j_theta, m.j_xtrack, m.j_traj, p.j_xtrack
+            );
+            assert!(m.completed, "{m:?}");
+            assert!(
+                (p.j_xtrack / m.j_xtrack - 1.0).abs() < 0.03,
+                "{p:?} against {m:?}"
+            );
+            js.push([m.j_phi, m.j_theta, m.j_xtrack]);
+        }
+        for k in 0..3 {
+            let (lo, hi) = js.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), j| {
+                (lo.min(j[k]), hi.max(j[k]))
+            });
+            assert!(
+                hi / lo - 1.0 < 0.08,
+                "seed {seed}: figure {k} spreads {lo}..{hi} over the phases"
+            );
+        }
+    }
+}

@@ -372,16 +372,7 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
     // before arming no commands go out: count the periods from the first
     let [none, one, more] = per_period;
     println!(
-        "triggered over vcan: {one} periods with one step, {none} with none, {more} with two or more; watchdog steps {watchdog}, early steps {early}, overruns {overruns}; sample age p50 {} p99 {} max {} µs; sensor to command p50 {} p99 {} max {} µs; interval min {} p50 {} max {} µs",
-        lat["sample_age"]["p50_us"],
-        lat["sample_age"]["p99_us"],
-        lat["sample_age"]["max_us"],
-        lat["sensor_to_command"]["p50_us"],
-        lat["sensor_to_command"]["p99_us"],
-        lat["sensor_to_command"]["max_us"],
-        t["interval"]["min_us"],
-        t["interval"]["p50_us"],
-        t["interval"]["max_us"],
+        "triggered over vcan: {one} periods with one step, {none} with none, {more} with two or more; watchdog steps {watchdog}, early steps {early}, overruns {overruns}"
     );
     assert!(one > 10_000, "{one} periods with one step\n{report}");
     assert!(

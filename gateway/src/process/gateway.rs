@@ -382,7 +382,7 @@ impl GatewayCycle<'_> {
         let commanded = ctl.step_bus(self.port, now, dt).is_some();
         let cycle = if commanded {
             self.latency
-                .record(now, ctl.newest_sample(), crate::rt::clock::now_ns())
+                .record(now, ctl.newest_sample(), crate::rt::clock::now_ns(), period)
         } else {
             CycleLatency::default()
         };
@@ -436,22 +436,34 @@ pub struct CycleLatency {
 /// What the control thread measures of every commanded step, on the
 /// kernel's receive timestamps (allocated once; recording allocates
 /// nothing).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct StepLatency {
     sample_age: Histogram,
     sensor_to_command: Histogram,
     /// Steps whose newest sample had no arrival time (never received).
     unstamped: u64,
+    /// The newest sample's arrival at the previous commanded step (s).
+    last_arrival: f64,
+    /// Sensor periods no step flew on (a stall: the samples of several
+    /// periods drained at once, or none arriving).
+    skipped_periods: u64,
+    /// Steps on the same newest sample as the step before (a watchdog
+    /// step, or a timer faster than the sensors).
+    stale_steps: u64,
+    /// Stale steps since the newest sample last changed.
+    stale_since: u64,
 }
 
 impl StepLatency {
     /// One step that began at `start` (s) on samples the newest of which
-    /// arrived at `arrival` (s), and sent its commands at `sent_ns`.
-    fn record(&mut self, start: f64, arrival: f64, sent_ns: i64) -> CycleLatency {
+    /// arrived at `arrival` (s), and sent its commands at `sent_ns`; the
+    /// sensors come every `period` seconds.
+    fn record(&mut self, start: f64, arrival: f64, sent_ns: i64, period: f64) -> CycleLatency {
         if !arrival.is_finite() {
             self.unstamped += 1;
             return CycleLatency::default();
         }
+        self.count_periods(arrival, period);
         let arrival_ns = (arrival * 1e9) as i64;
         let start_ns = (start * 1e9) as i64;
         // a sample that arrived while the step was draining is 0 old at
@@ -466,12 +478,47 @@ impl StepLatency {
         }
     }
 
+    /// Counts the sensor periods since the newest sample a step last flew
+    /// on: none is a stale step; more than one, skipped periods, less the
+    /// stale steps (the watchdog's, on old data) that stood in for them.
+    fn count_periods(&mut self, arrival: f64, period: f64) {
+        if !self.last_arrival.is_finite() {
+            self.last_arrival = arrival;
+            return;
+        }
+        let periods = ((arrival - self.last_arrival) / period).round();
+        if periods < 0.5 {
+            self.stale_steps += 1;
+            self.stale_since += 1;
+            return;
+        }
+        self.skipped_periods += (periods as u64 - 1).saturating_sub(self.stale_since);
+        self.stale_since = 0;
+        self.last_arrival = arrival;
+    }
+
     fn report(&self, trigger: Trigger) -> LatencyReport {
         LatencyReport {
             trigger,
             sample_age: self.sample_age.percentiles(),
             sensor_to_command: self.sensor_to_command.percentiles(),
             unstamped: self.unstamped,
+            skipped_periods: self.skipped_periods,
+            stale_steps: self.stale_steps,
+        }
+    }
+}
+
+impl Default for StepLatency {
+    fn default() -> Self {
+        Self {
+            sample_age: Histogram::default(),
+            sensor_to_command: Histogram::default(),
+            unstamped: 0,
+            last_arrival: f64::NEG_INFINITY,
+            skipped_periods: 0,
+            stale_steps: 0,
+            stale_since: 0,
         }
     }
 }
@@ -488,6 +535,11 @@ pub struct LatencyReport {
     pub sensor_to_command: Percentiles,
     /// Commanded steps without a stamped sample (not in the figures).
     pub unstamped: u64,
+    /// Sensor periods no step flew on: a stall drained several periods'
+    /// samples at once, or none came (from the samples' arrival times).
+    pub skipped_periods: u64,
+    /// Steps that flew on the previous step's newest sample again.
+    pub stale_steps: u64,
 }
 
 /// The control thread: real-time set-up, then one control-path step per
@@ -597,5 +649,46 @@ fn end_of_run(
         ))
     } else {
         ControlFlow::Continue(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_periods_without_a_step_are_counted_from_the_arrivals() {
+        let p = 0.004;
+        let mut l = StepLatency::default();
+        let step = |l: &mut StepLatency, arrival: f64| {
+            l.record(
+                arrival + 0.0002,
+                arrival,
+                ((arrival + 0.0003) * 1e9) as i64,
+                p,
+            )
+        };
+        for k in 0..3 {
+            step(&mut l, 10.0 + k as f64 * p);
+        }
+        assert_eq!((l.skipped_periods, l.stale_steps), (0, 0));
+        // a 12 ms stall: the step after it flies on the third period's
+        // sample, two periods went by without a step
+        step(&mut l, 10.0 + 5.0 * p);
+        assert_eq!((l.skipped_periods, l.stale_steps), (2, 0));
+        // the watchdog steps on the old sample, then the late one arrives
+        // two periods after: the watchdog's step stood in for one
+        let c = step(&mut l, 10.0 + 5.0 * p);
+        assert_eq!((l.skipped_periods, l.stale_steps), (2, 1));
+        step(&mut l, 10.0 + 7.0 * p);
+        assert_eq!((l.skipped_periods, l.stale_steps), (2, 1));
+        // the figures: 0.2 ms old at the step's start, 0.3 ms to the send
+        assert!((c.sample_age_us - 200.0).abs() < 1.0, "{c:?}");
+        assert!((c.sensor_to_command_us - 300.0).abs() < 1.0, "{c:?}");
+        let r = l.report(Trigger::Sensors);
+        assert_eq!(r.sample_age.n, 6);
+        assert_eq!(r.unstamped, 0);
+        step(&mut l, f64::NEG_INFINITY);
+        assert_eq!(l.report(Trigger::Timer).unstamped, 1);
     }
 }

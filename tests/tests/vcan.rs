@@ -257,7 +257,7 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     );
     assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
     assert_truth_judged(&truth, traj_max);
-    assert_agrees_with_lockstep(&truth, "timer", None);
+    assert_agrees_with_lockstep(&truth, "timer");
     // A healthy adaptive flight: no surface flagged faulty (issue F).
     let flagged = &m["surface_flagged_at"];
     for s in ["left_aileron", "right_aileron", "elevator", "rudder"] {
@@ -408,23 +408,24 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
         "sensor to command p50 {s2c_p50} µs"
     );
     assert_truth_judged(&truth, if guest { 30.0 } else { 6.0 });
-    assert_agrees_with_lockstep(&truth, "sensors", Some("1"));
+    assert_agrees_with_lockstep(&truth, "sensors");
     print_loop(&gw);
 }
 
 /// The real-time flight judged from the plant's truth against the same
-/// mission flown in lockstep (seed 1, no wind, 5 s loiter, adaptive), its
-/// control step at `phase` of the sensor period (`hil fly
-/// --control-phase`; `None`: lockstep's own): J_Φ and J_Θ within 15 % in
-/// the QEMU guest, 5 % natively (issue R's bounds). J_xtrack is bounded
-/// at 25 % in the guest: measured there 10–18 % below lockstep's, a
-/// difference whose cause is not yet found (the control phase and the
-/// judge are ruled out: see BENCHMARKS, "Lockstep and real time"). J_traj
-/// is printed, not bounded: its along-track part at the window's start
-/// moves it by 4 % per 20 ms of the moment the gateway enters the window.
-fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str, phase: Option<&str>) {
+/// mission flown in lockstep (seed 1, no wind, 5 s loiter, adaptive) with
+/// the real-time flight's launch tick (`hil fly --launch-tick`: the phase
+/// of the 10 Hz GNSS fixes against the catapult's shot, which moves a
+/// short mission's J_traj by 20 %): J_Φ, J_Θ, J_xtrack and J_traj within
+/// 15 % in the QEMU guest, 5 % natively (issue R).
+fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str) {
+    let rt = json(&truth.join("metrics.json"));
+    let launch = rt["launch_tick"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no launch tick from the plant: {rt}"));
+    let launch = launch.to_string();
     let out = out_dir(&format!("lockstep-{trigger}"));
-    let mut a = vec![
+    let a = vec![
         "fly",
         "--adaptive",
         "--loiter-seconds",
@@ -432,55 +433,51 @@ fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str, phase: Op
         "--no-plots",
         "--record-hz",
         "1",
+        "--launch-tick",
+        &launch,
         "--out",
         out.to_str().unwrap_or("/tmp"),
     ];
-    if let Some(p) = phase {
-        a.extend(["--control-phase", p]);
-    }
     let mut f = Proc::spawn(&a, false);
     let code = f.wait(Duration::from_secs(300));
     assert_eq!(code, Some(0), "hil fly: {}", f.output());
     let ls = json(&out.join("metrics.json"));
-    let rt = json(&truth.join("metrics.json"));
     let rt = &rt["metrics"];
-    let guest = std::env::var("VCAN_GUEST").is_ok();
+    let bound = if std::env::var("VCAN_GUEST").is_ok() {
+        0.15
+    } else {
+        0.05
+    };
     let mut table = String::new();
-    let mut worst: Option<(&str, f64, f64)> = None;
-    for (j, bound) in [
-        ("J_phi", if guest { 0.15 } else { 0.05 }),
-        ("J_theta", if guest { 0.15 } else { 0.05 }),
-        ("J_xtrack", if guest { 0.25 } else { 0.05 }),
-        ("J_traj", f64::INFINITY),
-    ] {
+    let mut worst = ("none", 0.0f64);
+    for j in ["J_phi", "J_theta", "J_xtrack", "J_traj"] {
         let (l, r) = (
             ls[j].as_f64().unwrap_or(f64::NAN),
             rt[j].as_f64().unwrap_or(f64::NAN),
         );
-        let d = r / l - 1.0;
+        // a figure missing counts as out of any bound
+        let d = if (r / l).is_finite() {
+            r / l - 1.0
+        } else {
+            f64::INFINITY
+        };
         table.push_str(&format!(
             "{j}: lockstep {l:.4}, real time {r:.4} ({:+.1} %); ",
             100.0 * d
         ));
-        // the one furthest out of its bound (NaN: a figure missing)
-        let over = if d.is_nan() {
-            f64::INFINITY
-        } else {
-            d.abs() / bound
-        };
-        if !worst.is_some_and(|(_, _, w)| w >= over) {
-            worst = Some((j, d, over));
+        if d.abs() > worst.1.abs() {
+            worst = (j, d);
         }
     }
     println!(
-        "lockstep (control phase {}) against --trigger {trigger}, both judged from the truth: {table}",
-        phase.unwrap_or("3, lockstep's own")
+        "lockstep (launch on the plant's tick {launch}) against --trigger {trigger}, both judged from the truth: {table}"
     );
-    let (j, d, over) = worst.unwrap_or(("none", f64::NAN, f64::INFINITY));
     assert!(
-        over <= 1.0,
-        "{j} differs by {:.1} %, beyond its bound: {table}",
-        100.0 * d
+        worst.1.abs() <= bound,
+        "{} differs by {:.1} %, beyond {:.0} %: {table}",
+        worst.0,
+        100.0 * worst.1,
+        100.0 * bound
     );
 }
 

@@ -57,6 +57,9 @@ pub struct FlyArgs {
     /// Fly the control steps at this physics step (0..3) of the plant's 4 ms sensor period instead of after its last (3): 1 is where `hil gateway --trigger sensors` steps, just after the attitude frame. The real-time path's delays in lockstep (ARCHITECTURE: "Lockstep and real time").
     #[arg(long, value_name = "STEP", value_parser = clap::value_parser!(u64).range(0..=3))]
     control_phase: Option<u64>,
+    /// Fly with the catapult firing on this tick of the plant's transmit schedule (what `hil plant --out` reports as `launch_tick` in its metrics.json), so that lockstep flies a real-time flight's phase of the GNSS fixes against the launch; the control phase follows from it.
+    #[arg(long, value_name = "TICK", conflicts_with = "control_phase")]
+    launch_tick: Option<u64>,
     #[command(flatten)]
     zenoh: ZenohArgs,
     /// With --realtime: MAVLink telemetry for a ground station, udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
@@ -154,14 +157,18 @@ pub fn run(a: FlyArgs) -> Result<()> {
         profile = profile.with_loiter_seconds(t)?;
     }
     let exchange = Exchange::from(a.exchange);
-    if a.control_phase.is_some() && exchange == Exchange::Direct {
+    if (a.control_phase.is_some() || a.launch_tick.is_some()) && exchange == Exchange::Direct {
         bail!(
-            "--control-phase places the control step against the plant's sensor frames; with --exchange direct there are none"
+            "--control-phase and --launch-tick place the flight against the plant's sensor frames; with --exchange direct there are none"
         );
     }
-    let control_phase = a
-        .control_phase
-        .map(|after_tick| gateway::sim::lockstep::ControlPhase { after_tick });
+    let control_phase = match (a.control_phase, a.launch_tick) {
+        (None, None) => None,
+        (phase, launch_tick) => Some(gateway::sim::lockstep::ControlPhase {
+            after_tick: phase.unwrap_or(3),
+            launch_tick,
+        }),
+    };
     let spec = RunSpec {
         alpha_d: base.alpha_d,
         adaptive: base.adaptive.enabled,

@@ -24,6 +24,17 @@ use crate::bus::port::CanPort;
 use crate::node::dronecan_link::Role;
 use crate::node::link::Link;
 
+fn lcm(a: u64, b: u64) -> u64 {
+    fn gcd(a: u64, b: u64) -> u64 {
+        if b == 0 { a } else { gcd(b, a % b) }
+    }
+    if a == 0 || b == 0 {
+        a.max(b)
+    } else {
+        a / gcd(a, b) * b
+    }
+}
+
 /// A periodic transmission, sent at the physics ticks `phase + k·period_ticks`.
 #[derive(Debug, Clone, Copy)]
 struct TxSlot {
@@ -104,6 +115,8 @@ pub struct PlantNode {
     armed: bool,
     /// The ESC has been armed once (the catapult fired).
     launched: bool,
+    /// The physics tick at which the catapult fired.
+    launch_tick: Option<u64>,
     require_arm: bool,
     status: Option<Layout<5>>,
     scratch: Vec<f64>,
@@ -431,6 +444,7 @@ impl PlantNode {
             cmd: SurfaceCommands::default(),
             armed: false,
             launched: false,
+            launch_tick: None,
             require_arm: true,
             status,
             scratch: vec![0.0; longest],
@@ -624,7 +638,10 @@ impl PlantNode {
             self.armed = esc_arm;
             esc_cmd
         };
-        self.launched |= self.armed;
+        if self.armed && !self.launched {
+            self.launched = true;
+            self.launch_tick = Some(self.tick);
+        }
         self.cmd = SurfaceCommands {
             left_aileron,
             right_aileron,
@@ -702,6 +719,23 @@ impl PlantNode {
     /// The devices that are hardware.
     pub fn hardware(&self) -> Hardware {
         self.hil.hardware
+    }
+
+    /// The physics tick at which the catapult fired (the ESC's first
+    /// arming), counted from the node's start: where the flight falls in
+    /// the transmit schedule, modulo [`PlantNode::schedule_period`].
+    pub fn launch_tick(&self) -> Option<u64> {
+        self.launch_tick
+    }
+
+    /// The transmit schedule's period (physics ticks): every message's
+    /// period divides it (DBC buses: their least common multiple; DroneCAN,
+    /// whose rates are in Hz: one second).
+    pub fn schedule_period(&self) -> u64 {
+        if matches!(self.codec, Link::DroneCan(_)) {
+            return (1.0 / self.plant.dt()).round().max(1.0) as u64;
+        }
+        self.tx.slots.iter().fold(1, |l, s| lcm(l, s.period_ticks))
     }
 
     /// The arrival (s, on the port's clock) of the newest command the

@@ -251,6 +251,8 @@ fn write_truth_metrics(
         "landed": st.on_ground && st.crash.is_none() && st.has_flown,
         "truth_rows": rows,
         "command_age": command_age,
+        "launch_tick": node.launch_tick(),
+        "schedule_period": node.schedule_period(),
     });
     crate::out::report::write_json(&dir.join("metrics.json"), &v)
 }

@@ -66,6 +66,9 @@ pub struct FlightResult {
     /// The metrics as the plant node judges them from its truth at each of
     /// the gateway's setpoint frames (what `hil plant --out` writes).
     pub plant_judged: crate::node::plant_node::TruthMetrics,
+    /// The plant's tick at which the catapult fired, and its transmit
+    /// schedule's period (ticks).
+    pub launch_tick: Option<(u64, u64)>,
 }
 
 /// The flight battery at the end of a flight.
@@ -189,17 +192,95 @@ pub struct RunnerOptions<'a> {
 /// a millisecond act from its next physics step in both; the frames'
 /// transmission times (about 0.13 ms per 8-byte frame at 1 Mbit/s) stay
 /// within that step and are not modelled.
+///
+/// What does move J is where the launch falls in the plant's schedule: the
+/// GNSS fixes come at 10 Hz, and their phase against the catapult's shot
+/// decides when the gateway sees a leg's acceptance radius crossed. In
+/// real time that phase is whatever the arming made it; `hil plant --out`
+/// reports it (`launch_tick`), and `launch_tick` here flies lockstep with
+/// the launch on that tick of the schedule (the control phase then
+/// follows from it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControlPhase {
     /// The physics step of the period (0..3) after which the control step
     /// runs; 3 is lockstep's default.
     pub after_tick: u64,
+    /// The plant's tick at which the catapult fires, modulo the transmit
+    /// schedule's period (as `hil plant --out` reports it); `None`: where
+    /// lockstep's own arming puts it.
+    pub launch_tick: Option<u64>,
 }
 
 impl ControlPhase {
     /// The phase of `hil gateway --trigger sensors`: just after the
     /// attitude frame (physics step 1).
-    pub const SENSOR_TRIGGERED: Self = Self { after_tick: 1 };
+    pub const SENSOR_TRIGGERED: Self = Self {
+        after_tick: 1,
+        launch_tick: None,
+    };
+
+    /// The physics ticks to shift the plant's schedule by before the
+    /// first control step, for a flight of `ticks_per_control` physics
+    /// steps per control step.
+    fn shift(
+        &self,
+        spec: &RunSpec,
+        base: &AutopilotParams,
+        opts: RunnerOptions<'_>,
+        ticks_per_control: u64,
+    ) -> Result<u64, GatewayError> {
+        let Some(want) = self.launch_tick else {
+            return Ok((self.after_tick + 1) % ticks_per_control);
+        };
+        // the launch's tick moves with the shift: probe where it falls and
+        // correct (the arming's control step can move by one)
+        let mut shift = 0;
+        for _ in 0..4 {
+            let (tick, period) = probe_launch(spec, base, opts, shift)?;
+            let off = (want % period + period - tick % period) % period;
+            if off == 0 {
+                return Ok(shift);
+            }
+            shift += off;
+        }
+        Err(GatewayError::Refused(format!(
+            "cannot place the launch on tick {want} of the plant's schedule (the arming moves with it)"
+        )))
+    }
+}
+
+/// Where a lockstep flight's launch falls with the schedule shifted by
+/// `shift` ticks, and the schedule's period: the flight flown up to its
+/// launch only.
+fn probe_launch(
+    spec: &RunSpec,
+    base: &AutopilotParams,
+    opts: RunnerOptions<'_>,
+    shift: u64,
+) -> Result<(u64, u64), GatewayError> {
+    let opts = RunnerOptions {
+        record_hz: 0.0,
+        capture_frames: false,
+        stream_frames: false,
+        realtime: false,
+        control_phase: None,
+        ..opts
+    };
+    let mut run = Lockstep::new(spec, base, opts)?;
+    run.physics_ticks(shift);
+    for k in 1.. {
+        run.control_step();
+        if let Some(t) = run.node.launch_tick() {
+            return Ok((t, run.node.schedule_period()));
+        }
+        if run.why_ended(k as f64 * run.dt_control).is_some() {
+            break;
+        }
+        run.physics();
+    }
+    Err(GatewayError::Refused(
+        "the flight never launched: no launch tick to place".into(),
+    ))
 }
 
 /// A HIL bench flown in lockstep.
@@ -300,13 +381,16 @@ pub fn fly_with(
     mut sink: impl FlightSink,
 ) -> Result<FlightResult, GatewayError> {
     let mut run = Lockstep::new(spec, base, opts)?;
-    if let Some(p) = opts.control_phase
-        && opts.exchange == Exchange::Frames
-    {
-        // shift the plant's transmit schedule against the control steps
-        // once: the steps then fall after physics step `after_tick`
-        run.physics_ticks((p.after_tick + 1) % run.ticks_per_control);
-    }
+    let shift = match opts.control_phase {
+        Some(p) if opts.exchange == Exchange::Frames => {
+            p.shift(spec, base, opts, run.ticks_per_control)?
+        }
+        _ => 0,
+    };
+    // shift the plant's transmit schedule against the control steps once:
+    // the steps then fall after physics step `after_tick`, or the launch
+    // on the tick asked for
+    run.physics_ticks(shift);
     let mut k: u64 = 0;
     let ended = loop {
         run.control_step();
@@ -697,6 +781,10 @@ impl<'a> Lockstep<'a> {
             },
             feedback_ages: self.node.hardware_feedback_ages(),
             plant_judged: self.node.truth_metrics(),
+            launch_tick: self
+                .node
+                .launch_tick()
+                .map(|t| (t, self.node.schedule_period())),
         }
     }
 }

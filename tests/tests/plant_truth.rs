@@ -5,7 +5,7 @@
 //! known, the two judgements agree; over vcan `hil plant --out` writes it.
 
 use controller::AutopilotParams;
-use gateway::sim::lockstep::{RunnerOptions, fly};
+use gateway::sim::lockstep::{ControlPhase, RunnerOptions, fly};
 use gateway::sim::scenario::RunSpec;
 
 #[test]
@@ -47,6 +47,25 @@ fn the_plant_judges_the_flight_as_lockstep_does() {
     }
 }
 
+/// The vcan suite's mission (5 s of loiter, adaptive) of `seed` in
+/// lockstep at `phase`.
+fn short_mission(seed: u64, phase: ControlPhase) -> gateway::sim::lockstep::FlightResult {
+    let profile = gateway::profile::Profile::bench()
+        .and_then(|p| p.with_loiter_seconds(5.0))
+        .unwrap_or_else(|e| panic!("profile: {e}"));
+    let spec = RunSpec {
+        adaptive: true,
+        ..RunSpec::nominal(seed)
+    };
+    let opts = RunnerOptions {
+        record_hz: 0.0,
+        profile: Some(&profile),
+        control_phase: Some(phase),
+        ..RunnerOptions::default()
+    };
+    fly(&spec, &AutopilotParams::default(), opts).unwrap_or_else(|e| panic!("flight: {e}"))
+}
+
 /// The real-time path's delays in lockstep (issue R): wherever the
 /// control step falls in the plant's 4 ms sensor period (`hil fly
 /// --control-phase`, 0..3; 1 is `--trigger sensors`, 3 lockstep's own),
@@ -57,31 +76,16 @@ fn the_plant_judges_the_flight_as_lockstep_does() {
 /// agrees with lockstep's at every phase, J_xtrack included.
 #[test]
 fn the_control_step_phase_in_the_sensor_period_barely_moves_j() {
-    use gateway::sim::lockstep::ControlPhase;
-    let profile = gateway::profile::Profile::bench()
-        .and_then(|p| p.with_loiter_seconds(5.0))
-        .unwrap_or_else(|e| panic!("profile: {e}"));
     for seed in [1, 2] {
-        let spec = RunSpec {
-            adaptive: true,
-            ..RunSpec::nominal(seed)
-        };
         let mut js = Vec::new();
         for after_tick in 0..4 {
-            let r = fly(
-                &spec,
-                &AutopilotParams::default(),
-                RunnerOptions {
-                    record_hz: 0.0,
-                    profile: Some(&profile),
-                    control_phase: Some(ControlPhase {
-                        after_tick,
-                        launch_tick: None,
-                    }),
-                    ..RunnerOptions::default()
+            let r = short_mission(
+                seed,
+                ControlPhase {
+                    after_tick,
+                    launch_tick: None,
                 },
-            )
-            .unwrap_or_else(|e| panic!("flight: {e}"));
+            );
             let (m, p) = (&r.metrics, r.plant_judged);
             println!(
                 "seed {seed}, control after physics step {after_tick}: J_phi {:.4} J_theta {:.4} J_xtrack {:.3} J_traj {:.3}; judged J_xtrack {:.3}",
@@ -115,30 +119,15 @@ fn the_control_step_phase_in_the_sensor_period_barely_moves_j() {
 /// plant --out` reports the tick, and `hil fly --launch-tick` flies it).
 #[test]
 fn the_launch_against_the_gnss_fixes_moves_the_trajectory_figures() {
-    use gateway::sim::lockstep::ControlPhase;
-    let profile = gateway::profile::Profile::bench()
-        .and_then(|p| p.with_loiter_seconds(5.0))
-        .unwrap_or_else(|e| panic!("profile: {e}"));
-    let spec = RunSpec {
-        adaptive: true,
-        ..RunSpec::nominal(1)
-    };
     let mut js = Vec::new();
     for want in (0..100).step_by(20) {
-        let r = fly(
-            &spec,
-            &AutopilotParams::default(),
-            RunnerOptions {
-                record_hz: 0.0,
-                profile: Some(&profile),
-                control_phase: Some(ControlPhase {
-                    after_tick: 3,
-                    launch_tick: Some(want),
-                }),
-                ..RunnerOptions::default()
+        let r = short_mission(
+            1,
+            ControlPhase {
+                after_tick: 3,
+                launch_tick: Some(want),
             },
-        )
-        .unwrap_or_else(|e| panic!("flight: {e}"));
+        );
         let (tick, period) = r.launch_tick.unwrap_or_else(|| panic!("never launched"));
         let m = &r.metrics;
         println!(

@@ -31,6 +31,22 @@ fn bench(hold: HoldMode, events: [Option<(f64, ServoCommand)>; 4]) -> HilBench {
     }
 }
 
+/// The adaptive mission on the stand-ins with `events` typed into them,
+/// each record handed to `sink`.
+fn adaptive_with_events(
+    p: &Profile,
+    events: [Option<(f64, ServoCommand)>; 4],
+    sink: impl FnMut(&FlightRecord),
+) -> Result<FlightResult, gateway::error::GatewayError> {
+    let opts = RunnerOptions {
+        record_hz: 0.0,
+        profile: Some(p),
+        hil: Some(bench(HoldMode::Hold, events)),
+        ..RunnerOptions::default()
+    };
+    fly_with(&spec(true), &AutopilotParams::default(), opts, sink)
+}
+
 fn spec(adaptive: bool) -> RunSpec {
     RunSpec {
         adaptive,
@@ -154,22 +170,12 @@ fn a_silent_servo_is_held_reported_and_noticed_when_it_answers() {
         None,
     ];
     let mut silent = Vec::new();
-    let r = fly_with(
-        &spec(true),
-        &AutopilotParams::default(),
-        RunnerOptions {
-            record_hz: 0.0,
-            profile: Some(&p),
-            hil: Some(bench(HoldMode::Hold, events)),
-            ..RunnerOptions::default()
-        },
-        |s: &FlightRecord| {
-            let on = s.status.hw_silent & 0b0100 != 0;
-            if silent.last().map(|(_, o)| *o) != Some(on) {
-                silent.push((s.t, on));
-            }
-        },
-    )
+    let r = adaptive_with_events(&p, events, |s: &FlightRecord| {
+        let on = s.status.hw_silent & 0b0100 != 0;
+        if silent.last().map(|(_, o)| *o) != Some(on) {
+            silent.push((s.t, on));
+        }
+    })
     .expect("flight");
     println!("elevator silent: {silent:?}; supervisor {:?}", r.supervisor);
     // the plant says so within its timeout (0.2 s) plus one PLANT_STATUS
@@ -264,4 +270,38 @@ fn a_gateway_and_plant_that_disagree_about_hil_never_arm() {
         assert!(!ctl.supervisor().armed, "armed despite the mismatch");
         assert!(!node.launched(), "the catapult fired");
     }
+}
+
+/// A hardware servo the plant never hears from (a wrong feedback ID, a
+/// servo not powered): after its timeout and the start-up grace the plant
+/// reports it silent in `PLANT_STATUS`, the gateway refuses to arm and
+/// names it, and nothing flies.
+#[test]
+fn a_servo_never_heard_from_is_reported_silent_and_the_gateway_does_not_arm() {
+    let p = hil_profile(Hardware::ALL);
+    let events = [
+        Some((0.0, ServoCommand::Silent(Surface::Elevator))),
+        None,
+        None,
+        None,
+    ];
+    let mut first_silent = None;
+    let r = adaptive_with_events(&p, events, |s: &FlightRecord| {
+        if first_silent.is_none() && s.status.hw_silent == 0b0100 {
+            first_silent = Some(s.status);
+        }
+    })
+    .unwrap_or_else(|e| panic!("flight: {e}"));
+    println!(
+        "{}; first silent status {first_silent:?}",
+        r.metrics.why_ended
+    );
+    assert!(first_silent.is_some(), "the elevator never reported silent");
+    assert!(!r.metrics.completed);
+    assert!(
+        r.metrics.why_ended.contains("elevator"),
+        "{}",
+        r.metrics.why_ended
+    );
+    assert!(!r.supervisor.armed, "armed without the elevator");
 }

@@ -5,7 +5,10 @@
 //! ([`HoldMode::Extrapolate`], at most one report period ahead, never past
 //! the surface's travel). The age of the report in use is recorded at every
 //! step. A servo silent for longer than its timeout is held where it was
-//! last seen and reported once; its next report ends that.
+//! last seen and reported once; its next report ends that. A servo never
+//! heard from at all is reported once [`NEVER_HEARD_GRACE`] past its
+//! timeout (the surface sits at neutral meanwhile): a wrong feedback ID in
+//! the bus map, or a servo not powered, is said, not flown on silently.
 //!
 //! Why hold by default: a report is a noisy, quantised sample of a surface
 //! that has already moved on by the report's latency; extrapolating from
@@ -17,6 +20,10 @@ use crate::rt::histogram::{Histogram, Percentiles};
 
 /// The most any surface deflects (rad): ±60°.
 pub const MAX_TRAVEL: f64 = std::f64::consts::FRAC_PI_3;
+
+/// How long past its timeout a servo may take to send its first report
+/// (s): `hil servos` or the real servos may start after the plant.
+pub const NEVER_HEARD_GRACE: f64 = 2.0;
 
 /// How the value between two reports is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -40,10 +47,19 @@ pub enum FeedbackEvent {
         /// The deflection it is held at (rad).
         held: f64,
     },
-    /// Reports again after `silent_for` seconds.
+    /// No report at all since the first check at `since` (s), for
+    /// longer than the timeout and [`NEVER_HEARD_GRACE`].
+    NeverHeard {
+        /// The first check (s).
+        since: f64,
+    },
+    /// Reports again after `silent_for` seconds (after a silence, or its
+    /// first report after [`FeedbackEvent::NeverHeard`]).
     Resumed {
         /// How long it was silent (s).
         silent_for: f64,
+        /// This is its first report.
+        first: bool,
     },
 }
 
@@ -57,6 +73,8 @@ pub struct HardwareFeedback {
     prev: Option<(f64, f64)>,
     silent: bool,
     ages: Histogram,
+    /// The first check's time, until the first report.
+    waiting_since: Option<f64>,
 }
 
 impl HardwareFeedback {
@@ -71,6 +89,7 @@ impl HardwareFeedback {
             prev: None,
             silent: false,
             ages: Histogram::default(),
+            waiting_since: None,
         }
     }
 
@@ -89,8 +108,14 @@ impl HardwareFeedback {
         // or scale in the bus map, not a deflection to fly on
         let v = v.clamp(-MAX_TRAVEL, MAX_TRAVEL);
         let resumed = self.silent.then(|| FeedbackEvent::Resumed {
-            silent_for: self.last.map_or(0.0, |(t0, _)| t - t0),
+            silent_for: self
+                .last
+                .map(|(t0, _)| t0)
+                .or(self.waiting_since)
+                .map_or(0.0, |t0| t - t0),
+            first: self.last.is_none(),
         });
+        self.waiting_since = None;
         // no line across a silence
         self.prev = if self.silent { None } else { self.last };
         self.silent = false;
@@ -117,9 +142,17 @@ impl HardwareFeedback {
         }
     }
 
-    /// Whether the servo has just gone silent at `t` (reported once).
+    /// Whether the servo has just gone silent at `t`, or is still not
+    /// heard from past its grace (reported once).
     pub fn check(&mut self, t: f64) -> Option<FeedbackEvent> {
-        let (t1, v1) = self.last?;
+        let Some((t1, v1)) = self.last else {
+            let since = *self.waiting_since.get_or_insert(t);
+            if self.silent || t - since <= self.timeout + NEVER_HEARD_GRACE {
+                return None;
+            }
+            self.silent = true;
+            return Some(FeedbackEvent::NeverHeard { since });
+        };
         if self.silent || t - t1 <= self.timeout {
             return None;
         }
@@ -201,10 +234,40 @@ mod tests {
         assert_eq!(f.value(0.5), Some(0.1), "held, not extrapolated");
         assert_eq!(
             f.report(0.52, 0.05),
-            Some(FeedbackEvent::Resumed { silent_for: 0.5 })
+            Some(FeedbackEvent::Resumed {
+                silent_for: 0.5,
+                first: false
+            })
         );
         assert!(!f.is_silent());
         assert_eq!(f.report(0.54, f64::NAN), None, "a NaN report is ignored");
         assert_eq!(f.value(0.53), Some(0.05), "no line across the silence");
+    }
+
+    #[test]
+    fn a_servo_never_heard_from_is_reported_after_its_grace_and_its_first_report_noticed() {
+        let mut f = HardwareFeedback::new(HoldMode::Hold, 0.2, (-0.5, 0.5));
+        assert_eq!(f.check(1.0), None, "the first check starts the wait");
+        assert_eq!(f.check(1.0 + 0.2 + NEVER_HEARD_GRACE - 0.01), None);
+        assert_eq!(
+            f.check(1.0 + 0.2 + NEVER_HEARD_GRACE + 0.01),
+            Some(FeedbackEvent::NeverHeard { since: 1.0 })
+        );
+        assert!(f.is_silent());
+        assert_eq!(f.check(10.0), None, "once");
+        assert_eq!(f.value(10.0), None, "nothing to fly on: neutral");
+        assert_eq!(
+            f.report(11.0, 0.1),
+            Some(FeedbackEvent::Resumed {
+                silent_for: 10.0,
+                first: true
+            })
+        );
+        assert!(!f.is_silent());
+        // a servo that answers in time is never reported
+        let mut g = HardwareFeedback::new(HoldMode::Hold, 0.2, (-0.5, 0.5));
+        assert_eq!(g.check(0.0), None);
+        assert_eq!(g.report(1.5, 0.0), None);
+        assert_eq!(g.check(1.6), None);
     }
 }

@@ -220,7 +220,27 @@ pub fn describe_hil_event(e: &HilEvent) -> String {
             s.name(),
             held.to_degrees()
         ),
-        HilEvent::Feedback(s, FeedbackEvent::Resumed { silent_for }) => format!(
+        HilEvent::Feedback(s, FeedbackEvent::NeverHeard { since }) => format!(
+            "hardware {} has not reported since t={since:.2} s (bench clock): is it powered, and does its feedback ID match the bus map? It sits at neutral until it answers",
+            s.name()
+        ),
+        HilEvent::Feedback(
+            s,
+            FeedbackEvent::Resumed {
+                silent_for,
+                first: true,
+            },
+        ) => format!(
+            "hardware {} reports for the first time, {silent_for:.2} s after the plant started listening",
+            s.name()
+        ),
+        HilEvent::Feedback(
+            s,
+            FeedbackEvent::Resumed {
+                silent_for,
+                first: false,
+            },
+        ) => format!(
             "hardware {} answers again after {silent_for:.2} s of silence",
             s.name()
         ),

@@ -205,7 +205,11 @@ fn hil_printer(
         loop {
             let abandoned = events.is_abandoned();
             while let Ok(e) = events.pop() {
-                if let HilEvent::Feedback(s, FeedbackEvent::Silent { .. }) = e {
+                if let HilEvent::Feedback(
+                    s,
+                    FeedbackEvent::Silent { .. } | FeedbackEvent::NeverHeard { .. },
+                ) = e
+                {
                     silences[s.index()] += 1;
                 }
                 eprintln!("plant: {}", describe_hil_event(&e));

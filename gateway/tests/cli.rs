@@ -112,6 +112,23 @@ fn out_of_range_options_are_refused() {
         ),
         (vec!["gateway", "--can", "vcan9"], "vcan-setup.sh"),
         (vec!["gateway", "--can", "nosuchcan0"], "ip link set"),
+        (
+            vec![
+                "gateway",
+                "--can",
+                "vcan0",
+                "--trigger",
+                "sensors",
+                "--rate",
+                "500",
+            ],
+            "give --rate 250",
+        ),
+        (vec!["fly", "--control-phase", "4"], "0..=3"),
+        (
+            vec!["fly", "--exchange", "direct", "--launch-tick", "3"],
+            "no sensor frames",
+        ),
     ] {
         let (code, err) = run(&args);
         no_panic(&err);

@@ -114,8 +114,8 @@ fn the_control_step_phase_in_the_sensor_period_barely_moves_j() {
 /// seed: where the launch falls against the plant's 10 Hz GNSS fixes
 /// (issue R). `ControlPhase::launch_tick` places the catapult's shot on
 /// the tick asked for; over the schedule's 100 ticks J_xtrack spans
-/// 0.34–0.43 m and J_traj 1.60–1.96 m, while J_Φ and J_Θ stay within 5 %
-/// (a real-time flight's launch falls wherever its arming puts it; `hil
+/// 0.34–0.44 m and J_traj 1.56–1.96 m, while J_Φ stays within 2 % and J_Θ
+/// within 6 % (a real-time flight's launch falls wherever its arming puts it; `hil
 /// plant --out` reports the tick, and `hil fly --launch-tick` flies it).
 #[test]
 fn the_launch_against_the_gnss_fixes_moves_the_trajectory_figures() {
@@ -146,4 +146,40 @@ fn the_launch_against_the_gnss_fixes_moves_the_trajectory_figures() {
     assert!(spread(0) < 0.05 && spread(1) < 0.08, "{js:?}");
     assert!(spread(2) > 0.10, "J_xtrack barely moves: {js:?}");
     assert!(spread(3) > 0.10, "J_traj barely moves: {js:?}");
+}
+
+/// DroneCAN's schedule runs a whole second (its node status at 1 Hz): a
+/// launch far from lockstep's own needs a shift of hundreds of physics
+/// steps, during which the gateway listens, so the once-a-second node
+/// status is not pushed off the bus and the launch still lands where
+/// asked.
+#[test]
+fn a_launch_tick_far_into_a_dronecan_schedule_is_placed() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../profiles/dronecan-bench.toml");
+    let profile = gateway::profile::Profile::load(&path)
+        .and_then(|p| p.with_loiter_seconds(5.0))
+        .unwrap_or_else(|e| panic!("profile: {e}"));
+    for want in [537, 999] {
+        let r = fly(
+            &RunSpec {
+                adaptive: true,
+                ..RunSpec::nominal(1)
+            },
+            &AutopilotParams::default(),
+            RunnerOptions {
+                record_hz: 0.0,
+                profile: Some(&profile),
+                control_phase: Some(ControlPhase {
+                    after_tick: 3,
+                    launch_tick: Some(want),
+                }),
+                ..RunnerOptions::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("launch tick {want}: {e}"));
+        let (tick, period) = r.launch_tick.unwrap_or_else(|| panic!("never launched"));
+        assert_eq!((tick % period, period), (want, 1000));
+        assert!(r.metrics.completed, "{}", r.metrics.why_ended);
+    }
 }

@@ -385,8 +385,8 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
         more <= watchdog + early,
         "{more} periods with more than one step, {watchdog} watchdog and {early} early steps\n{report}"
     );
-    // periods without a step: before arming (no commands yet) and those a
-    // stall swallowed, which the watchdog or the overruns count
+    // periods without a step: before arming (no commands yet), and those a
+    // stall swallowed, which the gateway counts from the samples' arrivals
     let before_arming = frames
         .iter()
         .take_while(|f| f.frame.id != el)

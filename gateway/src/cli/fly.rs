@@ -54,10 +54,10 @@ pub struct FlyArgs {
     /// Fly at wall-clock speed and publish zenoh telemetry (for `hil monitor`).
     #[arg(long)]
     realtime: bool,
-    /// Fly the control steps at this physics step (0..3) of the plant's 4 ms sensor period instead of after its last (3): 1 is where `hil gateway --trigger sensors` steps, just after the attitude frame. The real-time path's delays in lockstep (ARCHITECTURE: "Lockstep and real time").
+    /// Fly the control steps after this physics step (0..3) of each 4 ms control period instead of after its last (3). On the bench DBC the plant sends the gyro after step 0 and the attitude after step 1, so 1 is where `hil gateway --trigger sensors` steps; other DBCs place their frames by their message order. The real-time path's delays in lockstep (ARCHITECTURE: "Lockstep and real time").
     #[arg(long, value_name = "STEP", value_parser = clap::value_parser!(u64).range(0..=3))]
     control_phase: Option<u64>,
-    /// Fly with the catapult firing on this tick of the plant's transmit schedule (what `hil plant --out` reports as `launch_tick` in its metrics.json), so that lockstep flies a real-time flight's phase of the GNSS fixes against the launch; the control phase follows from it.
+    /// Fly with the catapult firing on this tick of the plant's transmit schedule, taken modulo the schedule's period (what `hil plant --out` reports as `launch_tick` in its metrics.json), so that lockstep flies a real-time flight's phase of the GNSS fixes against the launch. The control phase follows from it: the launch falls one physics step after a control step, so the control steps run after physics step (TICK − 1) mod 4.
     #[arg(long, value_name = "TICK", conflicts_with = "control_phase")]
     launch_tick: Option<u64>,
     #[command(flatten)]
@@ -159,7 +159,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
     let exchange = Exchange::from(a.exchange);
     if (a.control_phase.is_some() || a.launch_tick.is_some()) && exchange == Exchange::Direct {
         bail!(
-            "--control-phase and --launch-tick place the flight against the plant's sensor frames; with --exchange direct there are none"
+            "--control-phase and --launch-tick place the flight against the plant's sensor frames: --exchange direct has no sensor frames"
         );
     }
     let control_phase = match (a.control_phase, a.launch_tick) {
@@ -304,6 +304,16 @@ pub fn run(a: FlyArgs) -> Result<()> {
         gateway::out::plots::flight_plots(&a.out, &result, &base).context("plots")?;
     }
     println!("{}", report::metrics_line(&metrics));
+    if let Some((tick, period)) = result.launch_tick {
+        println!(
+            "launch on tick {} of the plant's {period}-tick schedule (tick {tick} of this flight){}; control steps after physics step {} of each control period",
+            tick % period,
+            a.launch_tick
+                .map(|t| format!(", asked {} ({t} modulo {period})", t % period))
+                .unwrap_or_default(),
+            result.control_after_tick
+        );
+    }
     println!("wrote {}", a.out.display());
     if let Some(c) = metrics.crash {
         bail!("the aircraft crashed: it {c}");

@@ -61,6 +61,17 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         bail!("--rate must be within 10..2000 Hz, got {}", a.rate);
     }
     let mut profile = a.profile.load()?;
+    if a.trigger == Trigger::Sensors
+        && let Some(period) = sensor_period(&profile)
+        && (a.rate * period - 1.0).abs() > 0.01
+    {
+        bail!(
+            "--trigger sensors steps on each gyro and attitude sample, which this profile sends every {:.1} ms: give --rate {:.0} (the watchdog's and the skipped-period count's period), not {}",
+            period * 1e3,
+            1.0 / period,
+            a.rate
+        );
+    }
     if let Some(t) = a.loiter_seconds {
         profile = profile.with_loiter_seconds(t)?;
     }
@@ -128,6 +139,25 @@ pub fn run(a: GatewayArgs) -> Result<()> {
         bail!("mission not completed: {}", r.reason);
     }
     Ok(())
+}
+
+/// The period (s) of the profile's slower trigger channel (gyro or
+/// attitude), if the profile gives one.
+fn sensor_period(profile: &gateway::profile::Profile) -> Option<f64> {
+    use gateway::node::control_path::TRIGGER_CHANNELS;
+    use gateway::profile::Bus;
+    match &profile.bus {
+        Bus::Dbc(d) => TRIGGER_CHANNELS
+            .iter()
+            .filter_map(|c| d.map.route(*c))
+            .filter_map(|r| d.db.messages.get(r.message)?.cycle_ms)
+            .map(|ms| ms * 1e-3)
+            .reduce(f64::max),
+        Bus::DroneCan(dc) => TRIGGER_CHANNELS
+            .iter()
+            .filter_map(|c| dc.period_of(*c))
+            .reduce(f64::max),
+    }
 }
 
 /// Reads `arm` lines from standard input and raises the arm request; the

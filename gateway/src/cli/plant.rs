@@ -36,7 +36,7 @@ pub struct PlantArgs {
     /// Hardware in the loop: the devices that are real on the bench (left_aileron, right_aileron, elevator, rudder, esc, all, or none), overriding the profile's `[hil] hardware`. The plant stops emulating them and flies on the servos' measured positions; needs the explicit arming policy.
     #[arg(long, value_name = "LIST")]
     hardware: Option<gateway::profile::hardware::Hardware>,
-    /// Write the truth here: timeseries.csv (the true state at 50 Hz) and metrics.json (J_Φ, J_Θ, J_traj judged from the truth at each of the gateway's setpoint frames, as lockstep judges; DBC buses).
+    /// Write the truth here: timeseries.csv (the true state at 50 Hz) and metrics.json (J_Φ, J_Θ, J_traj and J_xtrack judged from the truth at each of the gateway's setpoint frames, as lockstep judges, DBC buses; the commands' age; `launch_tick`, the schedule tick the catapult fired on, for `hil fly --launch-tick`).
     #[arg(long)]
     out: Option<std::path::PathBuf>,
 }
@@ -95,6 +95,11 @@ pub fn run(a: PlantArgs) -> Result<()> {
         r.rx.e2e.errors(),
         r.caught_up
     );
+    if let Some(t) = r.launch_tick {
+        println!(
+            "plant: launched on tick {t} of its schedule (`hil fly --launch-tick {t}` flies this launch in lockstep)"
+        );
+    }
     if r.command_age.n > 0 {
         println!(
             "plant: command age (kernel receive stamps) p50 {:.0} µs p99 {:.0} µs max {:.0} µs over {} physics cycles",

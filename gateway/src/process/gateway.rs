@@ -370,7 +370,12 @@ impl GatewayCycle<'_> {
         let dt = self.last.map_or(period, |l| now - l).clamp(0.002, 0.04);
         self.last = Some(now);
         let ctl = &mut *self.ctl;
-        ctl.set_loop_overruns(tick.overruns);
+        // sensor-triggered, a stall shows as sensor periods no step flew on
+        let skipped = match self.o.trigger {
+            Trigger::Sensors => self.latency.skipped_periods,
+            Trigger::Timer => 0,
+        };
+        ctl.set_loop_overruns(tick.overruns + skipped);
         if self
             .o
             .arm_request

@@ -79,6 +79,8 @@ struct LiveLatency {
     watchdog: u64,
     /// The topic's payload, refreshed at 10 Hz (the topic's rate).
     view: serde_json::Value,
+    /// What starts the control cycles (`--trigger`).
+    trigger: super::gateway::Trigger,
 }
 
 impl LiveLatency {
@@ -97,7 +99,8 @@ impl LiveLatency {
             return self.view.clone();
         }
         self.view = serde_json::json!({
-            "trigger": r.woke,
+            "trigger": self.trigger,
+            "woke": r.woke,
             "overruns": r.overruns,
             "watchdog": self.watchdog,
             "sample_age": self.sample_age.percentiles(),
@@ -136,7 +139,10 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         k: 0,
         arming: (false, false, 0),
         hil_mismatch_told: false,
-        latency: LiveLatency::default(),
+        latency: LiveLatency {
+            trigger: opts.trigger,
+            ..LiveLatency::default()
+        },
     };
     let mut frame_buf: Vec<RxFrame> = Vec::with_capacity(4096);
     loop {

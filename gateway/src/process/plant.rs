@@ -72,6 +72,8 @@ pub struct PlantOutcome {
     /// The age of the newest command each physics cycle flew on, from its
     /// kernel receive stamp, once launched (µs).
     pub command_age: crate::rt::histogram::Percentiles,
+    /// The physics tick the catapult fired on, if it did.
+    pub launch_tick: Option<u64>,
     /// The paper's metrics judged from the truth, as lockstep judges.
     pub truth: crate::node::plant_node::TruthMetrics,
 }
@@ -189,6 +191,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
         rt,
         hardware,
         command_age: command_age.percentiles(),
+        launch_tick: node.launch_tick(),
         truth: node.truth_metrics(),
     })
 }

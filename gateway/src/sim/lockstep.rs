@@ -69,6 +69,9 @@ pub struct FlightResult {
     /// The plant's tick at which the catapult fired, and its transmit
     /// schedule's period (ticks).
     pub launch_tick: Option<(u64, u64)>,
+    /// The physics step of each control period after which the control
+    /// step ran (0..3 at 1 kHz and 250 Hz; the last, 3, by default).
+    pub control_after_tick: u64,
 }
 
 /// The flight battery at the end of a flight.
@@ -243,8 +246,11 @@ impl ControlPhase {
             }
             shift += off;
         }
+        let (tick, period) = probe_launch(spec, base, opts, shift)?;
         Err(GatewayError::Refused(format!(
-            "cannot place the launch on tick {want} of the plant's schedule (the arming moves with it)"
+            "cannot place the launch on tick {want} of the plant's {period}-tick schedule ({} asked for): the arming moved with every shift, the last launch fell on tick {}",
+            want % period,
+            tick % period
         )))
     }
 }
@@ -267,7 +273,7 @@ fn probe_launch(
         ..opts
     };
     let mut run = Lockstep::new(spec, base, opts)?;
-    run.physics_ticks(shift);
+    run.shift_schedule(shift);
     for k in 1.. {
         run.control_step();
         if let Some(t) = run.node.launch_tick() {
@@ -390,7 +396,7 @@ pub fn fly_with(
     // shift the plant's transmit schedule against the control steps once:
     // the steps then fall after physics step `after_tick`, or the launch
     // on the tick asked for
-    run.physics_ticks(shift);
+    run.shift_schedule(shift);
     let mut k: u64 = 0;
     let ended = loop {
         run.control_step();
@@ -433,6 +439,9 @@ pub fn fly_with(
 /// One lockstep flight in progress: the two nodes, the bus between them
 /// and what is recorded.
 struct Lockstep<'a> {
+    /// Physics steps the plant's schedule was shifted by before the first
+    /// control step.
+    shift: u64,
     spec: &'a RunSpec,
     opts: RunnerOptions<'a>,
     ctl: ControlPath,
@@ -555,6 +564,7 @@ impl<'a> Lockstep<'a> {
             node,
             bus,
             servos,
+            shift: 0,
         })
     }
 
@@ -697,6 +707,23 @@ impl<'a> Lockstep<'a> {
         self.physics_ticks(self.ticks_per_control);
     }
 
+    /// Shifts the plant's schedule `n` physics steps against the control
+    /// steps before the first: the gateway receives (but does not step)
+    /// every control period meanwhile, as a real-time gateway listens
+    /// before it flies, so no frame of a long shift is lost off the bus.
+    fn shift_schedule(&mut self, n: u64) {
+        self.shift += n;
+        let whole = n / self.ticks_per_control;
+        for _ in 0..whole {
+            self.physics_ticks(self.ticks_per_control);
+            if self.opts.exchange == Exchange::Frames {
+                self.ctl
+                    .receive(&mut self.bus.port(End::A), self.dt_control);
+            }
+        }
+        self.physics_ticks(n % self.ticks_per_control);
+    }
+
     /// `n` physics steps.
     fn physics_ticks(&mut self, n: u64) {
         for _ in 0..n {
@@ -746,6 +773,10 @@ impl<'a> Lockstep<'a> {
         );
         metrics.why_ended = ended;
         metrics.output_saturation = *self.ctl.output_saturation();
+        metrics.launch_tick = self
+            .node
+            .launch_tick()
+            .map(|t| t % self.node.schedule_period());
         let starvation = self
             .stalls
             .as_ref()
@@ -785,6 +816,7 @@ impl<'a> Lockstep<'a> {
                 .node
                 .launch_tick()
                 .map(|t| (t, self.node.schedule_period())),
+            control_after_tick: (self.shift + self.ticks_per_control - 1) % self.ticks_per_control,
         }
     }
 }

@@ -160,6 +160,7 @@ impl MetricAccumulator {
             k_roll: self.last.k_roll,
             k_pitch: self.last.k_pitch,
             output_saturation: Default::default(),
+            launch_tick: None,
         }
     }
 }
@@ -251,7 +252,7 @@ pub struct RunMetrics {
     pub j_traj: f64,
     /// J_xtrack (m): the RMS perpendicular distance to each leg's line,
     /// J_traj without its along-track part at the window's start.
-    #[serde(rename = "J_xtrack", default = "nan")]
+    #[serde(rename = "J_xtrack", default = "nan", deserialize_with = "nan_if_null")]
     pub j_xtrack: f64,
     /// J_Φ / J_Φ of the healthy nominal.
     #[serde(rename = "J_phi_norm")]
@@ -285,11 +286,21 @@ pub struct RunMetrics {
     /// rate limits, after allocation) acted, over the whole flight.
     #[serde(default)]
     pub output_saturation: crate::node::actuator_output::OutputSaturation,
+    /// Lockstep: the tick of the plant's transmit schedule the catapult
+    /// fired on (modulo the schedule's period), which sets the phase of
+    /// the GNSS fixes against the flight (`hil fly --launch-tick`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub launch_tick: Option<u64>,
 }
 
 /// J_xtrack of a run object written before it existed: unknown.
 fn nan() -> f64 {
     f64::NAN
+}
+
+/// A NaN is written as `null` (JSON has no NaN): read back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Option::<f64>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
 
 impl RunMetrics {

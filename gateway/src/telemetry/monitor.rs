@@ -342,6 +342,11 @@ fn loop_bus_lines(s: &MonitorState) -> Vec<Line<'static>> {
             show(num(lp, &["overruns"]), 0)
         )),
         Line::raw(format!(
+            "sensor→command p50 {} µs p99 {} µs",
+            show(num(lp, &["sensor_to_command", "p50_us"]), 0),
+            show(num(lp, &["sensor_to_command", "p99_us"]), 0)
+        )),
+        Line::raw(format!(
             "bus rx {} accepted {}",
             show(num(bus, &["frames"]), 0),
             show(num(bus, &["accepted"]), 0)

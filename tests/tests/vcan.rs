@@ -386,17 +386,18 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
         "{more} periods with more than one step, {watchdog} watchdog and {early} early steps\n{report}"
     );
     // periods without a step: before arming (no commands yet), and those a
-    // stall swallowed, which the gateway counts from the samples' arrivals
+    // stall swallowed
     let before_arming = frames
         .iter()
         .take_while(|f| f.frame.id != el)
         .filter(|f| f.frame.id == att)
         .count() as u64;
     // a stall that drains several periods' samples at once steps once for
-    // them: the gateway counts those periods from the samples' arrivals
+    // them: the gateway counts each sample a step took in beyond the first,
+    // and those are exactly the log's periods without a step (both ways)
     let skipped = lat["skipped_periods"].as_u64().unwrap_or(0);
     assert!(
-        none <= before_arming + skipped + 2,
+        none <= before_arming + skipped + 2 && skipped <= none + 2,
         "{none} periods without a step ({before_arming} before arming), {skipped} periods counted as skipped, {watchdog} watchdog steps, {overruns} overruns\n{report}"
     );
     let guest = std::env::var("VCAN_GUEST").is_ok();

@@ -81,6 +81,9 @@ pub struct ControlPath {
     sim_throttle: f64,
     /// The arrival of each trigger channel's sample the last step used.
     trigger_seen: [f64; 2],
+    /// Attitude samples received since the last step, the arrival of the
+    /// newest, and how many the last step took in.
+    attitude_samples: (u32, f64, u32),
 }
 
 impl ControlPath {
@@ -195,6 +198,7 @@ impl ControlPath {
                 .then_some(profile.spec.hil.esc_bench_throttle),
             sim_throttle: 0.0,
             trigger_seen: [f64::NEG_INFINITY; 2],
+            attitude_samples: (0, f64::NEG_INFINITY, 0),
         })
     }
 
@@ -431,6 +435,14 @@ impl ControlPath {
             .all(|(c, seen)| self.rx.time(*c) > seen)
     }
 
+    /// The attitude samples the last [`ControlPath::step_bus`] took in
+    /// (received since the step before it): 1 in a steady loop, 0 for a
+    /// step on the previous sample, more after a stall (the periods
+    /// between flown by no step).
+    pub fn step_samples(&self) -> u32 {
+        self.attitude_samples.2
+    }
+
     /// The arrival (s, on the port's clock) of the newest trigger-channel
     /// sample received: the newest IMU or attitude sample a step uses.
     pub fn newest_sample(&self) -> f64 {
@@ -451,8 +463,15 @@ impl ControlPath {
             self.plant_hil_layout,
         );
         let (plant, scratch) = (&mut self.plant, &mut self.scratch);
+        let samples = &mut self.attitude_samples;
         self.codec
-            .drain(port, &mut self.rx, dt, |link, outcome, f| {
+            .drain(port, &mut self.rx, dt, |link, outcome, f, rx| {
+                // every attitude sample, however many one drain takes in
+                let t = rx.time(Channel::AttRoll);
+                if t > samples.1 {
+                    samples.1 = t;
+                    samples.0 += 1;
+                }
                 if let RxOutcome::Ignored(i) = outcome
                     && let Some(ps) = ps
                     && i == ps.message
@@ -484,6 +503,7 @@ impl ControlPath {
     ) -> Option<ActuatorCommands> {
         self.receive(port, dt);
         self.trigger_seen = TRIGGER_CHANNELS.map(|c| self.rx.time(c));
+        self.attitude_samples.2 = std::mem::take(&mut self.attitude_samples.0);
         self.cycles += 1;
         self.dt = dt;
         self.project_gnss();

@@ -60,13 +60,14 @@ impl Link {
     /// frames for a cycle of `period` seconds (a flood is left to the next
     /// cycle, and counted), handing each frame and what became of it to
     /// `each` with the codec (to decode a message this node does not listen
-    /// to, if it wants). Returns whether any frame was accepted.
+    /// to, if it wants) and the channel values as that frame left them.
+    /// Returns whether any frame was accepted.
     pub fn drain(
         &mut self,
         port: &mut impl CanPort,
         rx: &mut ChannelValues,
         period: f64,
-        mut each: impl FnMut(&mut Self, RxOutcome, &RxFrame),
+        mut each: impl FnMut(&mut Self, RxOutcome, &RxFrame, &ChannelValues),
     ) -> bool {
         let budget = rx_budget(self.expected_rx_rate(), period);
         let mut accepted = false;
@@ -78,7 +79,7 @@ impl Link {
             let Some(f) = port.recv() else { break };
             let outcome = self.receive(&f, rx);
             accepted |= matches!(outcome, RxOutcome::Accepted(_));
-            each(self, outcome, &f);
+            each(self, outcome, &f, rx);
         }
         accepted
     }

@@ -548,8 +548,11 @@ impl PlantNode {
         let (judge, truth) = (&mut self.truth, self.plant.truth());
         let clock = self.tick as f64 * self.plant.dt();
         let mut got = false;
-        self.codec
-            .drain(port, &mut self.rx, self.plant.dt(), |link, outcome, f| {
+        self.codec.drain(
+            port,
+            &mut self.rx,
+            self.plant.dt(),
+            |link, outcome, f, _| {
                 match outcome {
                     // a command (a hardware servo's feedback is not one:
                     // the plant's command timeout must still see a silent
@@ -571,7 +574,8 @@ impl PlantNode {
                     }
                     _ => {}
                 }
-            });
+            },
+        );
         if self.hil.hardware.any() {
             self.hil_feedback();
             self.hil.age_gateway_status(clock);

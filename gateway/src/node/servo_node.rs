@@ -307,7 +307,7 @@ impl ServoNode {
     /// One step of `dt` seconds at `now` (s, the servos' clock): commands
     /// in, dynamics, feedback out when due.
     pub fn tick(&mut self, port: &mut impl CanPort, now: f64, dt: f64) {
-        self.codec.drain(port, &mut self.rx, dt, |_, _, _| {});
+        self.codec.drain(port, &mut self.rx, dt, |_, _, _, _| {});
         let m = self.model;
         let latency = m.latency_ms / 1000.0;
         let deadband = m.deadband_deg.to_radians();

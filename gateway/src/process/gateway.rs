@@ -386,8 +386,12 @@ impl GatewayCycle<'_> {
         // One clock: received frames are stamped with CLOCK_MONOTONIC too.
         let commanded = ctl.step_bus(self.port, now, dt).is_some();
         let cycle = if commanded {
-            self.latency
-                .record(now, ctl.newest_sample(), crate::rt::clock::now_ns(), period)
+            self.latency.record(
+                now,
+                ctl.newest_sample(),
+                crate::rt::clock::now_ns(),
+                ctl.step_samples(),
+            )
         } else {
             CycleLatency::default()
         };
@@ -441,34 +445,33 @@ pub struct CycleLatency {
 /// What the control thread measures of every commanded step, on the
 /// kernel's receive timestamps (allocated once; recording allocates
 /// nothing).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct StepLatency {
     sample_age: Histogram,
     sensor_to_command: Histogram,
     /// Steps whose newest sample had no arrival time (never received).
     unstamped: u64,
-    /// The newest sample's arrival at the previous commanded step (s).
-    last_arrival: f64,
-    /// Sensor periods no step flew on (a stall: the samples of several
-    /// periods drained at once, or none arriving).
+    /// Sensor periods no step flew on: attitude samples a step took in
+    /// beyond the first (a stall drained several periods at once).
     skipped_periods: u64,
-    /// Steps on the same newest sample as the step before (a watchdog
-    /// step, or a timer faster than the sensors).
+    /// Steps that took in no new attitude sample (a watchdog step, or a
+    /// timer faster than the sensors).
     stale_steps: u64,
-    /// Stale steps since the newest sample last changed.
-    stale_since: u64,
 }
 
 impl StepLatency {
     /// One step that began at `start` (s) on samples the newest of which
-    /// arrived at `arrival` (s), and sent its commands at `sent_ns`; the
-    /// sensors come every `period` seconds.
-    fn record(&mut self, start: f64, arrival: f64, sent_ns: i64, period: f64) -> CycleLatency {
+    /// arrived at `arrival` (s), and sent its commands at `sent_ns`,
+    /// having taken in `samples` new attitude samples.
+    fn record(&mut self, start: f64, arrival: f64, sent_ns: i64, samples: u32) -> CycleLatency {
+        match samples {
+            0 => self.stale_steps += 1,
+            n => self.skipped_periods += u64::from(n - 1),
+        }
         if !arrival.is_finite() {
             self.unstamped += 1;
             return CycleLatency::default();
         }
-        self.count_periods(arrival, period);
         let arrival_ns = (arrival * 1e9) as i64;
         let start_ns = (start * 1e9) as i64;
         // a sample that arrived while the step was draining is 0 old at
@@ -483,25 +486,6 @@ impl StepLatency {
         }
     }
 
-    /// Counts the sensor periods since the newest sample a step last flew
-    /// on: none is a stale step; more than one, skipped periods, less the
-    /// stale steps (the watchdog's, on old data) that stood in for them.
-    fn count_periods(&mut self, arrival: f64, period: f64) {
-        if !self.last_arrival.is_finite() {
-            self.last_arrival = arrival;
-            return;
-        }
-        let periods = ((arrival - self.last_arrival) / period).round();
-        if periods < 0.5 {
-            self.stale_steps += 1;
-            self.stale_since += 1;
-            return;
-        }
-        self.skipped_periods += (periods as u64 - 1).saturating_sub(self.stale_since);
-        self.stale_since = 0;
-        self.last_arrival = arrival;
-    }
-
     fn report(&self, trigger: Trigger) -> LatencyReport {
         LatencyReport {
             trigger,
@@ -510,20 +494,6 @@ impl StepLatency {
             unstamped: self.unstamped,
             skipped_periods: self.skipped_periods,
             stale_steps: self.stale_steps,
-        }
-    }
-}
-
-impl Default for StepLatency {
-    fn default() -> Self {
-        Self {
-            sample_age: Histogram::default(),
-            sensor_to_command: Histogram::default(),
-            unstamped: 0,
-            last_arrival: f64::NEG_INFINITY,
-            skipped_periods: 0,
-            stale_steps: 0,
-            stale_since: 0,
         }
     }
 }
@@ -541,9 +511,10 @@ pub struct LatencyReport {
     /// Commanded steps without a stamped sample (not in the figures).
     pub unstamped: u64,
     /// Sensor periods no step flew on: a stall drained several periods'
-    /// samples at once, or none came (from the samples' arrival times).
+    /// attitude samples at once (each one beyond the first counts).
     pub skipped_periods: u64,
-    /// Steps that flew on the previous step's newest sample again.
+    /// Steps that took in no new attitude sample (the watchdog's, on old
+    /// data; or a timer faster than the sensors).
     pub stale_steps: u64,
 }
 
@@ -662,30 +633,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sensor_periods_without_a_step_are_counted_from_the_arrivals() {
-        let p = 0.004;
+    fn sensor_periods_without_a_step_are_counted_from_the_samples_taken_in() {
         let mut l = StepLatency::default();
-        let step = |l: &mut StepLatency, arrival: f64| {
+        let step = |l: &mut StepLatency, arrival: f64, samples| {
             l.record(
                 arrival + 0.0002,
                 arrival,
                 ((arrival + 0.0003) * 1e9) as i64,
-                p,
+                samples,
             )
         };
         for k in 0..3 {
-            step(&mut l, 10.0 + k as f64 * p);
+            step(&mut l, 10.0 + k as f64 * 0.004, 1);
         }
         assert_eq!((l.skipped_periods, l.stale_steps), (0, 0));
-        // a 12 ms stall: the step after it flies on the third period's
-        // sample, two periods went by without a step
-        step(&mut l, 10.0 + 5.0 * p);
+        // a stall: one step takes in three periods' samples
+        step(&mut l, 10.02, 3);
         assert_eq!((l.skipped_periods, l.stale_steps), (2, 0));
-        // the watchdog steps on the old sample, then the late one arrives
-        // two periods after: the watchdog's step stood in for one
-        let c = step(&mut l, 10.0 + 5.0 * p);
+        // the watchdog steps on the old sample, then the late one comes
+        let c = step(&mut l, 10.02, 0);
         assert_eq!((l.skipped_periods, l.stale_steps), (2, 1));
-        step(&mut l, 10.0 + 7.0 * p);
+        step(&mut l, 10.027, 1);
         assert_eq!((l.skipped_periods, l.stale_steps), (2, 1));
         // the figures: 0.2 ms old at the step's start, 0.3 ms to the send
         assert!((c.sample_age_us - 200.0).abs() < 1.0, "{c:?}");
@@ -693,7 +661,7 @@ mod tests {
         let r = l.report(Trigger::Sensors);
         assert_eq!(r.sample_age.n, 6);
         assert_eq!(r.unstamped, 0);
-        step(&mut l, f64::NEG_INFINITY);
+        step(&mut l, f64::NEG_INFINITY, 0);
         assert_eq!(l.report(Trigger::Timer).unstamped, 1);
     }
 }

@@ -68,7 +68,7 @@ fn num(v: Option<f64>) -> String {
 pub fn metrics_line(m: &RunMetrics) -> String {
     let s = &m.smoothness_summary;
     format!(
-        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({}) J_xtrack={:.2} m at_limit={:.1}% cmd_rate/nom={} roughness/nom={}",
+        "{}: completed={} crashed={} J_phi={:.4} rad ({}) J_theta={:.4} rad ({}) J_traj={:.2} m ({}) J_xtrack={:.2} m ({}) at_limit={:.1}% cmd_rate/nom={} roughness/nom={}",
         m.label,
         m.completed,
         m.crashed,
@@ -79,6 +79,7 @@ pub fn metrics_line(m: &RunMetrics) -> String {
         m.j_traj,
         num(m.j_traj_norm),
         m.j_xtrack,
+        num(m.j_xtrack_norm),
         100.0 * s.at_limit_max,
         ratio(s.rate_ratio_max),
         ratio(s.roughness_ratio_max)

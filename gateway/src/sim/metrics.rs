@@ -150,6 +150,7 @@ impl MetricAccumulator {
             j_phi_norm: None,
             j_theta_norm: None,
             j_traj_norm: None,
+            j_xtrack_norm: None,
             smoothness: self.smooth.finish(),
             smoothness_norm: None,
             smoothness_summary: SmoothnessSummary::default(),
@@ -263,6 +264,9 @@ pub struct RunMetrics {
     /// J_traj / J_traj of the healthy nominal.
     #[serde(rename = "J_traj_norm")]
     pub j_traj_norm: Option<f64>,
+    /// J_xtrack / J_xtrack of the healthy nominal.
+    #[serde(rename = "J_xtrack_norm", default)]
+    pub j_xtrack_norm: Option<f64>,
     /// Actuator activity and body-rate roughness over the window.
     pub smoothness: Smoothness,
     /// The same figures normalised by the healthy nominal.
@@ -316,6 +320,7 @@ impl RunMetrics {
         self.j_phi_norm = n(self.j_phi, reference.j_phi);
         self.j_theta_norm = n(self.j_theta, reference.j_theta);
         self.j_traj_norm = n(self.j_traj, reference.j_traj);
+        self.j_xtrack_norm = n(self.j_xtrack, reference.j_xtrack);
         let norm = self.smoothness.normalise(&reference.smoothness);
         self.smoothness_summary =
             SmoothnessSummary::of(&self.smoothness, Some(&norm), self.faulty_surface());

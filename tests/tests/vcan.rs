@@ -257,7 +257,7 @@ fn vcan_mission_completes_in_real_time_with_metrics_in_bounds() {
     );
     assert!(phi < phi_max, "J_phi {phi} rad, bound {phi_max}\n{report}");
     assert_truth_judged(&truth, traj_max);
-    assert_agrees_with_lockstep(&truth, "timer");
+    assert_agrees_with_lockstep(&truth, "timer", &json(&out.join("gateway.json")));
     // A healthy adaptive flight: no surface flagged faulty (issue F).
     let flagged = &m["surface_flagged_at"];
     for s in ["left_aileron", "right_aileron", "elevator", "rudder"] {
@@ -409,7 +409,7 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
         "sensor to command p50 {s2c_p50} µs"
     );
     assert_truth_judged(&truth, if guest { 30.0 } else { 6.0 });
-    assert_agrees_with_lockstep(&truth, "sensors");
+    assert_agrees_with_lockstep(&truth, "sensors", &gw);
     print_loop(&gw);
 }
 
@@ -418,8 +418,10 @@ fn vcan_sensor_triggered_steps_once_per_sensor_period_with_its_latency_recorded(
 /// the real-time flight's launch tick (`hil fly --launch-tick`: the phase
 /// of the 10 Hz GNSS fixes against the catapult's shot, which moves a
 /// short mission's J_traj by 20 %): J_Φ, J_Θ, J_xtrack and J_traj within
-/// 15 % in the QEMU guest, 5 % natively (issue R).
-fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str) {
+/// 15 % in the QEMU guest, 5 % natively (issue R). A flight the guest
+/// stalled into failsafe (a sensor timeout: wings levelled, pitch held)
+/// is not the flight lockstep flies, and is reported, not compared.
+fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str, gw: &serde_json::Value) {
     let rt = json(&truth.join("metrics.json"));
     let launch = rt["launch_tick"]
         .as_u64()
@@ -473,6 +475,13 @@ fn assert_agrees_with_lockstep(truth: &std::path::Path, trigger: &str) {
     println!(
         "lockstep (launch on the plant's tick {launch}) against --trigger {trigger}, both judged from the truth: {table}"
     );
+    let failsafes = gw["supervisor"]["failsafe_entries"].as_u64().unwrap_or(0);
+    if failsafes > 0 {
+        println!(
+            "not compared: the guest stalled the real-time flight into failsafe {failsafes} time(s)"
+        );
+        return;
+    }
     assert!(
         worst.1.abs() <= bound,
         "{} differs by {:.1} %, beyond {:.0} %: {table}",

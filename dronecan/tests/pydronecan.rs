@@ -244,6 +244,14 @@ fn cases() -> Vec<Case> {
             json!({"status": 255}),
         ),
         case("uavcan.equipment.safety.ArmingStatus", json!({"status": 0})),
+        case(
+            "uavcan.protocol.debug.KeyValue",
+            json!({"key": "rsp", "value": -0.125}),
+        ),
+        case(
+            "uavcan.protocol.debug.KeyValue",
+            json!({"key": "a longer key, two frames", "value": 12345.5}),
+        ),
     ];
     let mut g = Lcg(1);
     for _ in 0..40 {

@@ -71,6 +71,7 @@ CT = dsdl.CompoundType
 # (type full name, mode) -> top-level uint8 array fields represented as strings
 STRING_FIELDS = {
     ("uavcan.protocol.GetNodeInfo", "response"): {"name"},
+    ("uavcan.protocol.debug.KeyValue", None): {"key"},
 }
 
 

@@ -6,6 +6,7 @@
 pub mod actuator;
 pub mod ahrs;
 pub mod air_data;
+pub mod debug;
 pub mod esc;
 pub mod gnss;
 pub mod protocol;
@@ -200,6 +201,7 @@ types! {
     IndicatedAirspeed => air_data::IndicatedAirspeed;
     StaticPressure => air_data::StaticPressure;
     ArmingStatus => safety::ArmingStatus;
+    KeyValue => debug::KeyValue;
 }
 
 /// Names of the supported types, comma-separated (for error messages).

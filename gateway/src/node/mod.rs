@@ -15,5 +15,6 @@ pub mod estimator;
 pub mod hardware_feedback;
 pub mod link;
 pub mod plant_node;
+pub mod servo_check;
 pub mod servo_node;
 pub mod supervisor;

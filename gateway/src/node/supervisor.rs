@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bus::codec::ChannelValues;
 use crate::node::actuator_monitor::{ActuatorMonitor, MonitorConfig, MonitorCounts};
+use crate::node::servo_check::{CheckPhase, CheckReport, ServoCheck};
 use dbc::{Channel, Surface};
 
 /// Supervisor settings.
@@ -130,21 +131,31 @@ pub fn watched_cycle_times(
     Ok(out)
 }
 
-/// Why a run gave up waiting to arm after `timeout` seconds, naming the
-/// surfaces in `missing` (bit per surface) whose feedback never came.
-pub fn not_armed_reason(missing: u8, timeout: f64) -> String {
+/// Why arming is refused now: the surfaces whose feedback is not live, or
+/// what the servo check found (empty when neither).
+pub fn arm_refusal(st: &SupervisorState) -> String {
     let names: Vec<&str> = Surface::ALL
         .into_iter()
-        .filter(|s| missing & (1 << s.index()) != 0)
+        .filter(|s| st.missing_feedback & (1 << s.index()) != 0)
         .map(Surface::name)
         .collect();
-    if names.is_empty() {
+    if !names.is_empty() {
+        format!("no servo feedback from {}", names.join(", "))
+    } else if st.servo_check.phase == CheckPhase::Failed {
+        format!("the servo check failed: {}", st.servo_check.describe())
+    } else {
+        String::new()
+    }
+}
+
+/// Why a run gave up waiting to arm after `timeout` seconds: the surfaces
+/// whose feedback never came, or the servo check that failed.
+pub fn not_armed_reason(st: &SupervisorState, timeout: f64) -> String {
+    let why = arm_refusal(st);
+    if why.is_empty() {
         format!("not armed after {timeout:.0} s")
     } else {
-        format!(
-            "not armed after {timeout:.0} s: no servo feedback from {}",
-            names.join(", ")
-        )
+        format!("not armed after {timeout:.0} s: {why}")
     }
 }
 
@@ -170,6 +181,8 @@ pub struct SupervisorState {
     pub failsafe_entries: u32,
     /// Number of recoveries.
     pub recoveries: u32,
+    /// The pre-arm servo check of a HIL bench ([`ServoCheck`]).
+    pub servo_check: CheckReport,
 }
 
 /// The safety supervisor of the control path: receive timeouts and
@@ -186,6 +199,8 @@ pub struct Supervisor {
     cycle_times: [f64; N_WATCHED],
     /// Arming waits for an arm request.
     explicit: bool,
+    /// A HIL bench: an arm request first runs the servo check.
+    check: Option<ServoCheck>,
 }
 
 /// Each surface's measured deflection (rad, bus order), in the surface's
@@ -203,6 +218,10 @@ pub struct SurfaceView {
     /// Arming is not allowed for a reason outside the servos (a plant whose
     /// HIL set-up differs from the gateway's).
     pub arm_inhibit: bool,
+    /// The control path's uptime (s, the sum of its steps): the servo
+    /// check's clock, which runs in lockstep before the launch too, when
+    /// the plant's time stands still.
+    pub uptime: f64,
 }
 
 impl Supervisor {
@@ -220,6 +239,7 @@ impl Supervisor {
             watched,
             cycle_times,
             explicit,
+            check: None,
             cfg,
             state: SupervisorState::default(),
             healthy_since: f64::NEG_INFINITY,
@@ -230,6 +250,19 @@ impl Supervisor {
                 filter_tau: cfg.fault_filter_tau,
             }),
         }
+    }
+
+    /// An arm request first runs the pre-arm servo check, and arms only
+    /// if every servo follows ([`crate::node::servo_check`]): a HIL bench.
+    pub fn with_servo_check(mut self) -> Self {
+        self.check = Some(ServoCheck::default());
+        self
+    }
+
+    /// While the servo check runs: the deflections to command (rad, bus
+    /// order, surface frame).
+    pub fn check_deflections(&self) -> Option<[f64; 4]> {
+        self.check.as_ref().and_then(ServoCheck::deflections)
     }
 
     /// Records the deflections (rad, surface frame, after limits) sent to
@@ -273,10 +306,27 @@ impl Supervisor {
         let ready = missing == 0 && surfaces.node_faults == 0 && !surfaces.arm_inhibit;
         self.state.ready_to_arm = ready;
         if !self.state.armed {
-            if ready && (arm_request || !self.explicit) {
-                self.state.armed = true;
-            } else if arm_request {
-                self.state.arm_refusals += 1;
+            match self.check.as_mut() {
+                // a request while it runs is the same request
+                Some(chk) if chk.running() => {
+                    let arrived = Surface::ALL.map(|s| rx.time(s.position()));
+                    match chk.update(surfaces.uptime, &surfaces.measured, &arrived) {
+                        CheckPhase::Passed if ready => self.state.armed = true,
+                        CheckPhase::Passed | CheckPhase::Failed => {
+                            self.state.arm_refusals += 1;
+                        }
+                        _ => {}
+                    }
+                }
+                Some(chk) if ready && (arm_request || !self.explicit) => {
+                    chk.start(surfaces.uptime);
+                }
+                _ if ready && (arm_request || !self.explicit) => self.state.armed = true,
+                _ if arm_request => self.state.arm_refusals += 1,
+                _ => {}
+            }
+            if let Some(chk) = &self.check {
+                self.state.servo_check = *chk.report();
             }
         }
         // Sensor timeouts → failsafe; recovery after `recovery_time`.
@@ -360,6 +410,7 @@ mod tests {
         measured: [0.0; 4],
         node_faults: 0,
         arm_inhibit: false,
+        uptime: 0.0,
     };
 
     #[test]
@@ -522,6 +573,7 @@ mod tests {
                 measured,
                 node_faults: 0,
                 arm_inhibit: false,
+                uptime: t,
             };
             if s.update(t, &rx, &view, false).faulty & 1 != 0 && flagged_at.is_none() {
                 flagged_at = Some(t - 0.4);

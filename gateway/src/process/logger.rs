@@ -66,6 +66,8 @@ struct Logger<'a> {
     arming: (bool, bool, u32),
     /// The HIL mismatch was reported.
     hil_mismatch_told: bool,
+    /// The servo check's phase last told.
+    check_told: crate::node::servo_check::CheckPhase,
     /// The latency figures of the zenoh `loop` topic, since the start.
     latency: LiveLatency,
 }
@@ -139,6 +141,7 @@ pub fn run(mut input: LoggerInput<'_>) -> LoggerEnd {
         k: 0,
         arming: (false, false, 0),
         hil_mismatch_told: false,
+        check_told: crate::node::servo_check::CheckPhase::Idle,
         latency: LiveLatency {
             trigger: opts.trigger,
             ..LiveLatency::default()
@@ -201,6 +204,23 @@ impl Logger<'_> {
                 }
             );
         }
+        {
+            use crate::node::servo_check::{AMPLITUDE, CheckPhase, HALF};
+            let phase = r.sup.servo_check.phase;
+            let started = matches!(phase, CheckPhase::Running(_))
+                && !matches!(self.check_told, CheckPhase::Running(_));
+            if started {
+                eprintln!(
+                    "servo check: each surface {:.0}° one way, then the other, {:.1} s each (up to {:.1} s for a servo still moving): its feedback must follow",
+                    AMPLITUDE.to_degrees(),
+                    HALF,
+                    crate::node::servo_check::MAX_HALF
+                );
+            } else if phase == CheckPhase::Passed && self.check_told != phase {
+                eprintln!("servo check passed: {}", r.sup.servo_check.describe());
+            }
+            self.check_told = phase;
+        }
         let now = (r.sup.ready_to_arm, r.sup.armed, r.sup.arm_refusals);
         if now == self.arming {
             return;
@@ -209,8 +229,7 @@ impl Logger<'_> {
         if r.sup.arm_refusals > self.arming.2 {
             eprintln!(
                 "arm refused: {}",
-                crate::node::supervisor::not_armed_reason(r.sup.missing_feedback, r.t)
-                    .replace(&format!("not armed after {:.0} s: ", r.t), "")
+                crate::node::supervisor::arm_refusal(&r.sup)
             );
         }
         if r.sup.armed && !self.arming.1 {

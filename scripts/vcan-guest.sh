@@ -46,6 +46,25 @@ copy_with_libs "$test_bin" /bin/vcan-tests
 mkdir -p initramfs/repo/dbc
 cp -r "$root/profiles" "$root/missions" initramfs/repo/
 cp "$root/dbc/hil.dbc" "$root/dbc/busmap.toml" initramfs/repo/dbc/
+# pydronecan, for the interop test's servo node (HIL_PYTHON: test.sh's
+# virtual environment): the interpreter and its libraries at their host
+# paths, the standard-library modules the servo imports, and the dronecan
+# package under /pylib
+if [ -n "${HIL_PYTHON:-}" ] && "$HIL_PYTHON" -c 'import dronecan' 2>/dev/null; then
+  py=$(readlink -f "$HIL_PYTHON")
+  site=$("$HIL_PYTHON" -c 'import dronecan, os; print(os.path.dirname(os.path.dirname(dronecan.__file__)))')
+  mkdir -p "initramfs$(dirname "$py")"
+  copy_with_libs "$py" "$py"
+  "$py" -S "$root/scripts/guest-python-modules.py" "$site" | while read -r f; do
+    mkdir -p "initramfs$(dirname "$f")"
+    cp -r "$f" "initramfs$f"
+    case "$f" in *.so) copy_with_libs "$f" "$f" ;; esac
+  done
+  mkdir -p initramfs/pylib initramfs/repo/tests/interop
+  cp -r "$site/dronecan" initramfs/pylib/
+  cp "$root/tests/interop/dronecan_servo.py" initramfs/repo/tests/interop/
+  printf '%s' "$py" > initramfs/python
+fi
 # debug info only bloats the initramfs
 if command -v strip >/dev/null; then strip --strip-debug initramfs/bin/hil initramfs/bin/vcan-tests; fi
 # the CAN modules, and virtio's block driver for the export disk
@@ -78,6 +97,7 @@ ip link set up lo
 ip link add dev vcan0 type vcan
 ip link set dev vcan0 up
 echo "VCAN-GUEST: kernel $(cat /proc/version | cut -d' ' -f3), vcan0 $(cat /sys/class/net/vcan0/operstate 2>/dev/null)"
+if [ -f /python ]; then export HIL_PYTHON="$(cat /python)" PYTHONPATH=/pylib; fi
 HIL_BIN=/bin/hil HIL_REPO=/repo VCAN_IFACE=vcan0 VCAN_GUEST=1 RUST_BACKTRACE=0 /bin/vcan-tests --test-threads=1 --show-output $(cat /filter)
 echo "VCAN-GUEST-EXIT: $?"
 echo o > /proc/sysrq-trigger

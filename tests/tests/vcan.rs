@@ -42,13 +42,22 @@ impl Proc {
     }
 
     fn spawn_env(args: &[&str], stdin: bool, env: &[(&str, &str)]) -> Proc {
-        let mut cmd = Command::new(hil());
+        Self::spawn_program(&hil(), args, stdin, env)
+    }
+
+    fn spawn_program(
+        program: &std::path::Path,
+        args: &[&str],
+        stdin: bool,
+        env: &[(&str, &str)],
+    ) -> Proc {
+        let mut cmd = Command::new(program);
         cmd.envs(env.iter().copied());
         cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
         cmd.stdin(if stdin { Stdio::piped() } else { Stdio::null() });
         let mut child = cmd
             .spawn()
-            .unwrap_or_else(|e| panic!("spawn {:?} {args:?}: {e}", hil()));
+            .unwrap_or_else(|e| panic!("spawn {program:?} {args:?}: {e}"));
         let lines = Arc::new(Mutex::new(Vec::new()));
         for r in [
             child
@@ -971,20 +980,31 @@ fn command_frames(profile: &gateway::profile::Profile, frames: &[(Instant, Frame
     frames.iter().filter(|(_, f)| ids.contains(&f.id)).count()
 }
 
-/// Issue H: the example airframe (its own DBC: other IDs, big-endian
-/// servo signals, a reversed servo, geodetic mission) flies a whole
-/// mission over vcan, `hil plant` emulating the same airframe. Nothing is
-/// commanded until every servo answers and `arm` is typed; at the end the
-/// gateway disarms (surfaces to trim, ESC to zero and disarmed). An
-/// actuator test while it flies is refused (the ESC is armed).
+/// Issues H and M: the example airframe (its own DBC: other IDs,
+/// big-endian servo signals, a reversed servo, geodetic mission) flies a
+/// whole mission over vcan as a HIL bench: its four servos are hardware,
+/// `hil servos` standing in for them through the profile's calibration,
+/// `hil plant` emulating the rest of the airframe. Nothing is commanded
+/// until every servo answers and `arm` is typed; at the end the gateway
+/// disarms (surfaces to trim, ESC to zero and disarmed). An actuator test
+/// while it flies is refused (the ESC is armed). No healthy surface is
+/// flagged, and J_traj (the plant's truth) is within 10 % of the
+/// all-emulated flight's.
 #[test]
 fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
     let out = out_dir("example");
+    let truth = out_dir("example-truth");
     let profile_path = example_profile();
     let profile = gateway::profile::Profile::load(&profile_path).expect("example profile");
     let prof = profile_path.to_str().unwrap_or_default().to_string();
-    let mut p = plant(&["--profile", &prof], false);
+    let servos = "left_aileron,right_aileron,elevator,rudder";
+    let t = truth.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(
+        &["--profile", &prof, "--hardware", servos, "--out", &t],
+        false,
+    );
     let i = iface();
+    let mut s = servos_of(&prof, servos);
     let o = out.to_str().unwrap_or("/tmp").to_string();
     let mut g = Proc::spawn(
         &[
@@ -995,6 +1015,9 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
             &o,
             "--profile",
             &prof,
+            "--hardware",
+            servos,
+            "--adaptive",
             "--loiter-seconds",
             "5",
             "--max-time",
@@ -1033,7 +1056,9 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
     let code = t.wait(Duration::from_secs(20));
     assert!(matches!(code, Some(c) if c != 0), "{}", t.output());
     assert!(t.output().contains("ESC reports armed"), "{}", t.output());
+    let (fps, load) = bus_figures(&capture(Duration::from_secs(2)));
     let code = g.wait(Duration::from_secs(260));
+    s.terminate();
     p.terminate();
     assert_eq!(
         code,
@@ -1044,6 +1069,13 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
     );
     let m = json(&out.join("metrics.json"));
     assert_eq!(m["completed"], true, "{m}");
+    println!(
+        "example airframe, HIL over vcan: {fps:.0} frames/s, worst-case load {:.1} % at 1 Mbit/s\n{}",
+        100.0 * load,
+        feedback_ages(&p.output())
+    );
+    let gw = json(&out.join("gateway.json"));
+    assert_hil_within_ten_percent(&truth, &prof, "example airframe", &gw);
     let guest = std::env::var("VCAN_GUEST").is_ok();
     let traj_max = if guest { 30.0 } else { 6.0 };
     let j = m["J_traj"].as_f64().unwrap_or(f64::NAN);
@@ -1056,10 +1088,51 @@ fn vcan_example_airframe_flies_a_whole_mission_after_an_explicit_arm() {
         m["output_saturation"]["cycles"].as_u64().unwrap_or(0) > 1000,
         "the output stage's counts reach metrics.json: {m}"
     );
-    let gw = json(&out.join("gateway.json"));
     let disarm = gw["disarm"].as_str().unwrap_or_default();
     assert!(disarm.starts_with("disarmed"), "{gw}");
+    assert_eq!(gw["supervisor"]["faulty"], 0, "{}", gw["supervisor"]);
     assert_last_commands_are_trim(&profile, &out);
+}
+
+/// Waits for the gateway `g` to end its mission, stops the stand-ins `s`
+/// and the plant `p`, and checks the mission completed; returns the
+/// plant's output and the gateway's `gateway.json` (in `out`).
+fn finish_flight(
+    g: &mut Proc,
+    s: &mut Proc,
+    p: &mut Proc,
+    out: &std::path::Path,
+) -> (String, serde_json::Value) {
+    let code = g.wait(Duration::from_secs(260));
+    s.terminate();
+    p.terminate();
+    let plant_out = p.output();
+    assert_eq!(
+        code,
+        Some(0),
+        "gateway:\n{}\nplant:\n{plant_out}",
+        g.output()
+    );
+    let m = json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], true, "{m}");
+    (plant_out, json(&out.join("gateway.json")))
+}
+
+/// `hil servos` standing in for `surfaces` of `profile`.
+fn servos_of(profile: &str, surfaces: &str) -> Proc {
+    let i = iface();
+    Proc::spawn(
+        &[
+            "servos",
+            "--can",
+            &i,
+            "--profile",
+            profile,
+            "--surfaces",
+            surfaces,
+        ],
+        true,
+    )
 }
 
 /// The last commands in a flight log: surfaces at trim, ESC off.
@@ -1440,17 +1513,25 @@ fn assert_esc_frames_held(profile: &gateway::profile::Profile, frames: &[(Instan
 /// all` emulates no servo and no ESC; `hil servos` stands in for the
 /// vendor's servos (its own dynamics); the gateway holds the real ESC at
 /// zero, disarmed, while the simulated motor flies on GW_SETPOINTS'
-/// throttle. A servo stuck on the "hardware" (typed into `hil servos`) is
-/// flagged within a second, and the adaptive mission completes.
+/// throttle. A servo stuck on the "hardware" at 40 s of sim time (typed
+/// into `hil servos`) is flagged within a second, the adaptive mission
+/// completes, and its J_traj (the plant's truth) is below the nominal
+/// autopilot's in the same set-up: the same stand-ins, the aileron stuck
+/// at the same sim time, the launch on the same tick (lockstep).
 #[test]
 fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
     let out = out_dir("hil");
+    let truth = out_dir("hil-truth");
     let path = hil_bench_profile();
     let prof = path.to_str().unwrap_or_default().to_string();
     let profile = gateway::profile::Profile::load(&path).expect("hil-bench profile");
     let i = iface();
     let o = out.to_str().unwrap_or("/tmp").to_string();
-    let mut p = plant(&["--profile", &prof, "--hardware", "all"], false);
+    let t = truth.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(
+        &["--profile", &prof, "--hardware", "all", "--out", &t],
+        false,
+    );
     let mut s = Proc::spawn(&["servos", "--can", &i, "--profile", &prof], true);
     let mut g = Proc::spawn(
         &[
@@ -1485,13 +1566,14 @@ fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
         g.output()
     );
     assert_esc_held(&profile);
-    // ~30 s into the mission: the left aileron's servo sticks at 10°
-    std::thread::sleep(Duration::from_secs(30));
+    // 40 s of sim time into the flight: the left aileron's servo sticks at 10°
+    wait_for_sim_time(39.8, &p);
     let listener = std::thread::spawn(capture_for_stuck);
     std::thread::sleep(Duration::from_millis(300));
     let typed = Instant::now();
     s.send_line("stuck left_aileron 10");
     let frames = listener.join().unwrap_or_default();
+    let stuck_at = sim_time_after(&frames, typed);
     assert_esc_frames_held(&profile, &frames);
     let flagged = first_flagged(&frames, 0b0001)
         .unwrap_or_else(|| panic!("never flagged:\n{}\nservos:\n{}", g.output(), s.output()));
@@ -1509,7 +1591,7 @@ fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
             .join("\n")
     );
     assert!(
-        dt < Duration::from_millis(1200),
+        dt < Duration::from_millis(1000),
         "flagged {dt:?} after the servo stuck"
     );
     assert_eq!(
@@ -1537,6 +1619,61 @@ fn vcan_hil_bench_flies_on_hil_servos_and_a_stuck_servo_is_flagged() {
             "{plant_out}"
         );
     }
+    assert_adaptive_beats_nominal_in_the_same_setup(&truth, &prof, stuck_at);
+}
+
+/// Waits until the plant's sim time (PLANT_STATUS) reaches `t` (s).
+fn wait_for_sim_time(t: f64, plant: &Proc) {
+    let t0 = Instant::now();
+    while plant_sim_time(&capture(Duration::from_millis(250))) < t {
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "the plant's sim time never reached {t} s:\n{}",
+            plant.output()
+        );
+    }
+}
+
+/// The left aileron stuck at 10° from `stuck_at` (s) on a HIL bench: the
+/// adaptive J_traj judged from the plant's truth is below the nominal's in
+/// the same set-up (lockstep, the stand-ins stuck at the sim time it was
+/// typed, the launch on the same tick).
+fn assert_adaptive_beats_nominal_in_the_same_setup(
+    truth: &std::path::Path,
+    prof: &str,
+    stuck_at: f64,
+) {
+    let event = format!("{stuck_at:.2}:stuck left_aileron 10");
+    let rt = json(&truth.join("metrics.json"))["metrics"]["J_traj"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let nominal = lockstep_of(truth, prof, "all", false, &[&event])["J_traj"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let adaptive = lockstep_of(truth, prof, "all", true, &[&event])["J_traj"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    println!(
+        "HIL over vcan, left aileron stuck at 10° from {stuck_at:.2} s: J_traj (the plant's truth) adaptive {rt:.3} m; the same set-up in lockstep: adaptive {adaptive:.3} m, nominal {nominal:.3} m"
+    );
+    assert!(rt < nominal, "adaptive {rt} m, nominal {nominal} m");
+}
+
+/// The plant's sim time (PLANT_STATUS) in the first status frame after
+/// `at` (s), NaN without one.
+#[allow(clippy::expect_used)] // a test helper: the bench DBC must load
+fn sim_time_after(frames: &[(Instant, Frame)], at: Instant) -> f64 {
+    let db = bench_database().expect("bench db");
+    let ps = db.by_name("PLANT_STATUS").expect("PLANT_STATUS");
+    let i = ps.signal_index("PS_SimTime").expect("PS_SimTime");
+    frames
+        .iter()
+        .filter(|(t, f)| *t >= at && f.id == ps.id)
+        .find_map(|(_, f)| {
+            let mut v = vec![0.0; ps.signals.len()];
+            ps.decode(f.payload(), &mut v).ok().map(|()| v[i])
+        })
+        .unwrap_or(f64::NAN)
 }
 
 /// Issue M: a hardware servo that stops answering (`silent elevator`):
@@ -1681,4 +1818,439 @@ fn assert_truth_judged(truth: &std::path::Path, traj_max: f64) {
         .map(|s| s.lines().count())
         .unwrap_or(0);
     assert!(rows > 2000, "{rows} rows of truth");
+}
+
+/// The all-emulated flight of a HIL bench's real-time flight: lockstep
+/// (`hil fly --hardware none`, or the stand-ins with `hardware` and
+/// `events`), the same seed and mission, the launch on the tick the
+/// plant reported in `truth` (issue R: lockstep so launched agrees with
+/// real time within 2 %; the launch's phase alone moves J_traj by 30 %).
+/// Returns its metrics.json.
+fn lockstep_of(
+    truth: &std::path::Path,
+    profile: &str,
+    hardware: &str,
+    adaptive: bool,
+    events: &[&str],
+) -> serde_json::Value {
+    let rt = json(&truth.join("metrics.json"));
+    let launch = rt["launch_tick"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no launch tick from the plant: {rt}"))
+        .to_string();
+    let out = out_dir(&format!(
+        "lockstep-{}-{hardware}-{adaptive}-{}",
+        std::path::Path::new(profile)
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("profile"),
+        events.len()
+    ));
+    let mut a = vec![
+        "fly",
+        "--profile",
+        profile,
+        "--hardware",
+        hardware,
+        "--loiter-seconds",
+        "5",
+        "--no-plots",
+        "--record-hz",
+        "1",
+        "--launch-tick",
+        &launch,
+        "--out",
+        out.to_str().unwrap_or("/tmp"),
+    ];
+    if adaptive {
+        a.push("--adaptive");
+    }
+    for e in events {
+        a.extend(["--servo-event", e]);
+    }
+    let mut f = Proc::spawn(&a, false);
+    let code = f.wait(Duration::from_secs(300));
+    assert_eq!(code, Some(0), "hil fly {a:?}: {}", f.output());
+    json(&out.join("metrics.json"))
+}
+
+/// A HIL bench's real-time flight, judged from the plant's truth, against
+/// the all-emulated flight in lockstep launched on the same tick: J_traj
+/// within 10 % (the issue's bound). Returns (real time, all-emulated)
+/// J_traj.
+fn assert_hil_within_ten_percent(
+    truth: &std::path::Path,
+    profile: &str,
+    what: &str,
+    gw: &serde_json::Value,
+) -> (f64, f64) {
+    let rt = json(&truth.join("metrics.json"));
+    let (sup, timing) = (&gw["supervisor"], &gw["timing"]);
+    println!(
+        "{what}: the gateway's failsafe entries {}, loop overruns {}, compute p99 {} µs, interval max {} µs; plant command age {}",
+        sup["failsafe_entries"],
+        timing["overruns"],
+        timing["compute"]["p99_us"],
+        timing["interval"]["max_us"],
+        rt["command_age"]
+    );
+    let ls = lockstep_of(truth, profile, "none", true, &[]);
+    let get = |v: &serde_json::Value, j: &str| v[j].as_f64().unwrap_or(f64::NAN);
+    let (r, l) = (get(&rt["metrics"], "J_traj"), get(&ls, "J_traj"));
+    println!(
+        "{what}: HIL over vcan J_traj {r:.3} m, J_xtrack {:.3} m, J_phi {:.4} rad (the plant's truth, launch tick {}); all-emulated (lockstep, same launch) J_traj {l:.3} m, J_xtrack {:.3} m, J_phi {:.4} rad: {:+.1} %",
+        get(&rt["metrics"], "J_xtrack"),
+        get(&rt["metrics"], "J_phi"),
+        rt["launch_tick"],
+        get(&ls, "J_xtrack"),
+        get(&ls, "J_phi"),
+        100.0 * (r / l - 1.0)
+    );
+    assert!(
+        (r / l - 1.0).abs() <= 0.10,
+        "{what}: HIL J_traj {r} against all-emulated {l}"
+    );
+    (r, l)
+}
+
+/// Frames per second and worst-case load (at 1 Mbit/s, every frame
+/// bit-stuffed) of a capture.
+fn bus_figures(frames: &[(Instant, Frame)]) -> (f64, f64) {
+    let (Some(a), Some(b)) = (frames.first(), frames.last()) else {
+        return (0.0, 0.0);
+    };
+    let secs = b.0.duration_since(a.0).as_secs_f64().max(1e-3);
+    let bits: u64 = frames
+        .iter()
+        .map(|(_, f)| u64::from(dbc::busload::worst_case_bits(f.payload().len(), f.extended)))
+        .sum();
+    (frames.len() as f64 / secs, bits as f64 / secs / 1e6)
+}
+
+/// The plant's feedback-age lines (`hil plant` prints one per hardware
+/// servo at the end).
+fn feedback_ages(plant_out: &str) -> String {
+    plant_out
+        .lines()
+        .filter(|l| l.contains("feedback age"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Issue M: the bench DBC as a HIL bench, three processes (`hil plant`
+/// with the profile's four hardware servos, `hil servos` standing in for
+/// them, `hil gateway`): the adaptive mission completes and lands with no
+/// healthy surface flagged, and its J_traj, judged from the plant's
+/// truth, is within 10 % of the all-emulated flight's.
+#[test]
+fn vcan_hil_bench_flies_within_ten_percent_of_the_all_emulated_flight() {
+    let out = out_dir("hil-healthy");
+    let truth = out_dir("hil-healthy-truth");
+    let prof = hil_bench_profile().to_str().unwrap_or_default().to_string();
+    let i = iface();
+    let t = truth.to_str().unwrap_or("/tmp").to_string();
+    let mut p = plant(&["--profile", &prof, "--out", &t], false);
+    let mut s = Proc::spawn(&["servos", "--can", &i, "--profile", &prof], true);
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut g = Proc::spawn(
+        &[
+            "gateway",
+            "--can",
+            &i,
+            "--out",
+            &o,
+            "--profile",
+            &prof,
+            "--adaptive",
+            "--loiter-seconds",
+            "5",
+            "--max-time",
+            "240",
+        ],
+        true,
+    );
+    g.expect_line("ready to arm", Duration::from_secs(20));
+    g.send_line("arm");
+    g.expect_line("armed at", Duration::from_secs(5));
+    let (fps, load) = bus_figures(&capture(Duration::from_secs(2)));
+    let (plant_out, gw) = finish_flight(&mut g, &mut s, &mut p, &out);
+    assert_eq!(gw["supervisor"]["faulty"], 0, "{}", gw["supervisor"]);
+    println!(
+        "bench DBC, HIL over vcan: {fps:.0} frames/s, worst-case load {:.1} % at 1 Mbit/s\n{}",
+        100.0 * load,
+        feedback_ages(&plant_out)
+    );
+    assert_hil_within_ten_percent(&truth, &prof, "bench DBC", &gw);
+}
+
+/// The DroneCAN HIL profile.
+fn dronecan_hil_profile() -> PathBuf {
+    repo().join("profiles/dronecan-hil-bench.toml")
+}
+
+/// The ESC commands (`esc.RawCommand`, raw) and the simulated throttle
+/// entries (`ArrayCommand` entries of actuator ID 255) of a DroneCAN
+/// capture.
+fn dronecan_throttles(frames: &[(Instant, Frame)]) -> (Vec<i16>, Vec<f32>) {
+    use dronecan_codec::dsdl::{actuator, esc};
+    use dronecan_codec::{CanFrame as DcFrame, DsdlType, Reassembler};
+    let mut r = Reassembler::new();
+    let (mut raw, mut sim) = (Vec::new(), Vec::new());
+    for (k, (_, f)) in frames.iter().enumerate() {
+        let c = DcFrame::new(f.id, f.payload());
+        let sig = |h: &dronecan_codec::TransferHeader| match h.data_type_id {
+            esc::RawCommand::ID => Some(esc::RawCommand::SIGNATURE),
+            actuator::ArrayCommand::ID => Some(actuator::ArrayCommand::SIGNATURE),
+            _ => None,
+        };
+        let Some(t) = r.push(&c, f.extended, k as f64 * 1e-4, sig) else {
+            continue;
+        };
+        match t.header.data_type_id {
+            esc::RawCommand::ID => {
+                if let Ok(v) = esc::RawCommand::decode(t.payload) {
+                    raw.extend(v.cmd.as_slice().iter().copied());
+                }
+            }
+            _ => {
+                if let Ok(v) = actuator::ArrayCommand::decode(t.payload) {
+                    sim.extend(
+                        v.commands
+                            .as_slice()
+                            .iter()
+                            .filter(|c| c.actuator_id == 255)
+                            .map(|c| c.command_value),
+                    );
+                }
+            }
+        }
+    }
+    (raw, sim)
+}
+
+/// Starts `hil plant --out TRUTH`, `hil servos --surfaces SERVOS` and
+/// `hil gateway --adaptive` on the DroneCAN HIL `profile`, and arms once
+/// the gateway is ready (the servo check first).
+fn dronecan_hil_bench(
+    profile: &str,
+    servos: &str,
+    out: &std::path::Path,
+    truth: &std::path::Path,
+    max_time: &str,
+) -> (Proc, Proc, Proc) {
+    let i = iface();
+    let t = truth.to_str().unwrap_or("/tmp").to_string();
+    let p = plant(&["--profile", profile, "--out", &t], false);
+    let s = Proc::spawn(
+        &[
+            "servos",
+            "--can",
+            &i,
+            "--profile",
+            profile,
+            "--surfaces",
+            servos,
+        ],
+        true,
+    );
+    let o = out.to_str().unwrap_or("/tmp").to_string();
+    let mut g = Proc::spawn(
+        &[
+            "gateway",
+            "--can",
+            &i,
+            "--out",
+            &o,
+            "--profile",
+            profile,
+            "--adaptive",
+            "--loiter-seconds",
+            "5",
+            "--max-time",
+            max_time,
+        ],
+        true,
+    );
+    assert!(
+        g.wait_for_line("ready to arm", Duration::from_secs(30)),
+        "never ready to arm:\n{}\nplant:\n{}\nservos:\n{}",
+        g.output(),
+        p.output(),
+        s.output()
+    );
+    g.send_line("arm");
+    (p, s, g)
+}
+
+/// The name each DroneCAN node gave the gateway (GetNodeInfo).
+fn node_name(gw: &serde_json::Value, id: u64) -> String {
+    gw["dronecan"]["nodes"]
+        .as_array()
+        .and_then(|v| v.iter().find(|n| n["id"] == id))
+        .map(|n| n["name"].as_str().unwrap_or_default().to_string())
+        .unwrap_or_default()
+}
+
+/// Issue M on DroneCAN: the DroneCAN bench as a HIL bench, three
+/// processes, `hil servos` as the servo nodes 20 and 21. The plant answers
+/// for neither node; the gateway holds the real ESC at a RawCommand of 0
+/// while the simulated motor flies on the throttle entry; the adaptive
+/// mission completes with no healthy surface flagged, its J_traj (the
+/// plant's truth, at the gateway's debug.KeyValue setpoints) within 10 %
+/// of the all-emulated flight's.
+#[test]
+fn vcan_dronecan_hil_flies_on_hil_servos_within_ten_percent() {
+    let out = out_dir("dronecan-hil");
+    let truth = out_dir("dronecan-hil-truth");
+    let prof = dronecan_hil_profile()
+        .to_str()
+        .unwrap_or_default()
+        .to_string();
+    let (mut p, mut s, mut g) = dronecan_hil_bench(&prof, "all", &out, &truth, "240");
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(15)),
+        "not armed:\n{}\nservos:\n{}",
+        g.output(),
+        s.output()
+    );
+    // the climb: the simulated motor at full throttle, the real ESC held
+    std::thread::sleep(Duration::from_secs(2));
+    let flying = capture(Duration::from_secs(2));
+    let (fps, load) = bus_figures(&flying);
+    let (raw, sim) = dronecan_throttles(&flying);
+    assert!(raw.len() > 20, "{} ESC commands", raw.len());
+    assert!(
+        raw.iter().all(|r| *r == 0),
+        "the real ESC's RawCommand: {raw:?}"
+    );
+    assert!(
+        sim.iter().any(|v| *v > 0.3),
+        "the simulated throttle entries: {sim:?}"
+    );
+    let (plant_out, gw) = finish_flight(&mut g, &mut s, &mut p, &out);
+    println!(
+        "DroneCAN, HIL over vcan: {fps:.0} frames/s, worst-case load {:.1} % at 1 Mbit/s; servo check {}\n{}",
+        100.0 * load,
+        gw["supervisor"]["servo_check"],
+        feedback_ages(&plant_out)
+    );
+    // the servo nodes answered for themselves, not the plant
+    assert_eq!(node_name(&gw, 20), "org.hil.servos.node020", "{gw}");
+    assert_eq!(node_name(&gw, 21), "org.hil.servos.node021", "{gw}");
+    assert_eq!(gw["supervisor"]["faulty"], 0, "{}", gw["supervisor"]);
+    assert_hil_within_ten_percent(&truth, &prof, "DroneCAN bench", &gw);
+}
+
+/// Issue M, interop: a servo node built on pydronecan, a DroneCAN
+/// implementation that is not ours (tests/interop/dronecan_servo.py),
+/// flies the rudder of the DroneCAN HIL bench (moved to a node of its own,
+/// 22); `hil servos` is the other servos. The servo check at `arm` judges
+/// the pydronecan servo from its own actuator.Status, the plant flies on
+/// its reports, the gateway names it from its GetNodeInfo. Python under
+/// the guest's emulated CPU decodes only a few dozen transfers a second
+/// and answers up to about 0.5 s late; at a real-time priority it starved
+/// the kernel's delivery of every node's frames (the whole bench's J_phi
+/// doubled), so it runs at normal priority, and the flight is cut short:
+/// flight quality with such a servo is not this test's.
+#[test]
+fn vcan_dronecan_hil_a_pydronecan_servo_node_flies_the_rudder() {
+    let python = std::env::var("HIL_PYTHON").unwrap_or_else(|_| {
+        panic!("set HIL_PYTHON to a Python with pydronecan (`dronecan`) installed: ./test.sh does")
+    });
+    let out = out_dir("dronecan-pydronecan");
+    let truth = out_dir("dronecan-pydronecan-truth");
+    // the DroneCAN HIL bench, its rudder moved to node 22
+    let text = std::fs::read_to_string(dronecan_hil_profile()).expect("the profile");
+    let mission = repo().join("missions/paper.toml");
+    let text = text
+        .replace(
+            "rudder = { node_id = 21, actuator_id = 4 }",
+            "rudder = { node_id = 22, actuator_id = 4 }",
+        )
+        .replace(
+            "mission = \"../missions/paper.toml\"",
+            &format!("mission = {:?}", mission.to_str().unwrap_or_default()),
+        );
+    assert!(
+        text.contains("node_id = 22"),
+        "the profile's rudder line moved"
+    );
+    let path = out.join("dronecan-hil-rudder22.toml");
+    std::fs::write(&path, text).expect("write the profile");
+    let prof = path.to_str().unwrap_or_default().to_string();
+    let script = repo().join("tests/interop/dronecan_servo.py");
+    let script = script.to_str().unwrap_or_default().to_string();
+    let i = iface();
+    let mut py = Proc::spawn_program(
+        std::path::Path::new(&python),
+        &[&script, &i, "22", "4", "300"],
+        false,
+        &[],
+    );
+    py.expect_line("servo: ready", Duration::from_secs(60));
+    let (mut p, mut s, mut g) = dronecan_hil_bench(
+        &prof,
+        "left_aileron,right_aileron,elevator",
+        &out,
+        &truth,
+        "20",
+    );
+    assert!(
+        g.wait_for_line("armed at", Duration::from_secs(20)),
+        "not armed:\n{}\npydronecan:\n{}",
+        g.output(),
+        py.output()
+    );
+    // 20 s of flight on its reports (--max-time), then the gateway stops
+    let code = g.wait(Duration::from_secs(60));
+    s.terminate();
+    p.terminate();
+    py.terminate();
+    let (plant_out, py_out) = (p.output(), py.output());
+    assert!(code.is_some(), "the gateway did not stop:\n{}", g.output());
+    let gw = json(&out.join("gateway.json"));
+    let waits: Vec<&str> = py_out
+        .lines()
+        .filter_map(|l| l.split("longest wait ").nth(1))
+        .collect();
+    println!(
+        "pydronecan rudder: servo check {}; supervisor faulty {}\n{}\npydronecan's longest wait for a command, per second: {}",
+        gw["supervisor"]["servo_check"],
+        gw["supervisor"]["faulty"],
+        feedback_ages(&plant_out),
+        waits.join(", ")
+    );
+    assert_eq!(node_name(&gw, 22), "org.pydronecan.servo", "{gw}");
+    assert_eq!(node_name(&gw, 21), "org.hil.servos.node021", "{gw}");
+    // the servo check judged the pydronecan servo from its own reports
+    let check = &gw["supervisor"]["servo_check"];
+    assert_eq!(check["phase"], "passed", "{check}");
+    let gain = check["gain_permille"][3].as_i64().unwrap_or(0);
+    assert!((700..=1400).contains(&gain), "rudder gain {gain} ‰");
+    // the plant flew on its reports, and never lost them
+    assert!(
+        plant_out.contains("hardware rudder: feedback age p50"),
+        "{plant_out}"
+    );
+    assert!(
+        !plant_out.contains("hardware rudder is silent"),
+        "{plant_out}"
+    );
+    assert!(
+        !plant_out.contains("hardware rudder has not reported"),
+        "{plant_out}"
+    );
+    let flown = json(&truth.join("metrics.json"))["sim_time"]
+        .as_f64()
+        .unwrap_or(0.0);
+    assert!(flown > 12.0, "{flown} s of sim time\n{plant_out}");
+    // the other servos are never flagged; natively the pydronecan rudder
+    // keeps up and must not be either
+    let faulty = gw["supervisor"]["faulty"].as_u64().unwrap_or(u64::MAX);
+    let allowed = if std::env::var("VCAN_GUEST").is_ok() {
+        0b1000
+    } else {
+        0
+    };
+    assert_eq!(faulty & !allowed, 0, "{}", gw["supervisor"]);
 }

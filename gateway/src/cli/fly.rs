@@ -60,6 +60,12 @@ pub struct FlyArgs {
     /// Fly with the catapult firing on this tick of the plant's transmit schedule, taken modulo the schedule's period (what `hil plant --out` reports as `launch_tick` in its metrics.json), so that lockstep flies a real-time flight's phase of the GNSS fixes against the launch. The control phase follows from it: the launch falls one physics step after a control step, so the control steps run after physics step (TICK − 1) mod 4.
     #[arg(long, value_name = "TICK", conflicts_with = "control_phase")]
     launch_tick: Option<u64>,
+    /// The devices flown as hardware (on `hil servos`' stand-ins, in lockstep), overriding the profile's `[hil] hardware`: left_aileron, right_aileron, elevator, rudder, esc, all, or none (a HIL profile flown all-emulated, to compare).
+    #[arg(long, value_name = "LIST")]
+    hardware: Option<gateway::profile::hardware::Hardware>,
+    /// A HIL profile: a command typed into the stand-in servos at sim time T (s, from the launch: T = 0 acts during the pre-arm servo check too), as into `hil servos`, e.g. `40:stuck left_aileron 10`, `40:silent elevator`, `41:resume elevator` (at most 4; hardware surfaces only).
+    #[arg(long = "servo-event", value_name = "T:COMMAND", value_parser = parse_servo_event)]
+    servo_events: Vec<(f64, gateway::node::servo_node::ServoCommand)>,
     #[command(flatten)]
     zenoh: ZenohArgs,
     /// With --realtime: MAVLink telemetry for a ground station, udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
@@ -153,6 +159,9 @@ pub fn run(a: FlyArgs) -> Result<()> {
     let wind: WindConfig = a.wind.parse().context("--wind")?;
     let base = a.adapt.apply(a.params.load()?);
     let mut profile = a.profile.load()?;
+    if let Some(hw) = a.hardware {
+        profile = profile.with_hardware(hw).context("--hardware")?;
+    }
     if let Some(t) = a.loiter_seconds {
         profile = profile.with_loiter_seconds(t)?;
     }
@@ -236,6 +245,32 @@ pub fn run(a: FlyArgs) -> Result<()> {
     };
     let logs = FlightLogs::create(&a.out, ulog_meta, frames.then_some("vcan0"))?;
     let stop = super::signals::stop_flag();
+    let mut hil = gateway::sim::lockstep::HilBench::for_profile(Some(&profile), spec.seed);
+    if !a.servo_events.is_empty() {
+        let Some(h) = hil.as_mut() else {
+            bail!(
+                "--servo-event needs a HIL profile: no servo of {} is hardware ([hil] hardware, or --hardware)",
+                profile.file
+            );
+        };
+        if a.servo_events.len() > h.events.len() {
+            bail!("--servo-event: at most {} events", h.events.len());
+        }
+        for (slot, e) in h.events.iter_mut().zip(&a.servo_events) {
+            if !profile.hardware.surface(e.1.surface()) {
+                bail!(
+                    "--servo-event: {} is not hardware here (the plant emulates it): the stand-ins are {}",
+                    e.1.surface().name(),
+                    gateway::profile::hardware::Hardware {
+                        surfaces: profile.hardware.surfaces,
+                        esc: false
+                    }
+                    .describe()
+                );
+            }
+            *slot = Some(*e);
+        }
+    }
     let opts = RunnerOptions {
         exchange,
         realtime: a.realtime,
@@ -245,14 +280,23 @@ pub fn run(a: FlyArgs) -> Result<()> {
         profile: Some(&profile),
         // a HIL profile's hardware servos are `hil servos`' stand-ins here,
         // on the simulated bus: the HIL bench rehearsed in lockstep
-        hil: gateway::sim::lockstep::HilBench::for_profile(Some(&profile), spec.seed),
+        hil,
         control_phase,
         ..RunnerOptions::default()
     };
     if opts.hil.is_some() {
         eprintln!(
-            "hardware in the loop, in lockstep: {} flown on `hil servos`' stand-ins (their default model)",
-            profile.hardware.describe()
+            "hardware in the loop, in lockstep: {} flown on `hil servos`' stand-ins (their default model){}",
+            gateway::profile::hardware::Hardware {
+                surfaces: profile.hardware.surfaces,
+                esc: false
+            }
+            .describe(),
+            if profile.hardware.esc {
+                "; the ESC is hardware: nothing emulates its feedback"
+            } else {
+                ""
+            }
         );
     }
     let mut sink = FlySink {
@@ -304,6 +348,15 @@ pub fn run(a: FlyArgs) -> Result<()> {
         gateway::out::plots::flight_plots(&a.out, &result, &base).context("plots")?;
     }
     println!("{}", report::metrics_line(&metrics));
+    {
+        use gateway::node::servo_check::CheckPhase;
+        let check = &result.supervisor.servo_check;
+        match check.phase {
+            CheckPhase::Passed => eprintln!("servo check passed: {}", check.describe()),
+            CheckPhase::Failed => eprintln!("servo check failed: {}", check.describe()),
+            _ => {}
+        }
+    }
     if let Some((tick, period)) = result.launch_tick {
         println!(
             "launch on tick {} of the plant's {period}-tick schedule (tick {tick} of this flight){}; control steps after physics step {} of each control period",
@@ -322,4 +375,18 @@ pub fn run(a: FlyArgs) -> Result<()> {
         bail!("the mission was not completed: {}", metrics.why_ended);
     }
     Ok(())
+}
+
+/// `T:COMMAND` of `--servo-event`: a sim time (s) and a `hil servos` command.
+fn parse_servo_event(s: &str) -> Result<(f64, gateway::node::servo_node::ServoCommand), String> {
+    let (t, c) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: expected T:COMMAND, e.g. `40:stuck left_aileron 10`"))?;
+    let t: f64 = t
+        .trim()
+        .parse()
+        .ok()
+        .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+        .ok_or_else(|| format!("`{t}` is not a time in seconds"))?;
+    Ok((t, c.parse()?))
 }

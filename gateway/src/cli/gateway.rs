@@ -50,7 +50,7 @@ pub struct GatewayArgs {
     /// MAVLink telemetry for a ground station: udpout:HOST:PORT (e.g. udpout:127.0.0.1:14550, where QGroundControl listens) or udpin:HOST:PORT. Read-only: commands are refused.
     #[arg(long, value_name = "URL", value_parser = super::parse_mavlink_url)]
     mavlink: Option<String>,
-    /// Hardware in the loop: the devices that are real on the bench (as `hil plant --hardware`), overriding the profile's `[hil] hardware`. With `esc` among them the real ESC is held at the profile's `esc_bench_throttle` (0: not even armed) while the simulated motor flies on the autopilot's throttle.
+    /// Hardware in the loop: the devices that are real on the bench (as `hil plant --hardware`), overriding the profile's `[hil] hardware`. In any HIL session the real ESC is held at the profile's `esc_bench_throttle` (0: not even armed; DroneCAN: a RawCommand of 0) while the simulated motor flies on the autopilot's throttle; `esc` among them means the ESC on the bus is real.
     #[arg(long, value_name = "LIST")]
     hardware: Option<gateway::profile::hardware::Hardware>,
 }

@@ -51,7 +51,12 @@ pub fn run(a: ServosArgs) -> Result<()> {
     let surfaces = a.surfaces.unwrap_or(profile.hardware).surfaces;
     if surfaces == 0 {
         bail!(
-            "no servo to emulate: the profile names no hardware servo ([hil] hardware) and --surfaces none (the ESC is not emulated by `hil servos`)"
+            "no servo to emulate: {} (give --surfaces LIST: left_aileron, right_aileron, elevator, rudder, or all; the ESC is not emulated by `hil servos`)",
+            if a.surfaces.is_some() {
+                "--surfaces names no servo"
+            } else {
+                "the profile names no hardware servo ([hil] hardware)"
+            }
         );
     }
     let extra = surfaces & !profile.hardware.surfaces;

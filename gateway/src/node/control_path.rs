@@ -79,6 +79,14 @@ pub struct ControlPath {
     /// The throttle of the last command, after the output stage (what the
     /// simulated motor of a HIL bench flies on).
     sim_throttle: f64,
+    /// The autopilot's commands have gone out once (DroneCAN: the first
+    /// goes out whole, whatever the schedule).
+    sent_armed: bool,
+    /// The sum of the bus steps' periods (s): the servo check's clock.
+    uptime: f64,
+    /// The pre-arm servo check's commands are being sent (not the
+    /// autopilot's: the simulated motor stays disarmed).
+    checking: bool,
     /// The arrival of each trigger channel's sample the last step used.
     trigger_seen: [f64; 2],
     /// Attitude samples received since the last step, the arrival of the
@@ -167,7 +175,7 @@ impl ControlPath {
             tx: ChannelValues::default(),
             cmd_msgs,
             last_gnss: f64::NEG_INFINITY,
-            sup: Supervisor::new(sup, watched, cycle_times, profile.explicit_arming()),
+            sup: supervisor_for(profile, sup, watched, cycle_times),
             resume_mode: Mode::Mission,
             gw_status_layout,
             gw_setpoints_layout,
@@ -197,6 +205,9 @@ impl ControlPath {
                 .any()
                 .then_some(profile.spec.hil.esc_bench_throttle),
             sim_throttle: 0.0,
+            checking: false,
+            sent_armed: false,
+            uptime: 0.0,
             trigger_seen: [f64::NEG_INFINITY; 2],
             attitude_samples: (0, f64::NEG_INFINITY, 0),
         })
@@ -506,6 +517,7 @@ impl ControlPath {
         self.attitude_samples.2 = std::mem::take(&mut self.attitude_samples.0);
         self.cycles += 1;
         self.dt = dt;
+        self.uptime += dt;
         self.project_gnss();
         self.battery.update(&self.rx, now);
         let request = std::mem::take(&mut self.arm_requested) | self.switch_pressed(now);
@@ -513,12 +525,21 @@ impl ControlPath {
             measured: self.surface_feedback(),
             node_faults: self.codec.dronecan().map_or(0, |l| l.node_faults(now)),
             arm_inhibit: self.hil_mismatch(),
+            uptime: self.uptime,
         };
         let st = *self.sup.update(now, &self.rx, &view, request);
         if let Link::DroneCan(_) = self.codec {
             self.send_node_status(port, now);
         } else if self.cycles.is_multiple_of(25) {
             self.send_status(port, now);
+        }
+        self.checking = false;
+        if !st.armed
+            && !self.disarmed
+            && let Some(d) = self.sup.check_deflections()
+        {
+            self.send_check(port, &d, now);
+            return None;
         }
         if !st.armed || self.disarmed {
             return None;
@@ -590,18 +611,22 @@ impl ControlPath {
     }
 
     fn send_setpoints(&mut self, port: &mut impl CanPort, now: f64) {
-        let Some(layout) = self.gw_setpoints_layout else {
-            return;
-        };
-        let Link::Dbc(codec) = &mut self.codec else {
-            return;
-        };
         let t = self.ap.telemetry();
         let sp = GatewaySetpoints {
             roll_sp: t.roll_sp,
             pitch_sp: t.pitch_sp,
             leg: t.leg,
             phase: t.phase as u8,
+        };
+        if let Link::DroneCan(l) = &mut self.codec {
+            l.send_setpoints(&sp, port, now);
+            return;
+        }
+        let Some(layout) = self.gw_setpoints_layout else {
+            return;
+        };
+        let Link::Dbc(codec) = &mut self.codec else {
+            return;
         };
         layout.fill(&mut self.scratch, sp.values());
         if let Some(l) = self.sim_throttle_layout
@@ -653,6 +678,26 @@ impl ControlPath {
         }
     }
 
+    /// The pre-arm servo check's deflections (rad, surface frame), sent as
+    /// servo commands through the calibration: the real ESC at zero, the
+    /// simulated motor disarmed (DroneCAN's ArmingStatus armed: servos may
+    /// need it to move).
+    fn send_check(&mut self, port: &mut impl CanPort, d: &[f64; 4], now: f64) {
+        let cal = *self.output.calibration();
+        let out = ServoCommands {
+            deflections: *d,
+            servo: [0, 1, 2, 3].map(|i| cal[i].to_servo(d[i])),
+            throttle: 0.0,
+        };
+        self.checking = true;
+        let arm = if matches!(self.codec, Link::DroneCan(_)) {
+            1.0
+        } else {
+            0.0
+        };
+        self.send_servo(port, &out, arm, now);
+    }
+
     /// Limits, calibrates, encodes and sends the actuator commands.
     pub fn send_commands(&mut self, port: &mut impl CanPort, act: &ActuatorCommands, now: f64) {
         let out = self.output.apply(act, self.dt);
@@ -668,11 +713,21 @@ impl ControlPath {
         self.sim_throttle = out.throttle;
         match self.esc_hold {
             // HIL: the bench's real ESC gets at most its bench throttle, and
-            // is not armed at all while that is zero (an armed ESC may idle-
-            // spin); the simulated motor flies on GW_SETPOINTS' throttle
+            // on DBC is not armed at all while that is zero (an armed ESC may
+            // idle-spin); the simulated motor flies on GW_SETPOINTS' throttle
+            // (DroneCAN: its ArrayCommand entry). DroneCAN's ArmingStatus is
+            // the vehicle's, which servos may need to move at all: it
+            // follows the arming, and the ESC is held by a RawCommand of 0,
+            // its stop.
             Some(limit) => {
                 t.set(Channel::CmdThrottle, out.throttle.min(limit), now);
-                t.set(Channel::CmdEscArm, if limit > 0.0 { arm } else { 0.0 }, now);
+                let vehicle_wide = matches!(self.codec, Link::DroneCan(_));
+                let esc_arm = if limit > 0.0 || vehicle_wide {
+                    arm
+                } else {
+                    0.0
+                };
+                t.set(Channel::CmdEscArm, esc_arm, now);
             }
             None => {
                 t.set(Channel::CmdThrottle, out.throttle, now);
@@ -687,7 +742,37 @@ impl ControlPath {
                     }
                 }
             }
-            Link::DroneCan(l) => l.send_commands(&self.tx, port, now, arm == 0.0),
+            Link::DroneCan(l) => {
+                // a HIL session's simulated motor: the autopilot's
+                // throttle while armed, −1 on the disarm
+                let sim = if arm == 0.0 || self.checking {
+                    -1.0
+                } else {
+                    out.throttle
+                };
+                // the arming sends everything at once: the simulated motor
+                // starts on the first step, not on the next ESC period
+                let arming = arm > 0.0 && !self.checking && !self.sent_armed;
+                self.sent_armed |= arming;
+                let now_all = arm == 0.0 || arming;
+                l.send_commands(&self.tx, sim, port, now, now_all)
+            }
         }
+    }
+}
+
+/// The supervisor of `profile`'s airframe. A HIL bench flies on the
+/// servos' feedback: it must follow the commands before anything arms.
+fn supervisor_for(
+    profile: &Profile,
+    cfg: SupervisorConfig,
+    watched: [Channel; N_WATCHED],
+    cycle_times: [f64; N_WATCHED],
+) -> Supervisor {
+    let s = Supervisor::new(cfg, watched, cycle_times, profile.explicit_arming());
+    if profile.hardware.surfaces != 0 {
+        s.with_servo_check()
+    } else {
+        s
     }
 }

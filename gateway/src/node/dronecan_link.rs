@@ -5,7 +5,7 @@
 //! allocates nothing.
 
 use dbc::{Channel, Surface};
-use dronecan_codec::dsdl::{actuator, ahrs, air_data, esc, gnss, protocol, safety};
+use dronecan_codec::dsdl::{actuator, ahrs, air_data, debug, esc, gnss, protocol, safety};
 use dronecan_codec::{
     BitWriter, BoundedText, BoundedVec, CanFrame, DsdlType, MAX_PAYLOAD, Reassembler, RxCounters,
     TransferHeader, TransferKind, for_each_frame,
@@ -13,13 +13,36 @@ use dronecan_codec::{
 use serde::Serialize;
 
 use crate::bus::codec::{ChannelValues, RxOutcome, RxStats};
+use crate::bus::frames::GatewaySetpoints;
 use crate::bus::port::{CanPort, RxFrame};
-use crate::profile::dronecan::{ARMING_STATUS_HZ, DroneCanSetup, NODE_STATUS_HZ};
+use crate::profile::dronecan::{
+    ARMING_STATUS_HZ, DroneCanSetup, NODE_STATUS_HZ, SIM_THROTTLE_LINE,
+};
+use crate::profile::hardware::Hardware;
+
+/// The transfers the gateway sends (by traffic line).
+const GATEWAY_SENDS: [&str; 5] = [
+    actuator::ArrayCommand::NAME,
+    esc::RawCommand::NAME,
+    safety::ArmingStatus::NAME,
+    SIM_THROTTLE_LINE,
+    debug::KeyValue::NAME,
+];
+
+/// The keys of the gateway's setpoint values, in the order sent: phase ·
+/// 256 + leg (when it changes, and every [`SETPOINT_CODE_EVERY`]th set),
+/// then the bank and elevation setpoints (rad).
+pub const SETPOINT_KEYS: [&str; 3] = ["lgp", "rsp", "psp"];
+
+/// The leg-and-phase code goes with every this many setpoint sets.
+pub const SETPOINT_CODE_EVERY: u32 = 10;
 
 /// Priorities (0 highest): commands, sensors, status, heartbeats.
 const PRIO_COMMAND: u8 = 8;
 const PRIO_SENSOR: u8 = 12;
 const PRIO_STATUS: u8 = 20;
+/// A HIL session's simulated throttle (an `ArrayCommand` no node acts on).
+pub const PRIO_SIM_THROTTLE: u8 = 16;
 const PRIO_NODE: u8 = 24;
 const PRIO_SERVICE: u8 = 28;
 
@@ -143,6 +166,99 @@ pub enum Role {
     Plant,
 }
 
+/// What a plant-side link emulates of the airframe's nodes, and which
+/// hardware it listens to: the whole airframe ([`Emulation::ALL`]), the
+/// plant of a HIL bench (everything but the hardware, whose reports it
+/// hears), or `hil servos`' stand-ins (some servos, nothing else).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Emulation {
+    /// The servos emulated (bit = bus order).
+    pub surfaces: u8,
+    /// The ESC is emulated.
+    pub esc: bool,
+    /// The sensor nodes are emulated.
+    pub sensors: bool,
+    /// The hardware whose `actuator.Status` and `esc.Status` are taken in.
+    pub heard: Hardware,
+}
+
+impl Emulation {
+    /// Every node: the all-emulated plant.
+    pub const ALL: Emulation = Emulation {
+        surfaces: 0b1111,
+        esc: true,
+        sensors: true,
+        heard: Hardware::NONE,
+    };
+
+    /// The plant of a HIL bench whose devices `hw` are hardware.
+    pub fn plant(hw: Hardware) -> Self {
+        Self {
+            surfaces: !hw.surfaces & 0b1111,
+            esc: !hw.esc,
+            sensors: true,
+            heard: hw,
+        }
+    }
+
+    /// `hil servos`: the servos of `surfaces` and nothing else.
+    pub fn servos(surfaces: u8) -> Self {
+        Self {
+            surfaces: surfaces & 0b1111,
+            esc: false,
+            sensors: false,
+            heard: Hardware::NONE,
+        }
+    }
+}
+
+/// The plant side's subscriptions, by node ID (bit per node).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Subscriptions {
+    /// Nodes whose GetNodeInfo requests are answered (emulated here).
+    emulated: u128,
+    /// Hardware servo nodes whose `actuator.Status` is taken.
+    servo_status: u128,
+    /// The hardware ESC's node, whose `esc.Status` is taken.
+    esc_status: u128,
+    /// The gateway's setpoints are taken (the plant, not `hil servos`).
+    setpoints: bool,
+}
+
+impl Subscriptions {
+    fn of(setup: &DroneCanSetup, e: &Emulation) -> Self {
+        let bit = |id: u8| 1u128 << (id & 0x7F);
+        let mut s = Self::default();
+        for surf in Surface::ALL {
+            let id = setup.servos[surf.index()].node_id;
+            if e.surfaces & (1 << surf.index()) != 0 {
+                s.emulated |= bit(id);
+            }
+            if e.heard.surface(surf) {
+                s.servo_status |= bit(id);
+            }
+        }
+        if e.esc {
+            s.emulated |= bit(setup.esc.node_id);
+        }
+        if e.heard.esc {
+            s.esc_status |= bit(setup.esc.node_id);
+        }
+        if e.sensors {
+            s.setpoints = true;
+            let n = setup.sensors;
+            for id in [n.node_id, n.gnss(), n.air_data()] {
+                s.emulated |= bit(id);
+            }
+        }
+        s
+    }
+
+    fn has(mask: u128, id: u8) -> bool {
+        mask & (1u128 << (id & 0x7F)) != 0
+    }
+}
+
 /// A transmit schedule slot.
 #[derive(Debug, Clone, Copy)]
 struct Due {
@@ -237,10 +353,15 @@ fn source_of(setup: &DroneCanSetup, t: u16) -> Option<u8> {
 }
 
 /// Which transfers a node of `role` decodes, by their signature.
-fn subscribed(role: Role, setup: &DroneCanSetup, h: &TransferHeader) -> Option<u64> {
+fn subscribed(
+    role: Role,
+    setup: &DroneCanSetup,
+    subs: &Subscriptions,
+    h: &TransferHeader,
+) -> Option<u64> {
     use TransferKind::*;
     let t = h.data_type_id;
-    let plant_node = |id: u8| setup.plant_nodes().as_slice().contains(&id);
+    let plant_node = |id: u8| Subscriptions::has(subs.emulated, id);
     let info = t == protocol::GetNodeInfoRequest::ID;
     match (role, h.kind) {
         (_, Message) if t == protocol::NodeStatus::ID => Some(protocol::NodeStatus::SIGNATURE),
@@ -259,6 +380,17 @@ fn subscribed(role: Role, setup: &DroneCanSetup, h: &TransferHeader) -> Option<u
         },
         (Role::Plant, Message) => match t {
             actuator::ArrayCommand::ID => Some(actuator::ArrayCommand::SIGNATURE),
+            // the gateway's setpoints, for the plant's truth judge
+            debug::KeyValue::ID if h.source_node == setup.node_id && subs.setpoints => {
+                Some(debug::KeyValue::SIGNATURE)
+            }
+            // a HIL bench's hardware reports, from its own nodes only
+            actuator::Status::ID if Subscriptions::has(subs.servo_status, h.source_node) => {
+                Some(actuator::Status::SIGNATURE)
+            }
+            esc::Status::ID if Subscriptions::has(subs.esc_status, h.source_node) => {
+                Some(esc::Status::SIGNATURE)
+            }
             esc::RawCommand::ID => Some(esc::RawCommand::SIGNATURE),
             safety::ArmingStatus::ID => Some(safety::ArmingStatus::SIGNATURE),
             _ => None,
@@ -304,6 +436,17 @@ pub struct DroneCanLink {
     /// Plant: the transmit schedule's clock (physics ticks × dt: it runs
     /// before launch too, when the simulated time stands still).
     clock: f64,
+    /// Plant: what it emulates and hears ([`Emulation`]).
+    emulation: Emulation,
+    subs: Subscriptions,
+    /// Plant of a HIL bench: the simulated motor's throttle from the
+    /// gateway's entry (−1: disarmed) and how many entries came.
+    sim_throttle: (f64, u64),
+    /// Plant: the gateway's bank setpoint and leg-and-phase code as they
+    /// arrive, and the complete set once the elevation setpoint came
+    /// (taken once). Gateway: the code last sent, and sets since.
+    setpoints: (f64, f64, Option<GatewaySetpoints>),
+    setpoint_code: (f64, u32),
 }
 
 impl DroneCanLink {
@@ -334,14 +477,9 @@ impl DroneCanLink {
         };
         // what the other nodes send: the plant hears the gateway's
         // commands and arming, the gateway everything else
-        let gateway_sends = [
-            actuator::ArrayCommand::NAME,
-            esc::RawCommand::NAME,
-            safety::ArmingStatus::NAME,
-        ];
         let expected_rate = setup.frames_per_s(|name| {
             name == protocol::NodeStatus::NAME
-                || gateway_sends.contains(&name) == (role == Role::Plant)
+                || GATEWAY_SENDS.contains(&name) == (role == Role::Plant)
         });
         Self {
             role,
@@ -363,7 +501,37 @@ impl DroneCanLink {
             clock: 0.0,
             home_alt_amsl,
             baro_ground: (0.0, 0),
+            emulation: Emulation::ALL,
+            subs: Subscriptions::of(&setup, &Emulation::ALL),
+            sim_throttle: (-1.0, 0),
+            setpoints: (f64::NAN, f64::NAN, None),
+            setpoint_code: (f64::NAN, 0),
         }
+    }
+
+    /// Plant: the gateway's latest complete setpoints, once.
+    pub fn take_setpoints(&mut self) -> Option<GatewaySetpoints> {
+        self.setpoints.2.take()
+    }
+
+    /// Plant: emulates only what `e` says, and hears the hardware it
+    /// names (a HIL bench's plant, or `hil servos`).
+    pub fn set_emulation(&mut self, e: Emulation) {
+        self.emulation = e;
+        self.subs = Subscriptions::of(&self.setup, &e);
+        self.expected_rate = self.setup.frames_per_s(|name| {
+            name == protocol::NodeStatus::NAME
+                || GATEWAY_SENDS.contains(&name)
+                || (e.heard.surfaces != 0 && name == actuator::Status::NAME)
+                || (e.heard.esc && name == esc::Status::NAME)
+        });
+    }
+
+    /// Plant of a HIL bench: the simulated motor's throttle as the
+    /// gateway's latest entry said (−1: the gateway disarmed), and how many
+    /// entries have come (a new one is a new count, whatever its stamp).
+    pub fn sim_throttle(&self) -> (f64, u64) {
+        self.sim_throttle
     }
 
     /// The setup.
@@ -431,11 +599,11 @@ impl DroneCanLink {
         self.stats.frames += 1;
         let f = CanFrame::new(rx.frame.id, rx.frame.payload());
         let before = *self.reasm.counters();
-        let (role, setup) = (self.role, self.setup);
+        let (role, setup, subs) = (self.role, self.setup, self.subs);
         let done = self
             .reasm
             .push(&f, rx.frame.extended, rx.time, |h| {
-                subscribed(role, &setup, h)
+                subscribed(role, &setup, &subs, h)
             })
             .map(|t| {
                 let n = t.payload.len().min(MAX_PAYLOAD);
@@ -504,6 +672,12 @@ impl DroneCanLink {
         }
         match self.role {
             Role::Gateway => self.apply_measurement(h, n, now, out),
+            // a HIL bench's hardware reports (the subscriptions took them
+            // only from the hardware's nodes)
+            Role::Plant if t == actuator::Status::ID || t == esc::Status::ID => {
+                self.apply_measurement(h, n, now, out)
+            }
+            Role::Plant if t == debug::KeyValue::ID => self.apply_setpoint(n),
             Role::Plant => self.apply_command(t, n, now, out),
         }
     }
@@ -646,6 +820,62 @@ impl DroneCanLink {
         h - *sum / f64::from(*n)
     }
 
+    /// The plant's side: one of the gateway's setpoint values
+    /// ([`SETPOINT_KEYS`]); the last of a set completes it.
+    fn apply_setpoint(&mut self, n: usize) -> bool {
+        let Ok(kv) = debug::KeyValue::decode(&self.payload[..n]) else {
+            return false;
+        };
+        let v = f64::from(kv.value);
+        match kv.key.0.as_slice() {
+            b"rsp" => self.setpoints.0 = v,
+            b"lgp" if v.is_finite() && v >= 0.0 => self.setpoints.1 = v,
+            // the elevation setpoint completes a set, once a leg is known
+            b"psp" if self.setpoints.1.is_finite() => {
+                let code = self.setpoints.1 as u32;
+                self.setpoints.2 = Some(GatewaySetpoints {
+                    roll_sp: self.setpoints.0,
+                    pitch_sp: v,
+                    leg: (code & 0xFF) as u8,
+                    phase: ((code >> 8) & 0xFF) as u8,
+                });
+            }
+            _ => {}
+        }
+        true
+    }
+
+    /// Gateway: its bank and elevation setpoints (rad), mission leg and
+    /// phase, as `debug.KeyValue` of one frame each ([`SETPOINT_KEYS`]):
+    /// the DroneCAN counterpart of `GW_SETPOINTS`, from which the bench's
+    /// plant judges J from its truth. The leg and phase go first, when
+    /// they change and every tenth set (they change a few times a flight);
+    /// the elevation setpoint last completes the set.
+    pub fn send_setpoints(&mut self, sp: &GatewaySetpoints, port: &mut impl CanPort, now: f64) {
+        let code = f64::from(u32::from(sp.phase) << 8 | u32::from(sp.leg));
+        let (last, sets) = self.setpoint_code;
+        let with_code = code != last || sets.is_multiple_of(SETPOINT_CODE_EVERY);
+        self.setpoint_code = (code, sets.wrapping_add(1));
+        let values = [code, sp.roll_sp, sp.pitch_sp];
+        for (k, (key, value)) in SETPOINT_KEYS.into_iter().zip(values).enumerate() {
+            if k == 0 && !with_code {
+                continue;
+            }
+            let kv = debug::KeyValue {
+                value: value as f32,
+                key: BoundedText::new(key),
+            };
+            self.send(
+                &kv,
+                TransferKind::Message,
+                PRIO_STATUS,
+                self.setup.node_id,
+                port,
+                now,
+            );
+        }
+    }
+
     /// The plant's side: servo and ESC commands, arming.
     fn apply_command(&mut self, t: u16, n: usize, now: f64, out: &mut ChannelValues) -> bool {
         use Channel::*;
@@ -656,12 +886,26 @@ impl DroneCanLink {
                     return false;
                 };
                 for c in a.commands.as_slice() {
+                    let emulated = |i: usize| self.emulation.surfaces & (1 << i) != 0;
                     match self.actuator_index(c.actuator_id) {
                         Some(i)
-                            if c.command_type == actuator::Command::COMMAND_TYPE_POSITION
+                            if emulated(i)
+                                && c.command_type == actuator::Command::COMMAND_TYPE_POSITION
                                 && c.command_value.is_finite() =>
                         {
                             out.set(Surface::ALL[i].command(), f64::from(c.command_value), now);
+                        }
+                        // another node's servo (a HIL bench's hardware)
+                        Some(i) if !emulated(i) => {}
+                        None if c.actuator_id == self.setup.sim_throttle_actuator_id
+                            && self.setup.hil
+                            && c.command_type == actuator::Command::COMMAND_TYPE_UNITLESS
+                            && c.command_value.is_finite() =>
+                        {
+                            self.sim_throttle = (
+                                f64::from(c.command_value).clamp(-1.0, 1.0),
+                                self.sim_throttle.1 + 1,
+                            );
                         }
                         _ => self.dc.foreign_commands += 1,
                     }
@@ -763,6 +1007,8 @@ impl DroneCanLink {
             let p = self.pending.as_slice()[k];
             let mut name = BoundedText::<80>::new(match (self.role, p.to) {
                 (Role::Gateway, _) => "org.hil.gateway",
+                // `hil servos`' stand-ins for a HIL bench's servo nodes
+                (Role::Plant, _) if !self.emulation.sensors => "org.hil.servos.node",
                 (Role::Plant, id) if self.setup.servos.iter().any(|s| s.node_id == id) => {
                     "org.hil.plant.servo"
                 }
@@ -864,10 +1110,15 @@ impl DroneCanLink {
     /// Gateway: the servo commands (`cmd.*` channels, rad) as one
     /// ArrayCommand, the throttle as RawCommand, each at its rate, and
     /// ArmingStatus at once when `cmd.esc_arm` changes. `now_all`: send
-    /// everything now (the disarm).
+    /// everything now (the disarm). In a HIL session the simulated motor's
+    /// `sim_throttle` (0..1; negative: the gateway is disarmed) goes with the RawCommand as an
+    /// ArrayCommand of one UNITLESS entry, actuator ID
+    /// `sim_throttle_actuator_id`: standard types, and no real node acts
+    /// on an ID no actuator has.
     pub fn send_commands(
         &mut self,
         v: &ChannelValues,
+        sim_throttle: f64,
         port: &mut impl CanPort,
         now: f64,
         now_all: bool,
@@ -915,6 +1166,28 @@ impl DroneCanLink {
                 port,
                 now,
             );
+            if self.setup.hil {
+                let mut a = actuator::ArrayCommand::default();
+                a.commands.push(actuator::Command {
+                    actuator_id: self.setup.sim_throttle_actuator_id,
+                    command_type: actuator::Command::COMMAND_TYPE_UNITLESS,
+                    command_value: if sim_throttle < 0.0 {
+                        -1.0
+                    } else {
+                        sim_throttle.min(1.0) as f32
+                    },
+                });
+                // bench traffic, not a command to any node: below the
+                // commands' priority (a servo node may filter on it)
+                self.send(
+                    &a,
+                    TransferKind::Message,
+                    PRIO_SIM_THROTTLE,
+                    self.setup.node_id,
+                    port,
+                    now,
+                );
+            }
         }
     }
 
@@ -943,29 +1216,64 @@ impl DroneCanLink {
         now: f64,
         clock: f64,
     ) {
+        self.clock = clock;
+        self.publish_feedback(v, valid, port, now, clock);
+        if self.emulation.sensors {
+            self.publish_sensors(v, port, now);
+        }
+        self.tick_nodes(port, now, clock);
+    }
+
+    /// Plant or `hil servos`, every step: the emulated nodes' heartbeats
+    /// (when due at schedule time `clock`) and GetNodeInfo answers.
+    pub fn tick_nodes(&mut self, port: &mut impl CanPort, now: f64, clock: f64) {
         self.started.get_or_insert(now);
         self.last_now = now;
         self.clock = clock;
-        self.publish_feedback(v, valid, port, now);
-        self.publish_sensors(v, port, now);
+        let (ok, op) = (
+            protocol::NodeStatus::HEALTH_OK,
+            protocol::NodeStatus::MODE_OPERATIONAL,
+        );
         if self.due[5].take(self.clock) {
-            let (ok, op) = (
-                protocol::NodeStatus::HEALTH_OK,
-                protocol::NodeStatus::MODE_OPERATIONAL,
-            );
             let nodes = self.setup.plant_nodes();
             for &id in nodes.as_slice() {
-                if !self.is_silent(id) {
+                if Subscriptions::has(self.subs.emulated, id) && !self.is_silent(id) {
                     let st = self.node_status(now, ok, op, 0);
                     self.send(&st, TransferKind::Message, PRIO_NODE, id, port, now);
                 }
             }
         }
-        let (ok, op) = (
-            protocol::NodeStatus::HEALTH_OK,
-            protocol::NodeStatus::MODE_OPERATIONAL,
-        );
         self.serve_node_info(port, now, ok, op);
+    }
+
+    /// `hil servos`: surface `s`'s servo reports `position` (as its
+    /// feedback channel: rad after the profile's calibration), moving at
+    /// `speed` (rad/s), at `power_pct` of its rating, from its own node.
+    pub fn send_servo_status(
+        &mut self,
+        s: Surface,
+        position: f64,
+        speed: f64,
+        power_pct: u8,
+        port: &mut impl CanPort,
+        now: f64,
+    ) {
+        let servo = self.setup.servos[s.index()];
+        let st = actuator::Status {
+            actuator_id: servo.actuator_id,
+            position: position as f32,
+            force: f32::NAN,
+            speed: speed as f32,
+            power_rating_pct: power_pct.min(100),
+        };
+        self.send(
+            &st,
+            TransferKind::Message,
+            PRIO_STATUS,
+            servo.node_id,
+            port,
+            now,
+        );
     }
 
     /// Plant: each servo's and the ESC's status, when due.
@@ -975,10 +1283,13 @@ impl DroneCanLink {
         valid: u8,
         port: &mut impl CanPort,
         now: f64,
+        clock: f64,
     ) {
         use Channel::*;
         let setup = self.setup;
-        if self.due[0].take(self.clock) {
+        // a hardware servo reports for itself
+        let valid = valid & self.emulation.surfaces;
+        if self.due[0].take(clock) {
             for s in Surface::ALL {
                 if valid & (1 << s.index()) == 0 {
                     continue;
@@ -994,7 +1305,7 @@ impl DroneCanLink {
                 self.send(&st, TransferKind::Message, PRIO_STATUS, node, port, now);
             }
         }
-        if self.due[1].take(self.clock) {
+        if self.due[1].take(clock) && self.emulation.esc {
             let st = esc::Status {
                 error_count: 0,
                 voltage: v.get(BatteryVoltage) as f32,
@@ -1196,6 +1507,123 @@ mod tests {
         let p = pressure_of_altitude(488.0);
         assert!((p - 95_598.0).abs() < 20.0, "{p} Pa at 488 m");
         assert!((altitude_of_pressure(p) - 488.0).abs() < 1e-6);
+    }
+
+    /// The source nodes of every NodeStatus in `frames`.
+    fn heartbeat_sources(frames: &[RxFrame]) -> Vec<u8> {
+        let mut v: Vec<u8> = frames
+            .iter()
+            .filter_map(|f| {
+                let h = TransferHeader::from_can_id(f.frame.id);
+                (h.kind == TransferKind::Message && h.data_type_id == protocol::NodeStatus::ID)
+                    .then_some(h.source_node)
+            })
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// A HIL bench on DroneCAN: the plant emulates no servo node whose
+    /// actuators are all hardware (no heartbeat, no status, no answer),
+    /// ignores their commands, takes their `actuator.Status` from their
+    /// own node only, and hears the simulated throttle in the gateway's
+    /// entry of its own; `hil servos`' link is the servo nodes and
+    /// nothing else.
+    #[test]
+    fn a_hil_plant_emulates_no_hardware_servo_node_and_hears_the_hardware() {
+        let mut setup = setup(BaroReference::Isa);
+        setup.hil = true;
+        let hw = Hardware::parse("left_aileron,right_aileron").expect("devices");
+        let mut plant = DroneCanLink::new(Role::Plant, setup, 488.0);
+        plant.set_emulation(Emulation::plant(hw));
+        let mut servos = DroneCanLink::new(Role::Plant, setup, 488.0);
+        servos.set_emulation(Emulation::servos(hw.surfaces));
+        let mut gw = DroneCanLink::new(Role::Gateway, setup, 488.0);
+        let mut bus = MemBus::with_third_end(4096);
+        bus.capture(true);
+        let mut v = ChannelValues::default();
+        for s in Surface::ALL {
+            v.set(s.command(), 0.1, 0.0);
+            v.set(s.position(), 0.05, 0.0);
+        }
+        v.set(Channel::CmdEscArm, 1.0, 0.0);
+        let (mut prx, mut grx) = (ChannelValues::default(), ChannelValues::default());
+        for k in 0..1100 {
+            let t = k as f64 * 0.001;
+            gw.send_commands(&v, 0.6, &mut bus.port(End::A), t, false);
+            plant.publish_plant(&v, 0b1111, &mut bus.port(End::B), t, t);
+            servos.tick_nodes(&mut bus.port(End::C), t, t);
+            if k % 40 == 0 {
+                for s in [Surface::LeftAileron, Surface::RightAileron] {
+                    servos.send_servo_status(s, -0.2, 0.0, 5, &mut bus.port(End::C), t);
+                }
+            }
+            while let Some(f) = bus.port(End::B).recv() {
+                plant.receive(&f, &mut prx);
+            }
+            while let Some(f) = bus.port(End::A).recv() {
+                gw.receive(&f, &mut grx);
+            }
+        }
+        let frames = bus.captured().to_vec();
+        // node 20 (both ailerons) is `hil servos`'; 21 (elevator and
+        // rudder), the ESC's and the sensors' are the plant's: each beats
+        // once, from one end only
+        assert_eq!(heartbeat_sources(&frames), vec![20, 21, 30, 40]);
+        let beats = |node: u8| {
+            frames
+                .iter()
+                .filter(|f| {
+                    let h = TransferHeader::from_can_id(f.frame.id);
+                    h.data_type_id == protocol::NodeStatus::ID && h.source_node == node
+                })
+                .count()
+        };
+        assert_eq!((beats(20), beats(21)), (2, 2), "two seconds, one node each");
+        let status_from = |node: u8| {
+            frames.iter().any(|f| {
+                let h = TransferHeader::from_can_id(f.frame.id);
+                h.kind == TransferKind::Message
+                    && h.data_type_id == actuator::Status::ID
+                    && h.source_node == node
+            })
+        };
+        assert!(status_from(20) && status_from(21));
+        // the plant flies on the hardware's reports, not on its commands
+        assert!((prx.get(Surface::LeftAileron.position()) + 0.2).abs() < 1e-3);
+        assert!(prx.time(Surface::LeftAileron.command()) == f64::NEG_INFINITY);
+        assert!((prx.get(Surface::Elevator.command()) - 0.1).abs() < 1e-3);
+        assert_eq!(plant.dronecan_stats().foreign_commands, 0);
+        let (thr, n) = plant.sim_throttle();
+        assert!((thr - 0.6).abs() < 1e-3 && n > 50, "{thr}, {n} entries");
+        // the gateway hears both servo nodes and the elevator's status
+        assert!(gw.nodes().get(20).is_some() && gw.nodes().get(21).is_some());
+        assert!((grx.get(Surface::LeftAileron.position()) + 0.2).abs() < 1e-3);
+        // the disarm says -1
+        gw.send_commands(&v, -1.0, &mut bus.port(End::A), 1.2, true);
+        while let Some(f) = bus.port(End::B).recv() {
+            plant.receive(&f, &mut prx);
+        }
+        assert_eq!(plant.sim_throttle().0, -1.0);
+        // another node's report of a hardware servo is not taken
+        let before = prx.time(Surface::LeftAileron.position());
+        let mut rogue = DroneCanLink::new(Role::Plant, setup, 488.0);
+        let mut st = setup;
+        st.servos[0].node_id = 99;
+        rogue.setup = st;
+        rogue.send_servo_status(
+            Surface::LeftAileron,
+            0.4,
+            0.0,
+            0,
+            &mut bus.port(End::C),
+            1.3,
+        );
+        while let Some(f) = bus.port(End::B).recv() {
+            plant.receive(&f, &mut prx);
+        }
+        assert_eq!(prx.time(Surface::LeftAileron.position()), before);
     }
 
     /// A quaternion far from unit length is no attitude.

@@ -7,7 +7,12 @@
 //! commands, and flies on the deflection the real servo reports
 //! ([`crate::node::hardware_feedback`]). A hardware ESC's motor is
 //! simulated on the throttle the gateway sends in `GW_SETPOINTS`, and runs
-//! while `GW_STATUS` says the gateway is armed.
+//! while `GW_STATUS` says the gateway is armed. On DroneCAN the plant
+//! sends no `NodeStatus` and answers no `GetNodeInfo` for a node whose
+//! actuators are all hardware, takes each hardware servo's
+//! `actuator.Status` from its own node by actuator ID, and flies the
+//! simulated motor on the gateway's `ArrayCommand` entry of actuator ID
+//! `sim_throttle_actuator_id` (−1 once the gateway disarms).
 
 use controller::{MapProjection, Ne};
 use dbc::{Channel, GnssLayout, Surface};
@@ -21,8 +26,10 @@ use plant_sim::{Plant, SurfaceCommands};
 
 use crate::bus::codec::{ChannelValues, RxOutcome, is_command};
 use crate::bus::port::CanPort;
-use crate::node::dronecan_link::Role;
+use crate::node::dronecan_link::{Emulation, Role};
 use crate::node::link::Link;
+use dronecan_codec::DsdlType;
+use dronecan_codec::dsdl::{actuator, esc, safety};
 
 fn lcm(a: u64, b: u64) -> u64 {
     fn gcd(a: u64, b: u64) -> u64 {
@@ -188,6 +195,8 @@ struct Hil {
     gw_armed: bool,
     throttle_seen: f64,
     armed_seen: f64,
+    /// DroneCAN: how many simulated-throttle entries were taken.
+    dronecan_seen: u64,
     /// The profile's `esc_bench_throttle`, and whether the real ESC was
     /// commanded above it (reported once).
     bench_throttle: f64,
@@ -264,6 +273,12 @@ impl TruthJudge {
             return;
         };
         let sp = frames::GatewaySetpoints::from_values(l.read(decoded));
+        self.judge(&sp, truth);
+    }
+
+    /// The gateway's setpoints `sp`, judged against the truth in the
+    /// mission window.
+    fn judge(&mut self, sp: &frames::GatewaySetpoints, truth: &plant_sim::Truth) {
         if sp.phase != controller::FlightPhase::Cruise as u8 {
             return;
         }
@@ -301,6 +316,7 @@ impl Hil {
             gw_armed: false,
             throttle_seen: f64::NEG_INFINITY,
             armed_seen: f64::NEG_INFINITY,
+            dronecan_seen: 0,
             bench_throttle: profile.spec.hil.esc_bench_throttle,
             esc_warned: false,
             events: [None; 16],
@@ -349,6 +365,19 @@ impl Hil {
         }
     }
 
+    /// DroneCAN: the gateway's simulated-throttle entry (`(value, count)`,
+    /// value −1 when it disarms), if new, at `clock`.
+    fn dronecan_throttle(&mut self, (v, n): (f64, u64), clock: f64) {
+        if n == self.dronecan_seen {
+            return;
+        }
+        self.dronecan_seen = n;
+        self.gw_armed = v >= 0.0;
+        self.sim_throttle = v.clamp(0.0, 1.0);
+        self.throttle_seen = clock;
+        self.armed_seen = clock;
+    }
+
     /// A gateway not heard for [`GATEWAY_STATUS_TIMEOUT`] neither arms the
     /// simulated motor nor throttles it.
     fn age_gateway_status(&mut self, clock: f64) {
@@ -377,6 +406,31 @@ impl Hil {
     }
 }
 
+/// DroneCAN: the plant emulates every node but the hardware's and hears
+/// the hardware's reports into `hil`; returns the transfers that are
+/// commands (the hardware's reports are not: the command timeout must
+/// still see a silent gateway).
+fn dronecan_hil(l: &mut crate::node::dronecan_link::DroneCanLink, hil: &mut Hil) -> Vec<usize> {
+    let hw = hil.hardware;
+    l.set_emulation(Emulation::plant(hw));
+    // silent after 2.5 report periods, at least 0.2 s, as on DBC
+    let timeout = (2.5 / l.setup().rates.servo_status).max(0.2);
+    for s in Surface::ALL.into_iter().filter(|s| hw.surface(*s)) {
+        hil.feedback[s.index()] = Some(HardwareFeedback::new(
+            HoldMode::Hold,
+            timeout,
+            (-MAX_TRAVEL, MAX_TRAVEL),
+        ));
+    }
+    [
+        actuator::ArrayCommand::ID,
+        esc::RawCommand::ID,
+        safety::ArmingStatus::ID,
+    ]
+    .map(usize::from)
+    .to_vec()
+}
+
 /// The plant's active faults as the `PLANT_STATUS` mask: one bit per
 /// channel in [`plant_sim::Channel::ALL`] order.
 pub fn faults_mask(a: &plant_sim::faults::ActiveFaults) -> u8 {
@@ -393,17 +447,18 @@ impl PlantNode {
     pub fn new(plant: Plant, profile: &Profile) -> Self {
         let hw = profile.hardware;
         // a hardware servo's position is heard, not emulated
-        let codec = Link::new(profile, Role::Plant, |c| {
+        let mut codec = Link::new(profile, Role::Plant, |c| {
             is_command(c)
                 || Surface::ALL
                     .iter()
                     .any(|s| hw.surface(*s) && c == s.position())
+                || (hw.esc && matches!(c, Channel::EscRpm | Channel::EscCurrent))
         });
-        let command_msgs = match &codec {
-            Link::Dbc(c) => c.messages_with(is_command),
-            Link::DroneCan(_) => Vec::new(),
-        };
         let mut hil = Hil::new(profile);
+        let command_msgs = match &mut codec {
+            Link::Dbc(c) => c.messages_with(is_command),
+            Link::DroneCan(l) => dronecan_hil(l, &mut hil),
+        };
         let dt_ms = plant.dt() * 1000.0;
         let mut tx = TxSchedule::default();
         let mut status = None;
@@ -541,12 +596,14 @@ impl PlantNode {
         }
     }
 
-    /// One physics step: take commands, step, send what is due.
+    /// One physics step: take commands, step, send what is due. Frames
+    /// go out stamped with the node's clock ([`PlantNode::clock`]), which
+    /// runs before the launch too.
     pub fn tick(&mut self, port: &mut impl CanPort) {
-        let now = self.plant.time();
+        let clock = self.clock();
+        let now = clock;
         let (hil, scratch, commands) = (&mut self.hil, &mut self.scratch, &self.command_msgs);
         let (judge, truth) = (&mut self.truth, self.plant.truth());
-        let clock = self.tick as f64 * self.plant.dt();
         let mut got = false;
         self.codec.drain(
             port,
@@ -559,6 +616,12 @@ impl PlantNode {
                     // gateway)
                     RxOutcome::Accepted(i) => {
                         got |= commands.is_empty() || commands.contains(&i);
+                        // DroneCAN: the gateway's setpoints, once complete
+                        if let Link::DroneCan(l) = link
+                            && let Some(sp) = l.take_setpoints()
+                        {
+                            judge.judge(&sp, truth);
+                        }
                     }
                     // the gateway's setpoints and status, decoded once for
                     // the truth judge and the HIL bench
@@ -577,6 +640,9 @@ impl PlantNode {
             },
         );
         if self.hil.hardware.any() {
+            if let Link::DroneCan(l) = &self.codec {
+                self.hil.dronecan_throttle(l.sim_throttle(), clock);
+            }
             self.hil_feedback();
             self.hil.age_gateway_status(clock);
         }
@@ -651,8 +717,11 @@ impl PlantNode {
             // simulated motor runs on the autopilot's throttle while the
             // gateway is armed
             self.armed = self.hil.gw_armed;
+            // (DroneCAN's ArmingStatus is the vehicle's: armed it is no
+            // command to the ESC)
+            let dbc = matches!(self.codec, Link::Dbc(_));
             let over = esc_cmd > self.hil.bench_throttle + 0.01
-                || (esc_arm && self.hil.bench_throttle == 0.0);
+                || (dbc && esc_arm && self.hil.bench_throttle == 0.0);
             if over && !self.hil.esc_warned {
                 self.hil.esc_warned = true;
                 self.hil.push(HilEvent::EscCommanded(esc_cmd));
@@ -708,7 +777,8 @@ impl PlantNode {
     }
 
     /// The paper's metrics judged from the plant's truth (NaN before the
-    /// mission window; a DroneCAN bus carries no setpoints).
+    /// mission window) at the gateway's setpoints (DBC: `GW_SETPOINTS`;
+    /// DroneCAN: its `debug.KeyValue` setpoints).
     pub fn truth_metrics(&self) -> TruthMetrics {
         let (j_phi, j_theta, j_traj) = self.truth.errors.rms();
         TruthMetrics {
@@ -752,6 +822,14 @@ impl PlantNode {
         self.launch_tick
     }
 
+    /// The node's clock (s): its physics ticks × dt since it started. It
+    /// runs before the launch too, when the simulated time stands still:
+    /// the clock of its frames, and in lockstep the gateway's and the
+    /// stand-in servos' (one clock for every node on the bus).
+    pub fn clock(&self) -> f64 {
+        self.tick as f64 * self.plant.dt()
+    }
+
     /// The transmit schedule's period (physics ticks): every message's
     /// period divides it (DBC buses: their least common multiple; DroneCAN,
     /// whose rates are in Hz: one second).
@@ -769,6 +847,18 @@ impl PlantNode {
             .iter()
             .map(|s| self.rx.time(s.command()))
             .fold(self.rx.time(Channel::CmdThrottle), f64::max)
+    }
+
+    /// A hardware ESC's latest report (rpm, current in A): what the real
+    /// ESC says beside the simulated motor's (None without a hardware ESC,
+    /// or before its first report).
+    pub fn hardware_esc(&self) -> Option<(f64, f64)> {
+        (self.hil.hardware.esc && self.rx.time(Channel::EscRpm) > f64::NEG_INFINITY).then(|| {
+            (
+                self.rx.get(Channel::EscRpm),
+                self.rx.get(Channel::EscCurrent),
+            )
+        })
     }
 
     /// Each hardware servo's report age over the run (p50/p99/max).

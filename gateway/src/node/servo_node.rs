@@ -2,7 +2,8 @@
 //! that `hil servos` runs: each follows its own command frames with its
 //! own dynamics ([`ServoModel`], deliberately not the plant's servo model)
 //! and reports its shaft position at its own rate, as the profile's DBC and
-//! bus map say. A servo can be stuck, freed, silenced and resumed while it
+//! bus map say (or, on DroneCAN, as the profile's servo nodes: each
+//! actuator's `actuator.Status` and its node's heartbeat). A servo can be stuck, freed, silenced and resumed while it
 //! runs: a stuck aileron is then a property of the hardware, not a plant
 //! fault flag. One call of [`ServoNode::tick`] is one step of the servos'
 //! clock; it allocates nothing.
@@ -22,10 +23,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::bus::codec::ChannelValues;
 use crate::bus::port::CanPort;
-use crate::node::dronecan_link::Role;
+use crate::node::dronecan_link::{Emulation, Role};
 use crate::node::link::Link;
-use crate::profile::Profile;
 use crate::profile::calibration::Calibration;
+use crate::profile::{Bus, Profile};
 
 /// A servo model file (TOML), every field optional.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -211,6 +212,9 @@ struct Servo {
     silent: bool,
     seen: f64,
     rng: plant_sim::rng::Rng,
+    /// The reported deflection is this times the real one (1: as the
+    /// profile says).
+    gain: f64,
 }
 
 /// The servos of one `hil servos` process.
@@ -225,9 +229,12 @@ pub struct ServoNode {
 
 impl ServoNode {
     /// The servos of `surfaces` (bit = bus order) of `profile`'s airframe,
-    /// with `model`'s dynamics; `seed` seeds the feedback noise. Errors on
-    /// a DroneCAN profile (not yet) or a surface the bus map gives no
-    /// feedback frame.
+    /// with `model`'s dynamics; `seed` seeds the feedback noise. On a DBC
+    /// bus each reports in its feedback frame (an error if the bus map
+    /// gives it none); on DroneCAN each is its profile node's actuator,
+    /// sending `actuator.Status` (at the profile's `servo_status` rate
+    /// unless the model says otherwise) and its node's `NodeStatus`, and
+    /// answering `GetNodeInfo`.
     pub fn new(
         profile: &Profile,
         surfaces: u8,
@@ -235,31 +242,40 @@ impl ServoNode {
         seed: u64,
     ) -> Result<Self, String> {
         model.validate()?;
-        let d = profile.dbc().map_err(|e| e.to_string())?;
         let chosen = |s: Surface| surfaces & (1 << s.index()) != 0;
-        let codec = Link::new(profile, Role::Plant, |c| {
+        let mut codec = Link::new(profile, Role::Plant, |c| {
             Surface::ALL.iter().any(|s| chosen(*s) && c == s.command())
         });
+        if let Link::DroneCan(l) = &mut codec {
+            l.set_emulation(Emulation::servos(surfaces));
+        }
         let mut rng = plant_sim::rng::Rng::new(seed);
         let mut servos = Vec::new();
         for s in Surface::ALL.into_iter().filter(|s| chosen(*s)) {
-            let r = d.map.route(s.position()).ok_or_else(|| {
-                format!(
-                    "the bus map routes no `{}`: {} has no feedback frame to send",
-                    s.position().name(),
-                    s.name()
-                )
-            })?;
+            let (message, native_period) = match &profile.bus {
+                Bus::Dbc(d) => {
+                    let r = d.map.route(s.position()).ok_or_else(|| {
+                        format!(
+                            "the bus map routes no `{}`: {} has no feedback frame to send",
+                            s.position().name(),
+                            s.name()
+                        )
+                    })?;
+                    let cyc = d.db.messages[r.message].cycle_ms.unwrap_or(20.0);
+                    (r.message, cyc / 1000.0)
+                }
+                Bus::DroneCan(d) => (0, 1.0 / d.rates.servo_status),
+            };
             let period = if model.feedback_hz > 0.0 {
                 1.0 / model.feedback_hz
             } else {
-                d.db.messages[r.message].cycle_ms.unwrap_or(20.0) / 1000.0
+                native_period
             };
             // the servo rests at the profile's neutral: its trim
             let neutral = profile.calibration[s.index()].trim;
             servos.push(Servo {
                 surface: s,
-                message: r.message,
+                message,
                 period,
                 next_report: period * (s.index() as f64 + 1.0) / 5.0,
                 pending: [(0.0, 0.0); PENDING],
@@ -273,6 +289,7 @@ impl ServoNode {
                 silent: false,
                 seen: f64::NEG_INFINITY,
                 rng: rng.fork(),
+                gain: 1.0,
             });
         }
         if servos.is_empty() {
@@ -286,6 +303,17 @@ impl ServoNode {
             out: ChannelValues::default(),
             servos,
         })
+    }
+
+    /// Surface `s`'s servo reports `k` times its deflection (as a servo
+    /// whose profile has the wrong feedback sign or scale would); `false`
+    /// if that surface is not emulated here.
+    pub fn set_feedback_gain(&mut self, s: Surface, k: f64) -> bool {
+        let Some(v) = self.servos.iter_mut().find(|v| v.surface == s) else {
+            return false;
+        };
+        v.gain = k;
+        true
     }
 
     /// Applies a command; `false` if that surface is not emulated here.
@@ -307,7 +335,9 @@ impl ServoNode {
     /// One step of `dt` seconds at `now` (s, the servos' clock): commands
     /// in, dynamics, feedback out when due.
     pub fn tick(&mut self, port: &mut impl CanPort, now: f64, dt: f64) {
-        self.codec.drain(port, &mut self.rx, dt, |_, _, _, _| {});
+        // a new command is a new frame, whatever its stamp says (the
+        // lockstep gateway's clock stands still before the launch)
+        let fresh = self.codec.drain(port, &mut self.rx, dt, |_, _, _, _| {});
         let m = self.model;
         let latency = m.latency_ms / 1000.0;
         let deadband = m.deadband_deg.to_radians();
@@ -317,7 +347,7 @@ impl ServoNode {
         for v in &mut self.servos {
             let c = v.surface.command();
             let t = self.rx.time(c);
-            if t > v.seen {
+            if fresh && t > f64::NEG_INFINITY {
                 v.seen = t;
                 if v.len == PENDING {
                     // full: the oldest takes effect early rather than never
@@ -362,6 +392,9 @@ impl ServoNode {
             v.rate = (v.shaft - before) / dt.max(1e-9);
         }
         self.report(port, now);
+        if let Link::DroneCan(l) = &mut self.codec {
+            l.tick_nodes(port, now, now);
+        }
     }
 
     fn report(&mut self, port: &mut impl CanPort, now: f64) {
@@ -390,7 +423,7 @@ impl ServoNode {
             };
             // what the servo reports of its shaft, as the profile says
             // this airframe's servos report
-            let fb = cal.feedback_of(cal.servo_to_surface(measured));
+            let fb = cal.feedback_of(v.gain * cal.servo_to_surface(measured));
             // a stuck servo fights its load: stall current, and the
             // overload bit (1) of the bench's status byte
             let loaded = v.stuck.is_some_and(|at| (v.target - at).abs() > 0.02);
@@ -400,11 +433,19 @@ impl ServoNode {
             o.set(s.current(), current, now);
             o.set(s.temperature(), 30.0, now);
             o.set(s.status(), if loaded { 2.0 } else { 0.0 }, now);
-            let message = v.message;
-            if let Link::Dbc(codec) = &mut self.codec
-                && let Some(f) = codec.encode(message, &self.out)
-            {
-                port.send(&f, now);
+            let (message, rate) = (v.message, v.rate);
+            match &mut self.codec {
+                Link::Dbc(codec) => {
+                    if let Some(f) = codec.encode(message, &self.out) {
+                        port.send(&f, now);
+                    }
+                }
+                // DroneCAN's status has no current: a loaded servo says so
+                // in its power rating
+                Link::DroneCan(l) => {
+                    let power = if loaded { 100 } else { (current * 10.0) as u8 };
+                    l.send_servo_status(s, fb, rate, power, port, now);
+                }
             }
         }
     }

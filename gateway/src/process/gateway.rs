@@ -615,7 +615,7 @@ fn end_of_run(
                 }
             )
         } else {
-            not_armed_reason(sup.missing_feedback, o.arm_timeout)
+            not_armed_reason(sup, o.arm_timeout)
         };
         ControlFlow::Break((false, why))
     } else if o.max_time > 0.0 && flying.is_some_and(|t| t > o.max_time) {

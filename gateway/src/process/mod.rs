@@ -84,6 +84,10 @@ fn plant_rx_ids(profile: &crate::profile::Profile) -> Vec<(u32, bool)> {
             .filter(|s| hw.surface(*s))
             .filter_map(|s| d.map.route(s.position()).map(|r| r.message))
             .collect();
+        // a hardware ESC's report, logged beside the simulated motor's
+        if hw.esc {
+            extra.extend(d.map.route(dbc::Channel::EscRpm).map(|r| r.message));
+        }
         for name in [
             crate::bus::frames::GatewayStatus::MESSAGE,
             crate::bus::frames::GatewaySetpoints::MESSAGE,

@@ -150,7 +150,7 @@ pub fn run_plant(o: &PlantOptions) -> Result<PlantOutcome, GatewayError> {
             let t = node.plant().time();
             if o.out.is_some() && ticks.is_multiple_of(TRUTH_EVERY) && t > last_row {
                 last_row = t;
-                truth_sink.push(TruthRow::of(node.plant().truth()));
+                truth_sink.push(TruthRow::of(node.plant().truth(), node.hardware_esc()));
             }
         }
         let arrival = node.command_arrival();
@@ -277,10 +277,14 @@ struct TruthRow {
     rates: [f64; 3],
     surfaces: [f64; 4],
     throttle: f64,
+    /// The simulated motor's ESC: rpm and current (A).
+    esc: [f64; 2],
+    /// A hardware ESC's report beside it (NaN without one).
+    hw_esc: [f64; 2],
 }
 
 impl TruthRow {
-    fn of(t: &plant_sim::Truth) -> Self {
+    fn of(t: &plant_sim::Truth, hw_esc: Option<(f64, f64)>) -> Self {
         Self {
             t: t.time,
             pos: [t.pos[0], t.pos[1], -t.pos[2]],
@@ -294,6 +298,8 @@ impl TruthRow {
                 t.surfaces.rudder,
             ],
             throttle: t.throttle,
+            esc: [t.motor_omega * 60.0 / std::f64::consts::TAU, t.esc_current],
+            hw_esc: hw_esc.map_or([f64::NAN; 2], |(rpm, a)| [rpm, a]),
         }
     }
 }
@@ -320,7 +326,7 @@ fn truth_writer(
         let write_err = io("cannot write it", &path);
         writeln!(
             w,
-            "t_s,north_m,east_m,alt_m,va_m_s,roll_rad,pitch_rad,yaw_rad,p_rad_s,q_rad_s,r_rad_s,la_rad,ra_rad,el_rad,ru_rad,throttle"
+            "t_s,north_m,east_m,alt_m,va_m_s,roll_rad,pitch_rad,yaw_rad,p_rad_s,q_rad_s,r_rad_s,la_rad,ra_rad,el_rad,ru_rad,throttle,esc_rpm,esc_current_a,hw_esc_rpm,hw_esc_current_a"
         )
         .map_err(&write_err)?;
         let mut n = 0u64;
@@ -336,6 +342,8 @@ fn truth_writer(
                     .chain(&r.rates)
                     .chain(&r.surfaces)
                     .chain([r.throttle].iter())
+                    .chain(&r.esc)
+                    .chain(&r.hw_esc)
                 {
                     line.push_str(&format!(",{v:.5}"));
                 }

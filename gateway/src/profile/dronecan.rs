@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use dbc::Surface;
 use dbc::busload::worst_case_bits;
-use dronecan_codec::dsdl::{actuator, ahrs, air_data, esc, gnss, protocol, safety};
+use dronecan_codec::dsdl::{actuator, ahrs, air_data, debug, esc, gnss, protocol, safety};
 use dronecan_codec::{BitWriter, DsdlType, frame_count};
 use serde::{Deserialize, Serialize};
 
@@ -108,6 +108,13 @@ impl Default for Rates {
     }
 }
 
+/// The traffic line of a HIL session's simulated throttle (an
+/// `ArrayCommand` of one entry from the gateway).
+pub const SIM_THROTTLE_LINE: &str = "uavcan.equipment.actuator.ArrayCommand (HIL throttle)";
+
+/// The gateway's setpoints (`debug.KeyValue`): every fifth control step.
+pub const SETPOINTS_HZ: f64 = 50.0;
+
 /// `NodeStatus` every second; `ArmingStatus` twice a second (and at once
 /// when it changes).
 pub const NODE_STATUS_HZ: f64 = 1.0;
@@ -132,10 +139,19 @@ pub struct DroneCanSpec {
     pub esc: EscNode,
     /// `[dronecan.sensors]`.
     pub sensors: SensorNode,
+    /// HIL: the actuator ID of the entry of `actuator.ArrayCommand` that
+    /// carries the simulated motor's throttle to the plant (no real
+    /// actuator may have it).
+    #[serde(default = "default_sim_throttle_id")]
+    pub sim_throttle_actuator_id: u8,
 }
 
 fn default_bitrate() -> u32 {
     1_000_000
+}
+
+fn default_sim_throttle_id() -> u8 {
+    255
 }
 
 /// The validated setup, surfaces in bus order.
@@ -153,6 +169,12 @@ pub struct DroneCanSetup {
     pub esc: EscNode,
     /// The sensor node.
     pub sensors: SensorNode,
+    /// The actuator ID of the simulated throttle's entry (HIL).
+    pub sim_throttle_actuator_id: u8,
+    /// A HIL session: the gateway sends the simulated motor's throttle as
+    /// an `ArrayCommand` entry of its own, at the ESC command rate, beside
+    /// the real ESC's held `RawCommand`.
+    pub hil: bool,
 }
 
 impl DroneCanSetup {
@@ -161,6 +183,18 @@ impl DroneCanSetup {
         let servos = check_servos(spec)?;
         check_nodes(spec, &servos)?;
         check_rates(spec)?;
+        if servos
+            .iter()
+            .any(|s| s.actuator_id == spec.sim_throttle_actuator_id)
+        {
+            return bad(
+                "sim_throttle_actuator_id",
+                format!(
+                    "actuator ID {} is a servo's: the simulated throttle of a HIL session needs an ID no actuator has",
+                    spec.sim_throttle_actuator_id
+                ),
+            );
+        }
         Ok(Self {
             node_id: spec.node_id,
             bitrate: spec.bitrate,
@@ -168,6 +202,8 @@ impl DroneCanSetup {
             servos,
             esc: spec.esc,
             sensors: spec.sensors,
+            sim_throttle_actuator_id: spec.sim_throttle_actuator_id,
+            hil: false,
         })
     }
 
@@ -225,7 +261,7 @@ impl DroneCanSetup {
             w.bytes().len()
         };
         let n_nodes = self.plant_nodes().len() + 1;
-        vec![
+        let mut lines = vec![
             line(
                 actuator::ArrayCommand::NAME,
                 1,
@@ -304,7 +340,46 @@ impl DroneCanSetup {
                 NODE_STATUS_HZ,
                 size(&mut w, &|w| protocol::NodeStatus::default().encode(w)),
             ),
-        ]
+        ];
+        lines.extend(self.bench_traffic());
+        lines
+    }
+
+    /// The bench's own transfers: the gateway's setpoints at 50 Hz, two of
+    /// one frame each, and the leg and phase at a tenth of that (and when
+    /// they change); in a HIL session the simulated throttle's entry.
+    fn bench_traffic(&self) -> Vec<TrafficLine> {
+        let line = |name: &str, rate: f64, bytes: usize| TrafficLine {
+            name: name.to_string(),
+            transfers_per_s: rate,
+            frames: frame_count(bytes),
+            bits: transfer_bits(bytes),
+        };
+        let mut w = BitWriter::new();
+        debug::KeyValue {
+            value: 0.0,
+            key: dronecan_codec::BoundedText::new("rsp"),
+        }
+        .encode(&mut w);
+        let mut v = vec![line(
+            debug::KeyValue::NAME,
+            2.1 * SETPOINTS_HZ,
+            w.bytes().len(),
+        )];
+        if self.hil {
+            actuator::ArrayCommand {
+                commands: dronecan_codec::BoundedVec::from_slice(
+                    &[actuator::Command::default(); 1],
+                ),
+            }
+            .encode(&mut w);
+            v.push(line(
+                SIM_THROTTLE_LINE,
+                self.rates.esc_command,
+                w.bytes().len(),
+            ));
+        }
+        v
     }
 
     /// Frames per second of the transfers whose type `pick` selects.
@@ -331,13 +406,13 @@ impl DroneCanSetup {
         let mut o = String::new();
         let _ = writeln!(
             o,
-            "{:<44} {:>9} {:>7} {:>10} {:>12}",
+            "{:<52} {:>9} {:>7} {:>10} {:>12}",
             "DroneCAN transfer", "per s", "frames", "bits", "bit/s"
         );
         for l in self.traffic() {
             let _ = writeln!(
                 o,
-                "{:<44} {:>9.1} {:>7} {:>10} {:>12.0}",
+                "{:<52} {:>9.1} {:>7} {:>10} {:>12.0}",
                 l.name,
                 l.transfers_per_s,
                 l.frames,

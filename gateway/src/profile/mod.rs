@@ -401,8 +401,9 @@ impl Profile {
 
     /// The profile with `hw` as its hardware devices (`--hardware`
     /// overrides `[hil] hardware`). A HIL session needs explicit arming
-    /// (the real servos must not move before the user says so) and, for
-    /// now, a DBC bus.
+    /// (the real servos must not move before the user says so) and, on a
+    /// DBC bus, the status signals that carry the simulated motor's
+    /// throttle.
     pub fn with_hardware(mut self, hw: hardware::Hardware) -> Result<Self, GatewayError> {
         let err =
             |field: &str, m: String| GatewayError::Profile(ProfileError::new(&self.file, field, m));
@@ -417,12 +418,7 @@ impl Profile {
                 ));
             }
             match &self.bus {
-                Bus::DroneCan(_) => {
-                    return Err(err(
-                        "hil.hardware",
-                        "hardware in the loop is built for DBC airframes so far; a DroneCAN airframe's servos cannot be hardware yet".into(),
-                    ));
-                }
+                Bus::DroneCan(_) => {}
                 Bus::Dbc(d) => {
                     // the simulated motor's throttle and arming, the plant's
                     // HIL flag and silent servos travel in the status frames
@@ -440,6 +436,11 @@ impl Profile {
                     }
                 }
             }
+        }
+        // the simulated motor's throttle travels in an ArrayCommand entry
+        // of its own (DroneCanSetup::hil)
+        if let Bus::DroneCan(s) = &mut self.bus {
+            s.hil = hw.any();
         }
         self.hardware = hw;
         Ok(self)

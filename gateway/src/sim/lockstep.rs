@@ -301,6 +301,10 @@ pub struct HilBench {
     /// Commands to the servos at sim times (s): what a user types into
     /// `hil servos` (stuck, free, silent, resume).
     pub events: [Option<(f64, crate::node::servo_node::ServoCommand)>; 4],
+    /// Each stand-in reports its deflection times this (bus order; 1: as
+    /// the profile says): −1 is a feedback of the wrong sign, 0.5 a wrong
+    /// scale, a profile that does not describe the servos on the bench.
+    pub feedback_gain: [f64; 4],
 }
 
 impl HilBench {
@@ -312,6 +316,7 @@ impl HilBench {
             hold: crate::node::hardware_feedback::HoldMode::Hold,
             seed,
             events: [None; 4],
+            feedback_gain: [1.0; 4],
         }
     }
 
@@ -515,6 +520,10 @@ impl<'a> Lockstep<'a> {
                     h.seed,
                 )
                 .map_err(GatewayError::Refused)?;
+                let mut n = n;
+                for (s, k) in dbc::Surface::ALL.into_iter().zip(h.feedback_gain) {
+                    n.set_feedback_gain(s, k);
+                }
                 Some((n, 0.0, 0))
             }
             Some(_) => {
@@ -587,7 +596,8 @@ impl<'a> Lockstep<'a> {
     /// a starved gateway skips it (and steps the elapsed time, clamped as
     /// `hil gateway` clamps it, when it runs again).
     fn control_step(&mut self) {
-        let now = self.node.plant().time();
+        // the bus's one clock, running before the launch too
+        let now = self.node.clock();
         match self.opts.exchange {
             Exchange::Frames => {
                 if let Some((gateway, _)) = &mut self.stalls
@@ -604,7 +614,9 @@ impl<'a> Lockstep<'a> {
                 };
                 self.skipped = 0;
                 let sup = self.ctl.supervisor();
-                if sup.ready_to_arm && !sup.armed {
+                // a failed servo check is the verdict: not asked again
+                let failed = sup.servo_check.phase == crate::node::servo_check::CheckPhase::Failed;
+                if sup.ready_to_arm && !sup.armed && !failed {
                     self.ctl.request_arm();
                 }
                 self.ctl.step_bus(&mut self.bus.port(End::A), now, dt);
@@ -689,7 +701,7 @@ impl<'a> Lockstep<'a> {
             && controller_time >= ARM_TIMEOUT
         {
             Some(crate::node::supervisor::not_armed_reason(
-                self.ctl.supervisor().missing_feedback,
+                self.ctl.supervisor(),
                 ARM_TIMEOUT,
             ))
         } else if controller_time >= max_time + ARM_TIMEOUT {
@@ -732,7 +744,8 @@ impl<'a> Lockstep<'a> {
                     let now = self.node.plant().time();
                     if let Some((s, clock, applied)) = &mut self.servos {
                         let dt = self.node.plant().dt();
-                        *clock += dt;
+                        // the bus's one clock
+                        *clock = self.node.clock();
                         let events = self.opts.hil.map(|h| h.events).unwrap_or_default();
                         for (k, e) in events.iter().enumerate() {
                             if let Some((at, c)) = e

@@ -1,7 +1,8 @@
 """Prints the standard-library files (modules, packages, extension
 modules) that pydronecan's servo node imports, for scripts/vcan-guest.sh
-to copy into the guest. Run with the interpreter to copy, under -S:
-    python -S guest-python-modules.py SITE_PACKAGES_WITH_DRONECAN
+to copy into the guest. Run with the interpreter to copy (not a virtual
+environment's, and without -S: what its own start imports is listed too):
+    python guest-python-modules.py SITE_PACKAGES_WITH_DRONECAN
 """
 
 import os

@@ -55,7 +55,7 @@ if [ -n "${HIL_PYTHON:-}" ] && "$HIL_PYTHON" -c 'import dronecan' 2>/dev/null; t
   site=$("$HIL_PYTHON" -c 'import dronecan, os; print(os.path.dirname(os.path.dirname(dronecan.__file__)))')
   mkdir -p "initramfs$(dirname "$py")"
   copy_with_libs "$py" "$py"
-  "$py" -S "$root/scripts/guest-python-modules.py" "$site" | while read -r f; do
+  "$py" "$root/scripts/guest-python-modules.py" "$site" | while read -r f; do
     mkdir -p "initramfs$(dirname "$f")"
     cp -r "$f" "initramfs$f"
     case "$f" in *.so) copy_with_libs "$f" "$f" ;; esac

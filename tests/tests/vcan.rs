@@ -1635,28 +1635,34 @@ fn wait_for_sim_time(t: f64, plant: &Proc) {
 }
 
 /// The left aileron stuck at 10° from `stuck_at` (s) on a HIL bench: the
-/// adaptive J_traj judged from the plant's truth is below the nominal's in
-/// the same set-up (lockstep, the stand-ins stuck at the sim time it was
-/// typed, the launch on the same tick).
+/// adaptive autopilot, judged from the plant's truth, tracks the path
+/// better than the nominal in the same set-up (lockstep, the stand-ins
+/// stuck at the sim time it was typed, the launch on the same tick). On
+/// this short mission the cross-track error says it: J_traj is mostly its
+/// along-track part at the window's start (issue R), alike for both
+/// autopilots (measured 0.1 to 1 % apart, less than real time and lockstep
+/// differ), while J_xtrack is 10 to 15 % apart.
 fn assert_adaptive_beats_nominal_in_the_same_setup(
     truth: &std::path::Path,
     prof: &str,
     stuck_at: f64,
 ) {
     let event = format!("{stuck_at:.2}:stuck left_aileron 10");
-    let rt = json(&truth.join("metrics.json"))["metrics"]["J_traj"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let nominal = lockstep_of(truth, prof, "all", false, &[&event])["J_traj"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
-    let adaptive = lockstep_of(truth, prof, "all", true, &[&event])["J_traj"]
-        .as_f64()
-        .unwrap_or(f64::NAN);
+    let rt = &json(&truth.join("metrics.json"))["metrics"];
+    let nominal = lockstep_of(truth, prof, "all", false, &[&event]);
+    let adaptive = lockstep_of(truth, prof, "all", true, &[&event]);
+    let j = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     println!(
-        "HIL over vcan, left aileron stuck at 10° from {stuck_at:.2} s: J_traj (the plant's truth) adaptive {rt:.3} m; the same set-up in lockstep: adaptive {adaptive:.3} m, nominal {nominal:.3} m"
+        "HIL over vcan, left aileron stuck at 10° from {stuck_at:.2} s, adaptive, the plant's truth: J_xtrack {:.3} m, J_traj {:.3} m; the same set-up in lockstep: adaptive {:.3} / {:.3} m, nominal {:.3} / {:.3} m",
+        j(rt, "J_xtrack"),
+        j(rt, "J_traj"),
+        j(&adaptive, "J_xtrack"),
+        j(&adaptive, "J_traj"),
+        j(&nominal, "J_xtrack"),
+        j(&nominal, "J_traj")
     );
-    assert!(rt < nominal, "adaptive {rt} m, nominal {nominal} m");
+    let (a, n) = (j(rt, "J_xtrack"), j(&nominal, "J_xtrack"));
+    assert!(a < n, "J_xtrack adaptive {a} m, nominal {n} m");
 }
 
 /// The plant's sim time (PLANT_STATUS) in the first status frame after

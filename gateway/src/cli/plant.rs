@@ -30,7 +30,7 @@ pub struct PlantArgs {
     /// SCHED_FIFO priority (1..99).
     #[arg(long, default_value_t = 70, value_parser = clap::value_parser!(i32).range(1..=99))]
     priority: i32,
-    /// Do not read `fault SPEC` and `safety on|off` commands from standard input.
+    /// Do not read `fault SPEC`, `safety on|off` and (DroneCAN) `heartbeat NODE_ID on|off` commands from standard input.
     #[arg(long)]
     no_stdin: bool,
     /// Hardware in the loop: the devices that are real on the bench (left_aileron, right_aileron, elevator, rudder, esc, all, or none), overriding the profile's `[hil] hardware`. The plant stops emulating them and flies on the servos' measured positions; needs the explicit arming policy.

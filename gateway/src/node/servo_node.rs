@@ -165,9 +165,13 @@ impl std::str::FromStr for ServoCommand {
         let grammar = "expected `stuck SURFACE DEG`, `free SURFACE`, `silent SURFACE` or `resume SURFACE` (SURFACE: left_aileron, right_aileron, elevator, rudder)";
         let mut it = line.split_whitespace();
         let (verb, name) = (it.next(), it.next());
-        let surface = name
-            .and_then(Surface::from_name)
-            .ok_or_else(|| format!("`{line}`: {grammar}"))?;
+        let surface = match name.map(|n| (n, Surface::from_name(n))) {
+            Some((_, Some(s))) => s,
+            Some((n, None)) if matches!(verb, Some("stuck" | "free" | "silent" | "resume")) => {
+                return Err(format!("`{n}` is not a surface: {grammar}"));
+            }
+            _ => return Err(format!("`{line}`: {grammar}")),
+        };
         let c = match (verb, it.next()) {
             (Some("stuck"), Some(deg)) => {
                 let d: f64 = deg

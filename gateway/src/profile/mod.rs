@@ -615,16 +615,17 @@ impl Profile {
     /// The `[hil]` line of [`Profile::describe`], on a HIL bench.
     fn describe_hil(&self) -> Option<String> {
         self.hardware.any().then(|| {
+            // in any HIL session the real ESC is held
             format!(
-                "hil       hardware in the loop: {}{}",
+                "hil       hardware in the loop: {}; the real ESC held at {:.0} % throttle (esc_bench_throttle){}",
                 self.hardware.describe(),
-                if self.hardware.esc {
-                    format!(
-                        "; the real ESC held at {:.0} % throttle",
-                        self.spec.hil.esc_bench_throttle * 100.0
-                    )
-                } else {
-                    String::new()
+                self.spec.hil.esc_bench_throttle * 100.0,
+                match &self.bus {
+                    Bus::DroneCan(d) => format!(
+                        "; the simulated throttle in ArrayCommand entry {} (sim_throttle_actuator_id)",
+                        d.sim_throttle_actuator_id
+                    ),
+                    Bus::Dbc(_) => "; the simulated throttle in GW_SETPOINTS.GWS_Throttle".into(),
                 }
             )
         })

@@ -225,9 +225,31 @@ struct Subscriptions {
     setpoints: bool,
 }
 
+/// Node `id`'s bit in a set of nodes (bit per node ID).
+fn node_bit(id: u8) -> u128 {
+    1u128 << (id & 0x7F)
+}
+
+/// The frames per second a link of `role` that emulates and hears what
+/// `e` says expects in: the plant (and `hil servos`) the gateway's
+/// transfers and the hardware's reports, the gateway everything else.
+fn expected_rx_rate(role: Role, setup: &DroneCanSetup, e: &Emulation) -> f64 {
+    setup.frames_per_s(|name| {
+        name == protocol::NodeStatus::NAME
+            || match role {
+                Role::Gateway => !GATEWAY_SENDS.contains(&name),
+                Role::Plant => {
+                    GATEWAY_SENDS.contains(&name)
+                        || (e.heard.surfaces != 0 && name == actuator::Status::NAME)
+                        || (e.heard.esc && name == esc::Status::NAME)
+                }
+            }
+    })
+}
+
 impl Subscriptions {
     fn of(setup: &DroneCanSetup, e: &Emulation) -> Self {
-        let bit = |id: u8| 1u128 << (id & 0x7F);
+        let bit = node_bit;
         let mut s = Self::default();
         for surf in Surface::ALL {
             let id = setup.servos[surf.index()].node_id;
@@ -255,7 +277,7 @@ impl Subscriptions {
     }
 
     fn has(mask: u128, id: u8) -> bool {
-        mask & (1u128 << (id & 0x7F)) != 0
+        mask & node_bit(id) != 0
     }
 }
 
@@ -475,12 +497,7 @@ impl DroneCanLink {
                 Due::new(NODE_STATUS_HZ, 0.0),
             ],
         };
-        // what the other nodes send: the plant hears the gateway's
-        // commands and arming, the gateway everything else
-        let expected_rate = setup.frames_per_s(|name| {
-            name == protocol::NodeStatus::NAME
-                || GATEWAY_SENDS.contains(&name) == (role == Role::Plant)
-        });
+        let expected_rate = expected_rx_rate(role, &setup, &Emulation::ALL);
         Self {
             role,
             setup,
@@ -519,12 +536,7 @@ impl DroneCanLink {
     pub fn set_emulation(&mut self, e: Emulation) {
         self.emulation = e;
         self.subs = Subscriptions::of(&self.setup, &e);
-        self.expected_rate = self.setup.frames_per_s(|name| {
-            name == protocol::NodeStatus::NAME
-                || GATEWAY_SENDS.contains(&name)
-                || (e.heard.surfaces != 0 && name == actuator::Status::NAME)
-                || (e.heard.esc && name == esc::Status::NAME)
-        });
+        self.expected_rate = expected_rx_rate(self.role, &self.setup, &e);
     }
 
     /// Plant of a HIL bench: the simulated motor's throttle as the
@@ -568,7 +580,7 @@ impl DroneCanLink {
 
     /// Plant: silences (or restores) node `id`'s heartbeat.
     pub fn set_heartbeat(&mut self, id: u8, on: bool) {
-        let bit = 1u128 << (id & 0x7F);
+        let bit = node_bit(id);
         if on {
             self.silent &= !bit;
         } else {
@@ -577,7 +589,7 @@ impl DroneCanLink {
     }
 
     fn is_silent(&self, id: u8) -> bool {
-        self.silent & (1u128 << (id & 0x7F)) != 0
+        Subscriptions::has(self.silent, id)
     }
 
     /// Whether the ESC's node is online, healthy and operational (gateway).

@@ -214,7 +214,6 @@ struct Servo {
     rate: f64,
     stuck: Option<f64>,
     silent: bool,
-    seen: f64,
     rng: plant_sim::rng::Rng,
     /// The reported deflection is this times the real one (1: as the
     /// profile says).
@@ -291,7 +290,6 @@ impl ServoNode {
                 rate: 0.0,
                 stuck: None,
                 silent: false,
-                seen: f64::NEG_INFINITY,
                 rng: rng.fork(),
                 gain: 1.0,
             });
@@ -352,7 +350,6 @@ impl ServoNode {
             let c = v.surface.command();
             let t = self.rx.time(c);
             if fresh && t > f64::NEG_INFINITY {
-                v.seen = t;
                 if v.len == PENDING {
                     // full: the oldest takes effect early rather than never
                     let cmd = v.pending[v.head].1;
